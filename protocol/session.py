@@ -1,0 +1,103 @@
+"""Opening a zenoh session the zenoh way: an optional JSON5 file, then `--mode`, `--connect`,
+`--listen` overrides; multicast scouting off and loopback by default.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import zenoh
+
+DEFAULT_ROUTER_ENDPOINT = "tcp/127.0.0.1:7447"
+MODES = ("client", "peer", "router")
+_ENDPOINT_RE = re.compile(r"^(tcp|udp|tls|quic|ws|unixsock-stream)/\S+$")
+
+
+@dataclass(frozen=True)
+class ZenohCfg:
+    """How a process joins the zenoh network."""
+
+    mode: str = "client"
+    connect: tuple[str, ...] = (DEFAULT_ROUTER_ENDPOINT,)
+    listen: tuple[str, ...] = ()
+    config_file: Path | None = None
+    multicast_scouting: bool = False
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ValueError(f"--mode: {self.mode!r} is not one of {', '.join(MODES)}")
+        for flag, endpoints in (("--connect", self.connect), ("--listen", self.listen)):
+            for e in endpoints:
+                if not _ENDPOINT_RE.match(e):
+                    raise ValueError(
+                        f"{flag}: {e!r} is not a zenoh endpoint (expected e.g. {DEFAULT_ROUTER_ENDPOINT})"
+                    )
+        if self.config_file is not None and not Path(self.config_file).is_file():
+            raise ValueError(f"--zenoh-config: file {str(self.config_file)!r} does not exist")
+
+    def to_zenoh(self) -> zenoh.Config:
+        if self.config_file is not None:
+            try:
+                conf = zenoh.Config.from_file(str(self.config_file))
+            except Exception as exc:
+                raise ValueError(f"--zenoh-config: {self.config_file}: {exc}") from None
+        else:
+            conf = zenoh.Config()
+        conf.insert_json5("mode", json.dumps(self.mode))
+        if self.connect:
+            conf.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
+        if self.listen:
+            conf.insert_json5("listen/endpoints", json.dumps(list(self.listen)))
+        conf.insert_json5("scouting/multicast/enabled", json.dumps(self.multicast_scouting))
+        return conf
+
+    def with_(self, **changes) -> ZenohCfg:
+        values = {**self.__dict__, **changes}
+        return ZenohCfg(**values)
+
+
+def add_zenoh_args(parser: argparse.ArgumentParser, default_mode: str = "client") -> None:
+    g = parser.add_argument_group("zenoh")
+    g.add_argument("--mode", choices=MODES, default=default_mode, help="zenoh session mode")
+    g.add_argument("--connect", action="append", metavar="ENDPOINT",
+                   help=f"endpoint to connect to (repeatable; default {DEFAULT_ROUTER_ENDPOINT})")
+    g.add_argument("--listen", action="append", metavar="ENDPOINT", help="endpoint to listen on (repeatable)")
+    g.add_argument("--zenoh-config", type=Path, metavar="FILE.json5", help="zenoh JSON5 configuration file")
+    g.add_argument("--multicast-scouting", action="store_true",
+                   help="enable multicast scouting (off by default)")
+
+
+def zenoh_cfg_from_args(args: argparse.Namespace) -> ZenohCfg:
+    connect = tuple(args.connect) if args.connect else ()
+    if not connect and args.mode == "client":
+        connect = (DEFAULT_ROUTER_ENDPOINT,)
+    return ZenohCfg(
+        mode=args.mode,
+        connect=connect,
+        listen=tuple(args.listen or ()),
+        config_file=args.zenoh_config,
+        multicast_scouting=args.multicast_scouting,
+    )
+
+
+def zenoh_cli_args(cfg: ZenohCfg) -> list[str]:
+    """The command-line flags that reproduce `cfg` in a child process."""
+    out = ["--mode", cfg.mode]
+    for e in cfg.connect:
+        out += ["--connect", e]
+    for e in cfg.listen:
+        out += ["--listen", e]
+    if cfg.config_file is not None:
+        out += ["--zenoh-config", str(cfg.config_file)]
+    if cfg.multicast_scouting:
+        out.append("--multicast-scouting")
+    return out
+
+
+def open_session(cfg: ZenohCfg) -> zenoh.Session:
+    return zenoh.open(cfg.to_zenoh())
+

@@ -1,0 +1,69 @@
+"""`cocarry`: the one console script. Each sub-command's module is imported only when it runs."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+# sub-command -> (module, one-line help); each module has `add_args(parser)` and `run(args) -> int`
+COMMANDS: dict[str, tuple[str, str]] = {
+    "up": ("services.launcher", "start the router, simulator, controller and web UI; print the UI address"),
+    "router": ("services.router", "run a zenoh router (a Python session in router mode)"),
+    "sim": ("services.simulator", "run the MuJoCo simulator service"),
+    "controller": ("services.controller.service", "run the controller service (admittance + FSM + walking)"),
+    "ui": ("web_ui.app", "run the viser web UI"),
+    "watch": ("services.watch", "print live decoded messages and per-key rates"),
+    "lead": ("services.lead", "lead the robot from a scripted profile"),
+    "record": ("services.record", "record every message of a rig into an MCAP file"),
+    "replay": ("services.record", "republish a recording"),
+    "report": ("services.report", "figures and metrics from a recording"),
+    "experiment": ("services.experiment", "run the paper's experiment and write its report"),
+    "bench": ("benchmarks.bench", "run the benchmarks; --json prints one JSON object"),
+}
+
+
+def build_parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParser]]:
+    parser = argparse.ArgumentParser(
+        prog="cocarry",
+        description="Simulated human-humanoid collaborative carrying over zenoh (Bussy et al., IROS 2012).",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    subparsers = {}
+    for name, (_module, help_text) in COMMANDS.items():
+        subparsers[name] = sub.add_parser(name, help=help_text, description=help_text)
+    return parser, subparsers
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    parser, subparsers = build_parser()
+    if not argv or argv[0] not in COMMANDS:
+        if argv and argv[0] not in ("-h", "--help"):
+            parser.print_usage(sys.stderr)
+            print(f"cocarry: unknown command {argv[0]!r}; choose one of {', '.join(COMMANDS)}",
+                  file=sys.stderr)
+            return 2
+        parser.print_help()
+        return 0 if argv else 2
+    name = argv[0]
+    module = importlib.import_module(COMMANDS[name][0])
+    sp = subparsers[name]
+    if hasattr(module, f"add_{name}_args"):
+        getattr(module, f"add_{name}_args")(sp)
+        runner = getattr(module, f"run_{name}")
+    else:
+        module.add_args(sp)
+        runner = module.run
+    args = sp.parse_args(argv[1:])
+    try:
+        return int(runner(args) or 0)
+    except ValueError as exc:  # configuration and argument errors: a clear line, no traceback
+        print(f"cocarry {name}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,189 @@
+"""`cocarry up`: start the zenoh router, then the simulator, the controller and (unless
+`--headless`) the web UI as child processes connected to it; wait for their liveliness tokens;
+print the UI address; stop them all on Ctrl-C or SIGTERM, leaving no process behind.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ctypes
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+
+from protocol.client import QueryFailed, RigClient
+from protocol.keys import DEFAULT_RIG, check_name
+from protocol.session import DEFAULT_ROUTER_ENDPOINT, ZenohCfg
+from services.runtime import setup_logging
+
+STOP_GRACE_S = 8.0  # [s] SIGINT, then SIGTERM, then SIGKILL after this much each
+
+
+def add_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--headless", action="store_true", help="do not start the web UI")
+    parser.add_argument("--lockstep", action="store_true",
+                        help="the simulator steps only when the controller answers (deterministic)")
+    parser.add_argument("--rig", default=DEFAULT_RIG, help="rig name (keys live under cocarry/<rig>/)")
+    parser.add_argument("--listen", default=DEFAULT_ROUTER_ENDPOINT, metavar="ENDPOINT",
+                        help=f"the router's endpoint (default {DEFAULT_ROUTER_ENDPOINT})")
+    parser.add_argument("--ui-port", type=int, default=8080, help="web UI port (default 8080)")
+    parser.add_argument("--ui-host", default="127.0.0.1", help="web UI bind address (default 127.0.0.1)")
+    parser.add_argument("--no-router", action="store_true",
+                        help="connect to a router already listening on --listen instead of starting one")
+    parser.add_argument("--ready-timeout", type=float, default=90.0,
+                        help="seconds to wait for every service's liveliness token")
+    parser.add_argument("--sim-arg", action="append", default=[], metavar="ARG",
+                        help="extra argument passed to `cocarry sim` (repeatable)")
+    parser.add_argument("--controller-arg", action="append", default=[], metavar="ARG",
+                        help="extra argument passed to `cocarry controller` (repeatable)")
+
+
+def _set_pdeathsig() -> None:
+    """In the child: die with SIGTERM if the launcher dies, so nothing is ever orphaned."""
+    try:
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except OSError:
+        pass
+
+
+@dataclass
+class Child:
+    name: str
+    argv: list[str]
+    proc: subprocess.Popen | None = None
+    reported: bool = field(default=False)
+
+    def start(self) -> None:
+        self.proc = subprocess.Popen(self.argv, preexec_fn=_set_pdeathsig, start_new_session=True)
+
+    def alive(self) -> bool:
+        return self.proc is not None and self.proc.poll() is None
+
+    def why(self) -> str:
+        rc = self.proc.returncode if self.proc else None
+        if rc is None:
+            return "still running"
+        if rc < 0:
+            return f"killed by signal {signal.Signals(-rc).name}"
+        return f"exited with status {rc}"
+
+
+def _endpoint_host_port(endpoint: str) -> tuple[str, int]:
+    proto, _, addr = endpoint.partition("/")
+    if proto != "tcp":
+        raise ValueError(f"--listen: only tcp endpoints are supported by `cocarry up`, got {endpoint!r}")
+    host, _, port = addr.rpartition(":")
+    try:
+        return host.strip("[]"), int(port)
+    except ValueError:
+        raise ValueError(f"--listen: {endpoint!r} has no numeric port") from None
+
+
+def _wait_port(host: str, port: int, timeout: float, child: Child | None) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if child is not None and not child.alive():
+            raise RuntimeError(f"router {child.why()} before listening on {host}:{port}")
+        try:
+            with socket.create_connection((host, port), timeout=0.5):
+                return
+        except OSError:
+            time.sleep(0.05)
+    raise RuntimeError(f"router not listening on {host}:{port} after {timeout} s")
+
+
+def stop_children(children: list[Child], log) -> None:
+    """SIGINT every child (last started first), then SIGTERM, then SIGKILL the stragglers."""
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+        running = [c for c in reversed(children) if c.alive()]
+        if not running:
+            return
+        for c in running:
+            try:
+                os.killpg(c.proc.pid, sig)
+            except ProcessLookupError:
+                pass
+        deadline = time.monotonic() + STOP_GRACE_S
+        for c in running:
+            try:
+                c.proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                log.warning("%s did not stop on %s", c.name, sig.name)
+
+
+def run(args: argparse.Namespace) -> int:
+    log = setup_logging("up")
+    check_name("rig", args.rig)
+    if not 1 <= args.ui_port <= 65535:
+        raise ValueError(f"--ui-port: {args.ui_port} is not a TCP port (1-65535)")
+    host, port = _endpoint_host_port(args.listen)
+    exe = [sys.executable, "-m", "services.cli"]
+    common = ["--rig", args.rig, "--connect", args.listen]
+    children: list[Child] = []
+    if not args.no_router:
+        children.append(Child("router", exe + ["router", "--listen", args.listen]))
+    children.append(Child("sim", exe + ["sim", *common] + (["--lockstep"] if args.lockstep else []) + args.sim_arg))
+    children.append(Child("controller", exe + ["controller", *common] + args.controller_arg))
+    if not args.headless:
+        children.append(Child("ui", exe + ["ui", *common, "--port", str(args.ui_port), "--host", args.ui_host]))
+
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    code = 0
+    client = None
+    try:
+        if not args.no_router:
+            children[0].start()
+            _wait_port(host, port, 15.0, children[0])
+            log.info("router listening on %s", args.listen)
+        for c in children:
+            if c.proc is None:
+                c.start()
+                log.info("started %s (pid %d)", c.name, c.proc.pid)
+        client = RigClient(args.rig, ZenohCfg(mode="client", connect=(args.listen,)))
+        services = [c.name for c in children if c.name != "router"]
+        deadline = time.monotonic() + args.ready_timeout
+        up: set[str] = set()
+        while not stop.is_set() and not set(services) <= up:
+            dead = [c for c in children if not c.alive()]
+            if dead:
+                raise RuntimeError(", ".join(f"{c.name} {c.why()}" for c in dead) + " while starting")
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"not alive after {args.ready_timeout} s: "
+                                   f"{', '.join(sorted(set(services) - up))}")
+            try:
+                up = client.alive(timeout=0.5)
+            except QueryFailed:
+                pass
+            stop.wait(0.2)
+        if not stop.is_set():
+            mode = "lockstep" if args.lockstep else "real time"
+            log.info("all services alive on rig '%s' (%s): %s", args.rig, mode, ", ".join(services))
+            if not args.headless:
+                print(f"cocarry UI: http://{args.ui_host}:{args.ui_port}", flush=True)
+            print("cocarry up: ready (Ctrl-C to stop)", flush=True)
+        while not stop.is_set():
+            dead = [c for c in children if not c.alive()]
+            if dead:
+                for c in dead:
+                    log.error("%s %s; stopping everything", c.name, c.why())
+                code = 1
+                break
+            stop.wait(0.2)
+    except RuntimeError as exc:
+        log.error("%s", exc)
+        code = 1
+    finally:
+        if client is not None:
+            client.close()
+        log.info("stopping %s", ", ".join(c.name for c in children if c.alive()) or "nothing")
+        stop_children(children, log)
+        log.info("all stopped")
+    return code

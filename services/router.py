@@ -1,0 +1,34 @@
+"""`cocarry router`: a zenoh router as a Python session in router mode (there is no `zenohd` on
+PyPI; containers use the official `eclipse/zenoh` image instead)."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import threading
+
+from protocol.session import DEFAULT_ROUTER_ENDPOINT, ZenohCfg, open_session
+from services.runtime import setup_logging
+
+
+def add_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--listen", action="append", metavar="ENDPOINT",
+                        help=f"endpoint to listen on (repeatable; default {DEFAULT_ROUTER_ENDPOINT})")
+    parser.add_argument("--connect", action="append", metavar="ENDPOINT", default=[],
+                        help="another router to connect to (repeatable)")
+    parser.add_argument("--zenoh-config", metavar="FILE.json5", help="zenoh JSON5 configuration file")
+
+
+def run(args: argparse.Namespace) -> int:
+    log = setup_logging("router")
+    cfg = ZenohCfg(mode="router", listen=tuple(args.listen or (DEFAULT_ROUTER_ENDPOINT,)),
+                   connect=tuple(args.connect), config_file=args.zenoh_config)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    session = open_session(cfg)
+    log.info("zenoh router %s listening on %s", session.info.zid(), ", ".join(cfg.listen))
+    stop.wait()
+    session.close()
+    log.info("stopped")
+    return 0

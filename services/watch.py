@@ -1,0 +1,101 @@
+"""`cocarry watch [KEYEXPR]`: print live decoded messages and per-key rates (like
+`ros2 topic echo` and `ros2 topic hz`)."""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import signal
+import sys
+import threading
+import time
+from typing import Any
+
+from protocol.codec import ProtocolError, decode, to_map
+from protocol.keys import ROOT, RigKeys
+from protocol.messages import message_class_for
+from protocol.session import add_zenoh_args, open_session, zenoh_cfg_from_args
+from services.runtime import Inbox, Received
+
+
+def add_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("keyexpr", nargs="?", help="key expression (default cocarry/<rig>/**); a "
+                        "suffix such as 'sim/state' is taken relative to the rig")
+    parser.add_argument("--rig", default="default")
+    parser.add_argument("--hz", action="store_true", help="print only the per-key rates, every second")
+    parser.add_argument("--every", type=int, default=1, metavar="N",
+                        help="print one message in N per key (default 1)")
+    parser.add_argument("--width", type=int, default=8, help="vector elements shown before '...'")
+    parser.add_argument("--duration", type=float, default=0.0, help="stop after this many seconds")
+    add_zenoh_args(parser)
+
+
+def _short(value: Any, width: int) -> str:
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    if isinstance(value, (list, tuple)):
+        parts = [_short(v, width) for v in value[:width]]
+        more = f", ... ({len(value)})" if len(value) > width else ""
+        return "[" + ", ".join(parts) + more + "]"
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{k}: {_short(v, width)}" for k, v in value.items()) + "}"
+    return repr(value) if isinstance(value, str) else str(value)
+
+
+def format_sample(key: str, payload: bytes, width: int = 8) -> str:
+    """One line: the key and its decoded fields (or why it was refused)."""
+    parts = key.split("/", 2)
+    suffix = parts[2] if len(parts) == 3 and parts[0] == ROOT else key
+    cls = message_class_for(suffix)
+    if cls is None:
+        return f"{key}: <{len(payload)} bytes, no protocol message for this key>"
+    try:
+        msg = decode(key, cls, payload)
+    except ProtocolError as exc:
+        return f"{key}: REFUSED {exc}"
+    fields = to_map(msg)
+    return f"{key} [{cls.__name__}] " + " ".join(f"{k}={_short(v, width)}" for k, v in fields.items())
+
+
+def run(args: argparse.Namespace) -> int:
+    keys = RigKeys(args.rig)
+    expr = args.keyexpr or keys.all
+    if not expr.startswith(f"{ROOT}/") and not expr.startswith("*"):
+        expr = keys.key(expr)
+    if args.every < 1:
+        raise ValueError(f"--every must be at least 1, got {args.every}")
+    session = open_session(zenoh_cfg_from_args(args))
+    inbox: Inbox[Received] = Inbox(maxlen=100_000)
+    sub = session.declare_subscriber(
+        expr, lambda s: inbox.put(Received(str(s.key_expr), s.payload.to_bytes(), time.monotonic()))
+    )
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    counts: collections.Counter[str] = collections.Counter()
+    window: collections.Counter[str] = collections.Counter()
+    t_start = t_window = time.monotonic()
+    print(f"watching {expr} (Ctrl-C to stop)", file=sys.stderr, flush=True)
+    while not stop.is_set():
+        for item in inbox.drain():
+            counts[item.key] += 1
+            window[item.key] += 1
+            if not args.hz and (counts[item.key] - 1) % args.every == 0:
+                print(format_sample(item.key, item.payload, args.width), flush=True)
+        now = time.monotonic()
+        if now - t_window >= 1.0:
+            if args.hz or window:
+                span = now - t_window
+                rates = "  ".join(f"{k}: {n / span:.1f} Hz" for k, n in sorted(window.items()))
+                print(f"rates ({span:.1f} s): {rates or 'nothing received'}", flush=True)
+            window.clear()
+            t_window = now
+        if args.duration and now - t_start >= args.duration:
+            break
+        stop.wait(0.02)
+    sub.undeclare()
+    session.close()
+    total = sum(counts.values())
+    print(f"received {total} messages on {len(counts)} keys", file=sys.stderr)
+    return 0
+

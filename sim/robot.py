@@ -1,0 +1,109 @@
+"""The one robot description of cocarry: PAL Talos from the `example-robot-data` wheel.
+
+The simulator (MuJoCo), the controller (placo) and the web UI (viser) all load the URDF this
+module writes, so joint names, frames and meshes agree everywhere. The wheel's
+`talos_reduced.urdf` is taken unchanged except for:
+
+- mesh paths: `package://example-robot-data/...` rewritten to absolute paths, so no
+  `ROS_PACKAGE_PATH` is needed by any consumer;
+- frames placo's `HumanoidRobot` requires by name: `trunk` (on the pelvis, `base_link`),
+  `left_foot` / `right_foot` (the sole frames, on the floor plane of each foot);
+- grasp frames `left_hand` / `right_hand`: the point between the gripper fingers where each hand
+  holds the beam's robot handle, and `left_wrist_ft` / `right_wrist_ft`: the wrist force-torque
+  sensors' frames (the URDF's `wrist_*_ft_link`).
+
+Nothing here opens a socket or reads the environment; the generated file is cached by content.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import re
+import sys
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+ROBOT_NAME = "talos"
+URDF_RELPATH = "example-robot-data/robots/talos_data/robots/talos_reduced.urdf"
+
+# Grasp point below the gripper base link (the gripper's tool axis is its -z) [m].
+GRIPPER_GRASP_OFFSET_Z = -0.11
+
+# Frames added to the URDF: (name, parent link, xyz [m]).
+EXTRA_FRAMES: tuple[tuple[str, str, tuple[float, float, float]], ...] = (
+    ("trunk", "base_link", (0.0, 0.0, 0.0)),
+    ("left_foot", "left_sole_link", (0.0, 0.0, 0.0)),
+    ("right_foot", "right_sole_link", (0.0, 0.0, 0.0)),
+    ("left_hand", "gripper_left_base_link", (0.0, 0.0, GRIPPER_GRASP_OFFSET_Z)),
+    ("right_hand", "gripper_right_base_link", (0.0, 0.0, GRIPPER_GRASP_OFFSET_Z)),
+    ("left_wrist_ft", "wrist_left_ft_link", (0.0, 0.0, 0.0)),
+    ("right_wrist_ft", "wrist_right_ft_link", (0.0, 0.0, 0.0)),
+)
+
+
+@dataclass(frozen=True)
+class RobotDescription:
+    """Where the shared Talos description lives on disk."""
+
+    urdf_path: Path  # the cocarry URDF (absolute mesh paths, extra frames)
+    share_dir: Path  # `<site-packages>/cmeel.prefix/share`, the root of `package://` paths
+
+    def resolve_package_path(self, uri: str) -> str:
+        """Map a `package://X` URI (or an absolute path) to a file on disk."""
+        if uri.startswith("package://"):
+            return str(self.share_dir / uri[len("package://") :])
+        return uri
+
+
+def share_dir() -> Path:
+    """The cmeel share folder installed by the `example-robot-data` wheel."""
+    for entry in sys.path:
+        candidate = Path(entry) / "cmeel.prefix" / "share"
+        if (candidate / URDF_RELPATH).is_file():
+            return candidate
+    raise FileNotFoundError(
+        f"robot description not found: no '{URDF_RELPATH}' under any sys.path entry's "
+        "cmeel.prefix/share; install the pinned `example-robot-data` wheel (`make setup`)"
+    )
+
+
+def _frames_xml() -> str:
+    parts = []
+    for name, parent, (x, y, z) in EXTRA_FRAMES:
+        parts.append(
+            f'  <link name="{name}"/>\n'
+            f'  <joint name="{name}_frame_joint" type="fixed">\n'
+            f'    <parent link="{parent}"/>\n'
+            f'    <child link="{name}"/>\n'
+            f'    <origin xyz="{x} {y} {z}" rpy="0 0 0"/>\n'
+            f"  </joint>\n"
+        )
+    return "".join(parts)
+
+
+def cocarry_urdf_text(share: Path) -> str:
+    """The Talos URDF with absolute mesh paths and cocarry's extra frames."""
+    text = (share / URDF_RELPATH).read_text()
+    text = re.sub(
+        r'filename="package://([^"]+)"',
+        lambda m: f'filename="{share / m.group(1)}"',
+        text,
+    )
+    end = text.rindex("</robot>")
+    return text[:end] + _frames_xml() + text[end:]
+
+
+def load_description(cache_dir: Path | None = None) -> RobotDescription:
+    """Write (once, cached by content) and return the shared robot description."""
+    share = share_dir()
+    text = cocarry_urdf_text(share)
+    digest = hashlib.sha256(text.encode()).hexdigest()[:16]
+    folder = cache_dir if cache_dir is not None else Path(tempfile.gettempdir()) / "cocarry"
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"talos_cocarry_{digest}.urdf"
+    if not path.is_file():
+        tmp = path.with_suffix(f".tmp{id(text)}")
+        tmp.write_text(text)
+        tmp.replace(path)  # atomic: several services may start at once
+    return RobotDescription(urdf_path=path, share_dir=share)

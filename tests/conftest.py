@@ -1,0 +1,72 @@
+"""Shared fixtures: free loopback ports, a `cocarry router` subprocess, clients on it."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+ARTIFACTS = REPO / "test-artifacts"
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_port(port: int, timeout: float = 15.0) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            with socket.create_connection(("127.0.0.1", port), timeout=0.5):
+                return
+        except OSError:
+            time.sleep(0.05)
+    raise TimeoutError(f"nothing listening on 127.0.0.1:{port} after {timeout} s")
+
+
+def cocarry(*args: str, **kw) -> subprocess.Popen:
+    """Start `cocarry ARGS...` as a subprocess in its own process group."""
+    return subprocess.Popen([sys.executable, "-m", "services.cli", *args], cwd=REPO,
+                            start_new_session=True, **kw)
+
+
+def stop(proc: subprocess.Popen, timeout: float = 15.0) -> int:
+    """SIGINT the process group, as Ctrl-C would; kill it if it does not stop."""
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGINT)
+        try:
+            proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+            raise AssertionError(f"{proc.args} did not stop within {timeout} s of SIGINT") from None
+    return proc.returncode
+
+
+@pytest.fixture
+def router() -> Iterator[str]:
+    """A `cocarry router` on a fresh loopback port; yields its endpoint."""
+    port = free_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    proc = cocarry("router", "--listen", endpoint)
+    try:
+        wait_port(port)
+        yield endpoint
+    finally:
+        stop(proc)
+
+
+@pytest.fixture
+def artifacts() -> Path:
+    ARTIFACTS.mkdir(exist_ok=True)
+    return ARTIFACTS

@@ -1,0 +1,174 @@
+"""Protocol v1 codec: round trips of every message, and refusal of each kind of bad input."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import msgpack
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from protocol import messages as m
+from protocol.codec import MAX_PAYLOAD_BYTES, PROTOCOL_VERSION, ProtocolError, Spec, decode, encode, to_map
+from protocol.keys import RigKeys, check_name
+
+ALL_MESSAGES = [
+    m.SimState, m.SimModel, m.ResetReply, m.PauseReply, m.RobotCommand, m.LeaderHand,
+    m.ControllerTelemetry, m.ModeReply, m.ConfigReply, m.Plan, m.PlanReply, m.ErrorReport,
+]
+
+
+def _bounded_floats(spec: Spec) -> st.SearchStrategy[float]:
+    lo = -1e6 if spec.lo is None else spec.lo
+    hi = 1e6 if spec.hi is None else spec.hi
+    return st.floats(min_value=lo, max_value=hi, allow_nan=False, allow_infinity=False)
+
+
+def strategy_for(cls: type) -> st.SearchStrategy:
+    """A hypothesis strategy that builds valid messages of `cls` from its wire specs."""
+    kwargs = {}
+    for f in dataclasses.fields(cls):
+        spec: Spec = f.metadata["spec"]
+        if spec.kind == "float":
+            s = _bounded_floats(spec)
+        elif spec.kind == "int":
+            s = st.integers(min_value=int(spec.lo or 0), max_value=int(spec.hi or 2**40))
+        elif spec.kind == "bool":
+            s = st.booleans()
+        elif spec.kind == "str":
+            s = st.sampled_from(spec.choices) if spec.choices else st.text(max_size=40)
+        elif spec.kind == "vec":
+            n = spec.length
+            s = st.lists(_bounded_floats(spec), min_size=n or 0, max_size=n or 40).map(tuple)
+        elif spec.kind == "bools":
+            n = spec.length
+            s = st.lists(st.booleans(), min_size=n or 0, max_size=n or 10).map(tuple)
+        elif spec.kind == "strs":
+            s = st.lists(st.text(max_size=20), max_size=40).map(tuple)
+        elif spec.kind == "floatmap":
+            s = st.dictionaries(st.text(min_size=1, max_size=20), _bounded_floats(Spec("float")), max_size=10)
+        elif spec.kind == "list":
+            s = st.lists(strategy_for(spec.item), max_size=8).map(tuple)
+        else:
+            raise AssertionError(spec.kind)
+        kwargs[f.name] = s
+    return st.builds(cls, **kwargs)
+
+
+@pytest.mark.parametrize("cls", ALL_MESSAGES, ids=lambda c: c.__name__)
+def test_round_trip(cls: type) -> None:
+    @settings(max_examples=60, deadline=None)
+    @given(strategy_for(cls))
+    def check(msg) -> None:
+        assert decode("cocarry/default/x", cls, encode(msg)) == msg
+
+    check()
+
+
+def test_every_key_has_a_message_and_every_message_a_docstring() -> None:
+    for cls in ALL_MESSAGES:
+        assert cls.__doc__ and "\n" not in cls.__doc__.strip(), cls
+        assert dataclasses.fields(cls)[0].name == "t", f"{cls.__name__} must carry `t`"
+    for suffix in ("sim/state", "robot/command", "leader/hand", "controller/telemetry"):
+        assert m.message_class_for(suffix) is not None
+    assert m.message_class_for("errors/sim") is m.ErrorReport
+
+
+def test_leader_hand_bytes_match_the_documented_example() -> None:
+    """protocol/README.md shows these exact bytes; a client in another language can rely on them."""
+    msg = m.LeaderHand(t=1.5, pos=(1.0, 0.0, 0.9), grip=True)
+    expected = bytes.fromhex(
+        "84 a1 76 01 a1 74 cb 3f f8 00 00 00 00 00 00 a3 70 6f 73 93 cb 3f f0 00 00 00 00 00 00"
+        " cb 00 00 00 00 00 00 00 00 cb 3f ec cc cc cc cc cc cd a4 67 72 69 70 c3"
+    )
+    assert encode(msg) == expected
+    assert msgpack.unpackb(expected) == {"v": 1, "t": 1.5, "pos": [1.0, 0.0, 0.9], "grip": True}
+
+
+def _hand(**override) -> bytes:
+    body = {"v": PROTOCOL_VERSION, "t": 0.0, "pos": [1.0, 0.0, 0.9], "grip": True}
+    body.update(override)
+    return msgpack.packb({k: v for k, v in body.items() if v is not ...})
+
+
+KEY = "cocarry/default/leader/hand"
+
+
+@pytest.mark.parametrize(
+    ("payload", "field", "reason"),
+    [
+        (_hand(pos="up"), "pos", "expected a list"),
+        (_hand(grip=1), "grip", "expected true or false"),
+        (_hand(grip=...), "grip", "missing"),
+        (_hand(pos=[1.0, 2.0]), "pos", "expected 3 elements, got 2"),
+        (_hand(pos=[1.0, 2.0, math.nan]), "pos[2]", "must be finite"),
+        (_hand(pos=[1.0, math.inf, 0.0]), "pos[1]", "must be finite"),
+        (_hand(pos=[1e9, 0.0, 0.0]), "pos[0]", "above the maximum"),
+        (_hand(t=-1.0), "t", "below the minimum"),
+        (_hand(t=...), "t", "missing"),
+        (_hand(v=...), "v", "missing"),
+        (_hand(pos=[True, 0.0, 0.0]), "pos[0]", "expected a number"),
+        (b"\xc1\xc1\xc1", "", "not a valid msgpack payload"),
+        (msgpack.packb([1, 2, 3]), "", "expected a msgpack map"),
+    ],
+)
+def test_bad_input_is_refused_naming_key_field_and_reason(payload: bytes, field: str, reason: str) -> None:
+    with pytest.raises(ProtocolError) as info:
+        decode(KEY, m.LeaderHand, payload)
+    err = info.value
+    assert err.key == KEY
+    assert err.field == field
+    assert reason in err.reason
+    assert KEY in str(err) and reason in str(err)
+
+
+def test_version_mismatch_says_which_versions() -> None:
+    with pytest.raises(ProtocolError) as info:
+        decode(KEY, m.LeaderHand, _hand(v=2))
+    assert info.value.field == "v"
+    assert "2" in info.value.reason and "version 1" in info.value.reason
+
+
+def test_oversized_payload_is_refused_before_unpacking() -> None:
+    payload = _hand(junk="x" * (MAX_PAYLOAD_BYTES + 1))
+    with pytest.raises(ProtocolError) as info:
+        decode(KEY, m.LeaderHand, payload)
+    assert "exceeds the limit" in info.value.reason
+
+
+def test_out_of_range_choice_and_nested_item_errors_name_the_path() -> None:
+    mode = msgpack.packb({"v": 1, "t": 0.0, "mode": "dancing"})
+    with pytest.raises(ProtocolError, match="'dancing' is not one of follower"):
+        decode("k", m.ModeReply, mode)
+    plan = msgpack.packb({"v": 1, "t": 0.0, "primitives": [{"kind": "stay", "V": 0.1, "T": 1.0},
+                                                           {"kind": "change", "V": 5.0, "T": 1.0}]})
+    with pytest.raises(ProtocolError) as info:
+        decode("cocarry/default/controller/plan", m.Plan, plan)
+    assert info.value.field == "primitives[1].V"
+
+
+def test_unknown_extra_fields_are_ignored_for_forward_compatibility() -> None:
+    msg = decode(KEY, m.LeaderHand, _hand(extra=[1, 2, 3]))
+    assert msg.pos == (1.0, 0.0, 0.9)
+
+
+def test_optional_fields_take_their_defaults() -> None:
+    body = to_map(m.ControllerTelemetry(t=0, tick=1, mode="follower", fsm="0", x=0, x_d=0, x_0=0, X=0,
+                                        xdot=0, v_d=0, V=0, F=0, F_passive=0, cycle_ms=0.1))
+    del body["supports"], body["walking"]
+    msg = decode("k", m.ControllerTelemetry, msgpack.packb({"v": 1, **body}))
+    assert msg.supports == () and msg.walking is False
+
+
+def test_rig_names_are_validated() -> None:
+    assert RigKeys("lab-2").sim_state == "cocarry/lab-2/sim/state"
+    for bad in ("", "a/b", "a*", "with space", "x" * 65):
+        with pytest.raises(ValueError, match="rig name"):
+            check_name("rig", bad)
+
+
+def test_no_message_field_shadows_the_version_key() -> None:
+    for cls in ALL_MESSAGES:
+        assert "v" not in {f.name for f in dataclasses.fields(cls)}, cls.__name__
