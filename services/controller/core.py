@@ -1,0 +1,142 @@
+"""The controller's pure core: admittance (eqs. (1)-(2)) + a planner + eq. (3), one tick at a time.
+
+The planner plans along the transport axis `a` (a unit world vector set at `reset`); the desired
+position across it stays at the hands' initial position. Per tick, with x_0 held from the previous
+tick (zero-order hold, so x trails a ramp x_d by about dt/2):
+
+1. the admittance integrates eq. (2) over dt from the measured wrist forces;
+2. the hands are clamped to the optional reach box (anti-windup), which marks the tick saturated;
+3. the planner steps from the new x, ẋ, and eq. (3) (or the planner's override) gives x_0.
+
+Everything reported is at the tick's end time t. Planners can be switched at any tick
+(Section III-C): the new planner starts from the current x_d, v_d, a_d, so x_d does not jump.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from services.controller.admittance import Admittance, equilibrium_trajectory, impedance_force
+from services.controller.config import ControllerCfg
+from services.controller.fsm import FsmEvent
+from services.controller.planners import FollowerPlanner, Planner, PlannerObs, PlanOutput
+
+# An axis component below this does not count the reach bound on that world axis as saturating the
+# transport motion.
+_AXIS_EPS = 1e-6
+
+
+@dataclass(frozen=True)
+class ControllerTelemetry:
+    """One tick of the controller: scalars along the transport axis, plus the hands' command."""
+
+    t: float  # [s] since reset
+    x: float  # hands (object) position [m]
+    x_d: float  # desired position [m]
+    x_0: float  # equilibrium position [m]
+    X: float  # primitives trajectory, integral of V [m]
+    v: float  # hands velocity [m/s]
+    v_d: float  # desired velocity [m/s]
+    V: float  # primitive velocity [m/s]
+    F: float  # eq. (1): force the robot applies on the object [N]
+    F_passive: float  # -b·v, the force of a passive damper (Fig. 7) [N]
+    fsm: str  # follower FSM state, "" for other planners
+    planner: str
+    saturated: bool  # hands clamped to the reach box along the axis this tick
+    estimating: bool  # still estimating m; the hands are held still
+    m: float  # robot's share of the object mass [kg], nan while estimating
+    x_world: np.ndarray  # (3,) hands' commanded position for IK [m]
+    events: tuple[FsmEvent, ...]
+
+
+class AdmittanceController:
+    """Admittance + planner + eq. (3), switching planners without a jump in x_d."""
+
+    def __init__(self, cfg: ControllerCfg, planner: Planner | None = None):
+        self.cfg = cfg
+        self.admittance = Admittance(cfg.admittance)
+        self.planner: Planner = planner or FollowerPlanner(cfg.follower, cfg.primitive)
+        self.reset(np.zeros(3))
+
+    def reset(self, x_world, axis=(1.0, 0.0, 0.0), m: float | None = None) -> None:
+        """Start at rest at the hands' position x_world [m] with the transport axis `axis` (world).
+
+        With m None, m is estimated from the first samples (AdmittanceCfg.mass_samples).
+        """
+        a = np.asarray(axis, dtype=float)
+        if a.shape != (3,) or not np.all(np.isfinite(a)) or np.linalg.norm(a) < _AXIS_EPS:
+            raise ValueError(f"axis={axis!r}: must be a nonzero, finite 3-vector")
+        self.axis = a / np.linalg.norm(a)
+        self.admittance.reset(x_world, m=m)
+        x = self.admittance.x
+        s = float(self.axis @ x)
+        self._x_perp = x - s * self.axis  # held desired position across the axis [m]
+        self.t = 0.0
+        self._last = PlanOutput(x_d=s, v_d=0.0, a_d=0.0, X=s, V=0.0)
+        self.planner.reset(s)
+        self._x_0_world = x
+
+    def set_planner(self, planner: Planner) -> None:
+        """Switch planners; the new one starts from the current x_d, v_d, a_d (Section III-C)."""
+        planner.reset(self._last.x_d, self._last.v_d, self._last.a_d)
+        self.planner = planner
+
+    def set_cfg(self, cfg: ControllerCfg) -> None:
+        """Use new settings from the next tick on, keeping every state (the plan goes on)."""
+        self.cfg = cfg
+        self.admittance.cfg = cfg.admittance
+        self.planner.set_cfg(cfg)
+
+    def step(self, F_meas_world, dt: float, reach=None) -> ControllerTelemetry:
+        """One tick of dt [s] from F_meas_world, the sum of the wrist forces robot-on-beam [N].
+
+        `reach` is an optional (x_min_world, x_max_world) box for the hands [m] (anti-windup).
+        """
+        a = self.axis
+        adm = self.admittance
+        self.t += dt
+        was_estimating = adm.estimating
+        x, xdot = adm.step(F_meas_world, self._x_0_world, dt)
+        saturated = False
+        if reach is not None and not was_estimating:
+            mask = adm.clamp(*reach)
+            saturated = bool(np.any(mask & (np.abs(a) > _AXIS_EPS)))
+            x, xdot = adm.x, adm.xdot
+        s, v = float(a @ x), float(a @ xdot)
+        F_axis = float(a @ np.asarray(F_meas_world, dtype=float))
+        if was_estimating:
+            plan = self._last
+        else:
+            plan = self.planner.step(PlannerObs(s, v, F_axis, saturated), dt)
+            self._last = plan
+        if plan.x_0 is not None:
+            x_0_world = self._x_perp + plan.x_0 * a
+        elif was_estimating:
+            x_0_world = self._x_0_world
+        else:
+            x_0_world = equilibrium_trajectory(
+                self._x_perp + plan.x_d * a, plan.v_d * a, plan.a_d * a, adm.m, adm.k, adm.b
+            )
+        self._x_0_world = x_0_world
+        F = float(a @ impedance_force(x, xdot, x_0_world, adm.k, adm.b))
+        return ControllerTelemetry(
+            t=self.t,
+            x=s,
+            x_d=plan.x_d,
+            x_0=float(a @ x_0_world),
+            X=plan.X,
+            v=v,
+            v_d=plan.v_d,
+            V=plan.V,
+            F=F,
+            F_passive=float(a @ (-adm.b * xdot)),
+            fsm=plan.fsm_state,
+            planner=self.planner.name,
+            saturated=saturated,
+            estimating=adm.estimating,
+            m=float("nan") if adm.m is None else adm.m,
+            x_world=x,
+            events=() if was_estimating else plan.events,
+        )

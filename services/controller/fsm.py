@@ -1,0 +1,119 @@
+"""The follower's four-state machine of Section IV-B, triggered by velocity thresholds (IV-C).
+
+States: "0" (zero CVP, V = 0), "TV" (acceleration, V = ±V_default), "V" (CVP, V re-sampled from
+the object velocity v every T seconds), "T0" (braking, V = 0). The paper describes positive
+motion; here s = sign(V) is the direction of the current motion and every test is made on the
+speed along it, u = s·v, so negative motion mirrors positive motion exactly.
+
+Transitions (δt is the time spent in the current state):
+
+- 0 → TV when |v| > v_start: s = sign(v), V = s·V_default.
+- TV → V when δt ≥ T: V = v.
+- V: every T seconds V = v.
+- TV or V → T0 on braking, u < min(v_brake, brake_fraction·U), as soon as it is detected
+  (regardless of T, IV-B). U is |V| in state V; in TV, V_default is not yet realised, so U is the
+  peak of u since entering TV. A reversal makes u negative, so it brakes first.
+- T0 → 0 when δt ≥ T. A reversal thus goes V → T0 → 0 → TV with the other sign.
+
+While the hands are at their reach limit (`saturated`), v says nothing about the partner (the
+feasibility prototype's FSM sampled V ≈ 0 there and cycled): no start, no braking and no sampling
+of V take place; a sample or the TV → V transition that falls due meanwhile waits until the
+saturation ends. The state timers keep running.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import Enum
+
+from services.controller.config import FollowerCfg
+
+# Timers compare δt to T after summing dt's; this absorbs the rounding of, e.g., 100 × 0.01.
+_TIME_EPS = 1e-9  # [s]
+
+
+class FsmState(str, Enum):
+    ZERO = "0"
+    TV = "TV"
+    V = "V"
+    T0 = "T0"
+
+
+@dataclass(frozen=True)
+class FsmEvent:
+    """A transition at FSM time t [s], with the V [m/s] it set and the v [m/s] that caused it."""
+
+    t: float
+    src: FsmState
+    dst: FsmState
+    V: float
+    v: float
+    cause: str  # "start", "sampled", "brake" or "timeout"
+
+
+@dataclass(frozen=True)
+class FsmOutput:
+    state: FsmState
+    V: float  # planned velocity [m/s]
+    events: tuple[FsmEvent, ...]  # transitions taken in this step (at most one)
+
+
+class FollowerFsm:
+    """Reactive generator of the follower's velocity target V from the object velocity v."""
+
+    def __init__(self, cfg: FollowerCfg):
+        self.cfg = cfg
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to state 0 with V = 0 and the clock at t = 0."""
+        self.state = FsmState.ZERO
+        self.V = 0.0
+        self.t = 0.0  # [s]
+        self._in_state = 0.0  # δt [s]
+        self._since_sample = 0.0  # [s]
+        self._sign = 0.0
+        self._u_peak = 0.0  # [m/s]
+
+    def _braking(self, u: float, U: float) -> bool:
+        return u < min(self.cfg.v_brake, self.cfg.brake_fraction * U)
+
+    def _go(self, dst: FsmState, V: float, v: float, cause: str) -> FsmEvent:
+        event = FsmEvent(self.t, self.state, dst, V, v, cause)
+        self.state, self.V = dst, V
+        self._in_state = 0.0
+        self._since_sample = 0.0
+        return event
+
+    def step(self, v: float, dt: float, saturated: bool = False) -> FsmOutput:
+        """Advance by dt [s] with the object velocity v [m/s] along the transport axis."""
+        cfg = self.cfg
+        self.t += dt
+        self._in_state += dt
+        self._since_sample += dt
+        u = self._sign * v
+        due = self._in_state + _TIME_EPS >= cfg.T
+        event = None
+        if self.state is FsmState.T0:
+            if due:
+                event = self._go(FsmState.ZERO, 0.0, v, "timeout")
+        elif saturated:
+            pass
+        elif self.state is FsmState.ZERO:
+            if abs(v) > cfg.v_start:
+                self._sign = math.copysign(1.0, v)
+                self._u_peak = abs(v)
+                event = self._go(FsmState.TV, self._sign * cfg.V_default, v, "start")
+        elif self.state is FsmState.TV:
+            self._u_peak = max(self._u_peak, u)
+            if self._braking(u, self._u_peak):
+                event = self._go(FsmState.T0, 0.0, v, "brake")
+            elif due:
+                event = self._go(FsmState.V, v, v, "sampled")
+        elif self._braking(u, abs(self.V)):
+            event = self._go(FsmState.T0, 0.0, v, "brake")
+        elif self._since_sample + _TIME_EPS >= cfg.T:
+            self.V = v
+            self._since_sample = 0.0
+        return FsmOutput(self.state, self.V, () if event is None else (event,))

@@ -1,0 +1,218 @@
+"""Trajectory planners of Section III-C: one control law, four ways of producing x_d.
+
+A planner works on scalars along the transport axis: it observes the hands' position x [m],
+velocity v [m/s] and the force F [N] the robot applies on the beam along the axis, and produces the
+desired motion x_d, v_d, a_d (turned into x_0 by eq. (3) in `core.AdmittanceController`), the
+primitives trajectory X and its velocity V. A planner may override x_0 directly (`PassivePlanner`).
+
+Every planner starts from the (x_d, v_d, a_d) handed to `reset`, so that switching planners at run
+time does not make x_d jump.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol
+
+from services.controller.config import ControllerCfg, FollowerCfg, LeaderCfg, PrimitiveCfg
+from services.controller.fsm import FollowerFsm, FsmEvent
+from services.controller.primitives import CvpSequence, Interpolator
+
+# The sequence clock sums dt's; this absorbs the rounding of, e.g., 300 × 0.01 against 3 s.
+_TIME_EPS = 1e-9  # [s]
+
+
+@dataclass(frozen=True)
+class PlannerObs:
+    """What a planner sees each step, along the transport axis."""
+
+    x: float  # hands' position [m]
+    v: float  # hands' (object) velocity [m/s]
+    F: float  # force applied BY the robot ON the beam [N]
+    saturated: bool = False  # hands at their reach limit along the axis
+
+
+@dataclass(frozen=True)
+class PlanOutput:
+    """A planner's output along the transport axis."""
+
+    x_d: float  # [m]
+    v_d: float  # [m/s]
+    a_d: float  # [m/s²]
+    X: float  # primitives trajectory, the integral of V [m]
+    V: float  # current primitive velocity [m/s]
+    x_0: float | None = None  # equilibrium position overriding eq. (3) when set [m]
+    fsm_state: str = ""  # the follower FSM's state, "" for the other planners
+    events: tuple[FsmEvent, ...] = ()
+
+
+class Planner(Protocol):
+    name: str
+
+    def reset(self, x_d: float, v_d: float = 0.0, a_d: float = 0.0) -> None:
+        """Start the plan from the desired state (x_d, v_d, a_d)."""
+
+    def step(self, obs: PlannerObs, dt: float) -> PlanOutput:
+        """Advance the plan by dt [s]."""
+
+    def set_cfg(self, cfg: ControllerCfg) -> None:
+        """Use new settings from the next step on, keeping the plan's state."""
+
+
+def _plan(interp: Interpolator, **extra) -> PlanOutput:
+    return PlanOutput(interp.x_d, interp.v_d, interp.a_d, interp.X, interp.V, **extra)
+
+
+class FollowerPlanner:
+    """Proactive follower of Section IV: FSM (IV-B) → V → interpolator (IV-A) → x_d.
+
+    Every primitive, FSM-made, lasts the FSM's T (`FollowerCfg.T`).
+    """
+
+    name = "follower"
+
+    def __init__(self, follower: FollowerCfg, primitive: PrimitiveCfg):
+        self.fsm = FollowerFsm(follower)
+        self.interp = Interpolator(primitive)
+
+    def reset(self, x_d: float, v_d: float = 0.0, a_d: float = 0.0) -> None:
+        self.fsm.reset()
+        self.interp.reset(x_d, v_d, a_d)
+
+    def set_cfg(self, cfg: ControllerCfg) -> None:
+        self.fsm.cfg = cfg.follower
+        self.interp.cfg = cfg.primitive
+
+    def step(self, obs: PlannerObs, dt: float) -> PlanOutput:
+        out = self.fsm.step(obs.v, dt, obs.saturated)
+        self.interp.set_target(out.V, self.fsm.cfg.T)
+        self.interp.step(dt)
+        return _plan(self.interp, fsm_state=out.state.value, events=out.events)
+
+
+class _SequenceClock:
+    """Which primitive of a CVP sequence is current at sequence time tau [s].
+
+    A "change" primitive targets (V, its T); a "stay" primitive targets V with the default
+    transition time (a no-op after a change to the same V). Past the end the target is V = 0.
+    """
+
+    def __init__(self, sequence: CvpSequence, primitive: PrimitiveCfg):
+        self.sequence = sequence.validate(primitive)
+        self.T_default = primitive.T
+        self.tau = 0.0
+
+    def target(self) -> tuple[float, float]:
+        """(V [m/s], T [s]) of the primitive current at tau."""
+        start = 0.0
+        for p in self.sequence.primitives:
+            if self.tau + _TIME_EPS < start + p.T:
+                return p.V, p.T if p.kind == "change" else self.T_default
+            start += p.T
+        return 0.0, self.T_default
+
+    @property
+    def done(self) -> bool:
+        """The sequence is over (the target is then V = 0)."""
+        return self.tau + _TIME_EPS >= self.sequence.duration
+
+
+class StandalonePlanner:
+    """Executes a CVP sequence from the moment of `reset` (Section IV-A, standalone mode)."""
+
+    name = "standalone"
+
+    def __init__(self, sequence: CvpSequence, primitive: PrimitiveCfg):
+        self.clock = _SequenceClock(sequence, primitive)
+        self.interp = Interpolator(primitive)
+
+    @property
+    def done(self) -> bool:
+        """The whole sequence has been executed."""
+        return self.clock.done
+
+    def reset(self, x_d: float, v_d: float = 0.0, a_d: float = 0.0) -> None:
+        self.clock.tau = 0.0
+        self.interp.reset(x_d, v_d, a_d)
+
+    def set_cfg(self, cfg: ControllerCfg) -> None:
+        self.clock.T_default = cfg.primitive.T
+        self.interp.cfg = cfg.primitive
+
+    def step(self, obs: PlannerObs, dt: float) -> PlanOutput:
+        self.interp.set_target(*self.clock.target())
+        self.interp.step(dt)
+        self.clock.tau += dt
+        return _plan(self.interp)
+
+
+class LeaderPlanner:
+    """Executes a CVP sequence, slowing down or holding while the partner resists.
+
+    The resisting force is r = s·F, the robot's force on the beam along the planned direction
+    s = sign(V_seq). The sequence's velocity and clock are scaled by
+    alpha = clip((F_stop - r) / (F_stop - F_resist), 0, 1): full speed up to F_resist, a pause from
+    F_stop on, and the motion resumes where it stopped once r drops. The interpolator smooths the
+    changes of alpha·V_seq over the primitive's T.
+    """
+
+    name = "leader"
+
+    def __init__(self, sequence: CvpSequence, primitive: PrimitiveCfg, leader: LeaderCfg):
+        self.cfg = leader
+        self.clock = _SequenceClock(sequence, primitive)
+        self.interp = Interpolator(primitive)
+        self.alpha = 1.0  # [-]
+
+    @property
+    def done(self) -> bool:
+        """The whole sequence has been executed."""
+        return self.clock.done
+
+    def reset(self, x_d: float, v_d: float = 0.0, a_d: float = 0.0) -> None:
+        self.clock.tau = 0.0
+        self.alpha = 1.0
+        self.interp.reset(x_d, v_d, a_d)
+
+    def set_cfg(self, cfg: ControllerCfg) -> None:
+        self.cfg = cfg.leader
+        self.clock.T_default = cfg.primitive.T
+        self.interp.cfg = cfg.primitive
+
+    def step(self, obs: PlannerObs, dt: float) -> PlanOutput:
+        V_seq, T = self.clock.target()
+        resist = math.copysign(1.0, V_seq) * obs.F if V_seq != 0.0 else 0.0
+        span = self.cfg.F_stop - self.cfg.F_resist
+        self.alpha = min(1.0, max(0.0, (self.cfg.F_stop - resist) / span))
+        self.interp.set_target(self.alpha * V_seq, T)
+        self.interp.step(dt)
+        self.clock.tau += self.alpha * dt
+        return _plan(self.interp)
+
+
+class PassivePlanner:
+    """Passive behaviour of Fig. 7: x_0 = x, so eq. (1) leaves pure damping, F = -b ẋ.
+
+    x_0 is output directly: x_d = x in eq. (3) would give x_0 = x + b ẋ / k and F = 0, not a
+    damper. The reported x_d moves with the hands (v_d = v) from where the previous plan left it,
+    keeping that offset, so that switching to and from this planner leaves x_d continuous.
+    """
+
+    name = "passive"
+
+    def __init__(self) -> None:
+        self.reset(0.0)
+
+    def reset(self, x_d: float, v_d: float = 0.0, a_d: float = 0.0) -> None:
+        self._x_d_start = x_d
+        self._offset: float | None = None  # x_d - x [m], fixed at the first step
+
+    def set_cfg(self, cfg: ControllerCfg) -> None:
+        """No settings."""
+
+    def step(self, obs: PlannerObs, dt: float) -> PlanOutput:
+        if self._offset is None:
+            self._offset = self._x_d_start + obs.v * dt - obs.x
+        x_d = obs.x + self._offset
+        return PlanOutput(x_d, obs.v, 0.0, x_d, obs.v, x_0=obs.x)

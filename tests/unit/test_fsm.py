@@ -1,0 +1,179 @@
+"""The follower FSM of Section IV-B on synthetic object-velocity traces, for both signs of motion."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from services.controller.config import FollowerCfg
+from services.controller.fsm import FollowerFsm, FsmState
+
+CFG = FollowerCfg()  # T = 1 s, V_default = 0.2, v_start = 0.05, v_brake = 0.06, brake_fraction = 0.5
+DT = 0.01
+
+
+def ramp(*knots):
+    """Piecewise-linear v(t) through (t, v) knots, constant outside."""
+    ts, vs = np.array(knots, dtype=float).T
+    return lambda t: float(np.interp(t, ts, vs))
+
+
+def simulate(v_of_t, t_end, sign=1.0, saturated=lambda t: False, cfg=CFG):
+    fsm = FollowerFsm(cfg)
+    states, Vs, events = [], [], []
+    for i in range(round(t_end / DT)):
+        t = (i + 1) * DT
+        out = fsm.step(sign * v_of_t(t), DT, saturated(t))
+        states.append(out.state)
+        Vs.append(out.V)
+        events.extend(out.events)
+    return states, np.array(Vs), events
+
+
+def first_time(v_of_t, pred, t_end=20.0):
+    """First sample time t = k·DT with pred(v(t))."""
+    for i in range(round(t_end / DT)):
+        t = (i + 1) * DT
+        if pred(v_of_t(t)):
+            return t
+    raise AssertionError("never")
+
+
+# Start at 0.5 s: up to 0.2 m/s in 1 s, then steady.
+START = ((0.0, 0.0), (0.5, 0.0), (1.5, 0.2))
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_start_accelerate_then_sample_V(sign):
+    v = ramp(*START)
+    _, _, events = simulate(v, 5.0, sign)
+    t_start = first_time(v, lambda u: u > CFG.v_start)
+    assert [(e.src, e.dst, e.cause) for e in events] == [
+        (FsmState.ZERO, FsmState.TV, "start"),
+        (FsmState.TV, FsmState.V, "sampled"),
+    ]
+    assert events[0].t == pytest.approx(t_start)
+    assert events[0].V == sign * CFG.V_default
+    assert events[1].t == pytest.approx(t_start + CFG.T)
+    assert events[1].V == pytest.approx(sign * v(t_start + CFG.T))
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_V_is_resampled_every_T(sign):
+    # Leader speeding up slowly from 0.2 to 0.3 m/s: V follows, one sample per T.
+    v = ramp(*START, (4.0, 0.2), (8.0, 0.3))
+    fsm = FollowerFsm(CFG)
+    samples = []
+    for i in range(round(12.0 / DT)):
+        t = (i + 1) * DT
+        before = fsm.V
+        out = fsm.step(sign * v(t), DT)
+        if out.state is FsmState.V and not out.events and out.V != before:
+            samples.append((t, out.V))
+    assert fsm.state is FsmState.V
+    t_sampled = first_time(v, lambda u: u > CFG.v_start) + CFG.T
+    # V changes only once v does (from 4 s on), and only at whole multiples of T after TV → V.
+    assert len(samples) >= 4 and samples[0][0] > 4.0
+    for t, V in samples:
+        periods = (t - t_sampled) / CFG.T
+        assert periods == pytest.approx(round(periods), abs=1e-6)
+        assert V == pytest.approx(sign * v(t))
+    assert samples[-1][1] == pytest.approx(sign * 0.3)
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_slow_down_that_is_not_a_stop_does_not_brake(sign):
+    # From 0.2 down to 0.1 m/s in 0.3 s: u never goes below min(v_brake, 0.5 V) = 0.06.
+    v = ramp(*START, (4.0, 0.2), (4.3, 0.1))
+    states, Vs, events = simulate(v, 10.0, sign)
+    assert FsmState.T0 not in states
+    assert states[-1] is FsmState.V
+    assert Vs[-1] == pytest.approx(sign * 0.1)
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_stop_brakes_as_soon_as_detected_then_returns_to_0_after_T(sign):
+    v = ramp(*START, (4.0, 0.2), (4.5, 0.0))
+    states, Vs, events = simulate(v, 8.0, sign)
+    brake, timeout = events[2], events[3]
+    t_brake = first_time(lambda t: v(t) if t > 4.0 else 1.0, lambda u: u < min(CFG.v_brake, 0.5 * 0.2))
+    assert (brake.dst, brake.cause, brake.V) == (FsmState.T0, "brake", 0.0)
+    assert brake.t == pytest.approx(t_brake)
+    assert (timeout.src, timeout.dst) == (FsmState.T0, FsmState.ZERO)
+    assert timeout.t == pytest.approx(t_brake + CFG.T)
+    assert len(events) == 4 and states[-1] is FsmState.ZERO and Vs[-1] == 0.0
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_braking_during_TV_interrupts_the_primitive(sign):
+    # A start that the leader aborts: up to 0.12 m/s, then back to rest within T.
+    v = ramp((0.0, 0.0), (0.5, 0.0), (0.9, 0.12), (1.2, 0.0))
+    _, _, events = simulate(v, 4.0, sign)
+    start, brake = events[0], events[1]
+    assert (start.dst, brake.src, brake.dst) == (FsmState.TV, FsmState.TV, FsmState.T0)
+    # The peak speed in TV was 0.12, so braking is u < min(0.06, 0.5 × 0.12) = 0.06.
+    t_brake = first_time(lambda t: v(t) if t > 0.9 else 1.0, lambda u: u < 0.06)
+    assert brake.t == pytest.approx(t_brake)
+    assert brake.t < start.t + CFG.T
+
+
+def test_reversal_brakes_then_starts_the_other_way():
+    # +0.2 m/s, then reversed to -0.2 m/s in 0.6 s and kept.
+    v = ramp(*START, (4.0, 0.2), (4.6, -0.2))
+    _, Vs, events = simulate(v, 10.0)
+    assert [(e.dst, e.cause) for e in events] == [
+        (FsmState.TV, "start"),
+        (FsmState.V, "sampled"),
+        (FsmState.T0, "brake"),
+        (FsmState.ZERO, "timeout"),
+        (FsmState.TV, "start"),
+        (FsmState.V, "sampled"),
+    ]
+    assert events[4].V == -CFG.V_default
+    assert events[4].t == pytest.approx(events[3].t + DT)  # |v| is already above v_start
+    assert Vs[-1] == pytest.approx(-0.2)
+
+
+def test_saturated_hands_neither_brake_nor_sample():
+    # In state V at 0.2 m/s the hands hit their reach limit from 4 s to 6 s and read v = 0.
+    def v(t):
+        return 0.0 if 4.0 <= t < 6.0 else ramp(*START)(t)
+
+    def sat(t):
+        return 4.0 <= t < 6.0
+
+    states, Vs, events = simulate(v, 8.0, saturated=sat)
+    assert FsmState.T0 not in states
+    during = [V for i, V in enumerate(Vs) if 4.0 <= (i + 1) * DT < 6.0]
+    assert np.all(np.array(during) == during[0]) and during[0] == pytest.approx(0.2)
+    # Without the flag the same trace brakes.
+    states, _, _ = simulate(v, 8.0)
+    assert FsmState.T0 in states
+
+
+def test_no_start_while_saturated():
+    states, _, _ = simulate(lambda t: 0.3, 1.5, saturated=lambda t: t < 1.0)
+    assert states[round(1.0 / DT) - 2] is FsmState.ZERO
+    assert states[-1] is FsmState.TV
+
+
+@settings(deadline=None, max_examples=40)
+@given(u_final=st.floats(0.0, 0.2))
+def test_a_quick_drop_brakes_exactly_when_below_the_absolute_threshold(u_final):
+    # With V = 0.2 the relative threshold 0.5 × 0.2 = 0.1 exceeds v_brake, so the absolute one rules.
+    v = ramp(*START, (4.0, 0.2), (4.2, u_final))
+    states, _, _ = simulate(v, 6.0)
+    assert (FsmState.T0 in states) == (u_final < CFG.v_brake)
+
+
+@settings(deadline=None, max_examples=30)
+@given(levels=st.lists(st.floats(-0.4, 0.4), min_size=2, max_size=8), hold=st.floats(0.3, 2.0))
+def test_negative_motion_mirrors_positive_motion(levels, hold):
+    knots = [(i * hold, lv) for i, lv in enumerate(levels)]
+    v = ramp(*knots)
+    t_end = hold * len(levels) + 2.0
+    s_pos, V_pos, e_pos = simulate(v, t_end, 1.0)
+    s_neg, V_neg, e_neg = simulate(v, t_end, -1.0)
+    assert s_pos == s_neg
+    np.testing.assert_array_equal(V_neg, -V_pos)
+    assert [(e.t, e.dst) for e in e_pos] == [(e.t, e.dst) for e in e_neg]
