@@ -21,6 +21,7 @@ import hashlib
 import re
 import sys
 import tempfile
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -54,6 +55,39 @@ class RobotDescription:
         if uri.startswith("package://"):
             return str(self.share_dir / uri[len("package://") :])
         return uri
+
+
+@dataclass(frozen=True)
+class UrdfJoint:
+    """One actuated joint of the URDF, with its limits."""
+
+    name: str
+    lower: float  # [rad]
+    upper: float  # [rad]
+    effort: float  # [N·m] the URDF's effort limit
+    velocity: float  # [rad/s]
+
+
+def urdf_joints(description: RobotDescription) -> tuple[UrdfJoint, ...]:
+    """The actuated (non-fixed) joints in the URDF's order: the joint order of the whole project."""
+    root = ET.parse(description.urdf_path).getroot()
+    joints = []
+    for joint in root.findall("joint"):  # not <transmission><joint>
+        if joint.get("type") in ("fixed", "floating", "planar"):
+            continue
+        limit = joint.find("limit")
+        if limit is None:
+            raise ValueError(f"URDF joint {joint.get('name')!r} has no <limit>")
+        joints.append(
+            UrdfJoint(
+                name=joint.get("name", ""),
+                lower=float(limit.get("lower", "0")),
+                upper=float(limit.get("upper", "0")),
+                effort=float(limit.get("effort", "0")),
+                velocity=float(limit.get("velocity", "0")),
+            )
+        )
+    return tuple(joints)
 
 
 def share_dir() -> Path:

@@ -1,0 +1,469 @@
+"""Walking + whole-body IK core of the controller: placo's walk pattern generator and IK on Talos.
+
+A pure object, no socket, no thread: `WalkingController.step(cmd, p_world_hands)` is called once
+per control tick (`WalkCfg.dt`) with a walking velocity command and the desired world position
+of the hands' midpoint (the admittance output x), and returns joint position targets.
+
+Reactive walking follows the sequence of the shared notes (placo 0.10.2): a fresh plan starts a
+walk from standing; while walking, a replan from the current command at most every
+`replan_period` when `can_replan_supports`; after `stop_delay` of zero command one closing step
+(`configure(0, 0, 0, 1)`), then the end of the trajectory is held.
+
+Replanning never runs inside `step`'s budget when the caller uses `do_pending_work()`: a (re)plan
+requested at tick k is computed by `do_pending_work()`, which the service calls after publishing
+tick k's targets (the idle part of the period), and applied at tick k + d (`replan_delay_ticks`).
+If it has not been computed by then, `step` computes it first, so the outputs are the same
+either way: identical inputs give identical targets (lockstep determinism).
+
+Why not a child process owning the planner: with N = 3 planned steps a replan measured 2.5 ms
+p50, 3.2 ms p99 (N = 2: 1.6 ms, N = 4: 3.8 ms, same CoM trace within 1 mm), and `step` itself
+0.14 ms p50 / 0.24 ms p99 (IK solve 0.07 ms), so tick + replan fit inside one 5 ms period; a
+child would add a ~0.5 ms round trip, must ship trajectory samples (`WPGTrajectory` does not
+pickle) and would duplicate the robot model. Measured by tests/unit/test_walking.py
+(test_timing_report, `pytest -s`).
+"""
+
+from __future__ import annotations
+
+import time
+import xml.etree.ElementTree as ET
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import placo
+
+from services.controller.walk_config import WalkCfg
+
+__all__ = [
+    "Footprint",
+    "Footprints",
+    "ReachLimits",
+    "RobotState",
+    "WalkCfg",
+    "WalkCommand",
+    "WalkingController",
+    "clamp_reach",
+    "urdf_joint_names",
+    "walk_velocity",
+]
+
+LEG_PREFIX = "leg_"
+
+
+@dataclass(frozen=True)
+class RobotState:
+    """A measured robot state: joint positions and the floating base (`base_link`) pose."""
+
+    q: np.ndarray  # joint positions [rad], in the controller's `joint_names` order
+    p_world_base: np.ndarray  # base_link position [m]
+    quat_world_base: np.ndarray  # base_link orientation, quaternion (w, x, y, z)
+
+
+@dataclass(frozen=True)
+class WalkCommand:
+    """A walking velocity in the robot's heading frame (x forward, the transport axis)."""
+
+    vx: float = 0.0  # [m/s]
+    vy: float = 0.0  # [m/s]
+    wz: float = 0.0  # [rad/s]
+
+
+@dataclass(frozen=True)
+class ReachLimits:
+    """Hand midpoint minus trunk along the forward axis: nominal and admissible range [m]."""
+
+    nominal: float
+    min: float
+    max: float
+
+
+@dataclass(frozen=True)
+class Footprint:
+    """One foot on the floor: world position and yaw."""
+
+    side: str  # "left" or "right"
+    x: float  # [m]
+    y: float  # [m]
+    yaw: float  # [rad]
+
+
+@dataclass(frozen=True)
+class Footprints:
+    """The support now and the supports planned after it (for telemetry and the UI)."""
+
+    current: tuple[Footprint, ...]
+    planned: tuple[tuple[Footprint, ...], ...] = field(default_factory=tuple)
+
+
+def walk_velocity(V: float, x_hand: float, x_trunk: float, reach: ReachLimits, k_c: float, v_max: float) -> float:
+    """Walking speed along the transport axis that keeps the hands at their nominal reach.
+
+    v_walk = V + k_c (x_hand - x_trunk - reach_nominal), capped to [-v_max, v_max]; V is the
+    planner's (FSM) velocity, x_hand and x_trunk positions along the transport axis.
+    """
+    v = V + k_c * (x_hand - x_trunk - reach.nominal)
+    return float(np.clip(v, -v_max, v_max))
+
+
+def clamp_reach(x_hand: float, x_trunk: float, reach: ReachLimits) -> tuple[float, bool]:
+    """Clamp a hand position (along the transport axis) into the arms' reach about the trunk.
+
+    Returns the clamped position and whether it was clamped, so that the caller can stop
+    integrating its admittance (anti-windup).
+    """
+    lo, hi = x_trunk + reach.min, x_trunk + reach.max
+    clamped = min(max(x_hand, lo), hi)
+    return clamped, clamped != x_hand
+
+
+def urdf_joint_names(urdf_path: str | Path) -> list[str]:
+    """The actuated (revolute/continuous) joints of a URDF, in file order."""
+    root = ET.parse(urdf_path).getroot()
+    return [j.get("name") for j in root.findall("joint") if j.get("type") in ("revolute", "continuous")]
+
+
+def _quat_wxyz_to_R(quat: np.ndarray) -> np.ndarray:
+    w, x, y, z = np.asarray(quat, dtype=float) / np.linalg.norm(quat)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def _R_z(yaw: float) -> np.ndarray:
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _frame_footprint(side: str, T: np.ndarray) -> Footprint:
+    return Footprint(side, float(T[0, 3]), float(T[1, 3]), float(np.arctan2(T[1, 0], T[0, 0])))
+
+
+def _footprint(footstep) -> Footprint:
+    side = "left" if footstep.side == placo.HumanoidRobot_Side.left else "right"
+    return _frame_footprint(side, footstep.frame)
+
+
+@dataclass
+class _Request:
+    """A (re)plan asked for at one tick, to be applied at tick `k_apply`."""
+
+    k_apply: int
+    kind: str  # "plan" (fresh, from standing) or "replan"
+    step: tuple[float, float, float]  # (dx [m], dy [m], dtheta [rad]) per step
+    n_steps: int
+    T_world_left: np.ndarray | None = None  # fresh plan only: feet and CoM at request time
+    T_world_right: np.ndarray | None = None
+    p_world_com: np.ndarray | None = None
+    result: object = None  # the new WPGTrajectory once computed
+    compute_ms: float = 0.0
+
+
+class WalkingController:
+    """Reactive walking and whole-body IK for Talos, one `step` per control tick."""
+
+    def __init__(
+        self,
+        cfg: WalkCfg,
+        state: RobotState,
+        urdf_path: str | Path,
+        joint_names: Sequence[str] | None = None,
+    ) -> None:
+        """Build the placo robot, planner and IK, starting from the measured `state`.
+
+        `joint_names` is the order of `state.q` and of the returned targets (default: the
+        URDF's revolute joints in file order; MuJoCo's order from the same URDF differs).
+        """
+        self.cfg = cfg
+        self.joint_names = list(joint_names) if joint_names is not None else urdf_joint_names(urdf_path)
+        self.robot = placo.HumanoidRobot(str(urdf_path), placo.Flags.ignore_collisions)
+        self._q_index = np.array([self.robot.get_joint_offset(n) for n in self.joint_names])
+        self._set_state(state)
+
+        self.k = 0  # ticks done
+        self.t = 0.0  # time of the last tick [s]
+        self._build_ik()
+        self._build_walk()
+
+        T_trunk = self.robot.get_T_world_trunk()
+        self._yaw0 = float(placo.frame_yaw(T_trunk[:3, :3]))
+        R_yaw0_T = _R_z(self._yaw0).T
+        T_l = self.robot.get_T_world_frame("left_hand")
+        T_r = self.robot.get_T_world_frame("right_hand")
+        self._p_hands0 = 0.5 * (T_l[:3, 3] + T_r[:3, 3])
+        # Hand offsets from their midpoint and orientations, in the initial heading frame.
+        self._hand_offsets = {
+            "left": R_yaw0_T @ (T_l[:3, 3] - self._p_hands0),
+            "right": R_yaw0_T @ (T_r[:3, 3] - self._p_hands0),
+        }
+        self._hand_R = {"left": R_yaw0_T @ T_l[:3, :3], "right": R_yaw0_T @ T_r[:3, :3]}
+        forward0 = _R_z(self._yaw0)[:, 0]
+        nominal = float(forward0 @ (self._p_hands0 - T_trunk[:3, 3]))
+        self.reach = ReachLimits(nominal, nominal - cfg.reach_backward, nominal + cfg.reach_forward)
+        self._p_world_hands = self._p_hands0.copy()
+
+        self._traj = None  # the WPGTrajectory being followed, None when standing
+        self._stopping = False
+        self._t_last_replan = 0.0
+        self._zero_since: float | None = None
+        self._request: _Request | None = None
+        self.last_step_ms = 0.0  # wall time of the last step() [ms]
+        self.last_solve_ms = 0.0  # wall time of its IK solve [ms]
+        self.last_plan_ms = 0.0  # wall time of the last (re)plan [ms]
+        self.n_plans = 0
+
+    # ----------------------------------------------------------------------------------- setup
+
+    def _set_state(self, state: RobotState) -> None:
+        q = np.asarray(state.q, dtype=float)
+        if q.shape != (len(self.joint_names),):
+            raise ValueError(f"RobotState.q: expected {len(self.joint_names)} joints, got shape {q.shape}")
+        T = np.eye(4)
+        T[:3, :3] = _quat_wxyz_to_R(state.quat_world_base)
+        T[:3, 3] = state.p_world_base
+        self.robot.set_T_world_fbase(T)
+        for name, value in zip(self.joint_names, q, strict=True):
+            self.robot.set_joint(name, float(value))
+        self.robot.update_kinematics()
+
+    def _build_ik(self) -> None:
+        cfg, robot = self.cfg, self.robot
+        solver = robot.make_solver()
+        solver.mask_fbase(False)
+        solver.enable_joint_limits(True)
+        solver.enable_velocity_limits(True)
+        solver.dt = cfg.dt
+        tasks = placo.WalkTasks()
+        tasks.initialize_tasks(solver, robot)
+        tasks.com_task.configure("com", "soft", cfg.com_weight)
+        tasks.left_foot_task.configure("left_foot", "soft", cfg.feet_weight, cfg.feet_weight)
+        tasks.right_foot_task.configure("right_foot", "soft", cfg.feet_weight, cfg.feet_weight)
+        tasks.trunk_orientation_task.configure("trunk_orientation", "soft", cfg.trunk_orientation_weight)
+        # Hold exactly the measured stance until a walk starts.
+        tasks.com_task.target_world = robot.com_world()
+        tasks.left_foot_task.T_world_frame = robot.get_T_world_left()
+        tasks.right_foot_task.T_world_frame = robot.get_T_world_right()
+        tasks.trunk_orientation_task.R_world_frame = robot.get_T_world_trunk()[:3, :3]
+
+        self._hand_tasks = {}
+        for side in ("left", "right"):
+            task = solver.add_frame_task(f"{side}_hand", robot.get_T_world_frame(f"{side}_hand"))
+            task.configure(f"{side}_hand", "soft", cfg.hand_position_weight, cfg.hand_orientation_weight)
+            self._hand_tasks[side] = task
+        posture = solver.add_joints_task()
+        posture.set_joints({n: robot.get_joint(n) for n in robot.joint_names() if not n.startswith(LEG_PREFIX)})
+        posture.configure("posture", "soft", cfg.posture_weight)
+        solver.add_regularization_task(cfg.regularization)
+        self.solver, self.tasks = solver, tasks
+
+    def _build_walk(self) -> None:
+        cfg, robot = self.cfg, self.robot
+        p = placo.HumanoidParameters()
+        p.single_support_duration = cfg.single_support_duration
+        p.single_support_timesteps = cfg.single_support_timesteps
+        p.double_support_ratio = cfg.double_support_ratio
+        p.startend_double_support_ratio = cfg.startend_double_support_ratio
+        p.planned_timesteps = cfg.planned_timesteps
+        sole_z = 0.5 * (robot.get_T_world_left()[2, 3] + robot.get_T_world_right()[2, 3])
+        self.com_height = cfg.com_height if cfg.com_height is not None else float(robot.com_world()[2] - sole_z)
+        p.walk_com_height = self.com_height
+        p.walk_foot_height = cfg.foot_height
+        p.feet_spacing = cfg.feet_spacing
+        p.foot_length = cfg.foot_length
+        p.foot_width = cfg.foot_width
+        p.zmp_margin = cfg.zmp_margin
+        p.walk_max_dx_forward = cfg.max_step_forward
+        p.walk_max_dx_backward = cfg.max_step_backward
+        p.walk_max_dy = cfg.max_step_lateral
+        p.walk_max_dtheta = cfg.max_step_yaw
+        R_trunk = robot.get_T_world_trunk()[:3, :3]
+        p.walk_trunk_pitch = float(np.arcsin(np.clip(-R_trunk[2, 0], -1.0, 1.0)))  # keep the posture's
+        self.params = p
+        self.walk = placo.WalkPatternGenerator(robot, p)
+        self.planner = placo.FootstepsPlannerRepetitive(p)
+        self.step_period = cfg.single_support_duration * (1.0 + cfg.double_support_ratio)  # [s]
+
+    # ------------------------------------------------------------------------------ properties
+
+    @property
+    def is_walking(self) -> bool:
+        """Whether a walk trajectory is being followed (stepping, or closing the last step)."""
+        return self._traj is not None
+
+    @property
+    def T_world_trunk(self) -> np.ndarray:
+        """The trunk frame of the IK's (commanded) posture."""
+        return self.robot.get_T_world_trunk().copy()
+
+    @property
+    def p_world_trunk(self) -> np.ndarray:
+        """The trunk position of the IK's (commanded) posture [m]."""
+        return self.robot.get_T_world_trunk()[:3, 3].copy()
+
+    @property
+    def p_world_com(self) -> np.ndarray:
+        """The CoM of the IK's (commanded) posture [m]."""
+        return self.robot.com_world().copy()
+
+    @property
+    def p_world_com_target(self) -> np.ndarray:
+        """The planned CoM target of the last tick [m]."""
+        return np.array(self.tasks.com_task.target_world)
+
+    @property
+    def p_world_hands(self) -> np.ndarray:
+        """The hands' midpoint of the IK's posture [m]."""
+        T_l = self.robot.get_T_world_frame("left_hand")
+        T_r = self.robot.get_T_world_frame("right_hand")
+        return 0.5 * (T_l[:3, 3] + T_r[:3, 3])
+
+    @property
+    def p_world_hands_target(self) -> np.ndarray:
+        """The hands' midpoint target of the last tick [m]."""
+        return self._p_world_hands.copy()
+
+    def hand_targets(self) -> dict[str, np.ndarray]:
+        """The left/right hand frame targets (4x4) of the last tick."""
+        return {side: np.array(task.T_world_frame) for side, task in self._hand_tasks.items()}
+
+    def q_targets(self) -> np.ndarray:
+        """Joint position targets [rad] in `joint_names` order."""
+        return self.robot.state.q[self._q_index].copy()
+
+    def footprints(self) -> Footprints:
+        """The current support footprint(s) and the planned ones after it."""
+        if self._traj is None:
+            return Footprints(
+                (
+                    _frame_footprint("left", np.array(self.tasks.left_foot_task.T_world_frame)),
+                    _frame_footprint("right", np.array(self.tasks.right_foot_task.T_world_frame)),
+                )
+            )
+        t = min(self.t, self._traj.t_end)
+        current = self._traj.get_support(t)
+        planned = tuple(
+            tuple(_footprint(fs) for fs in s.footsteps)
+            for s in self._traj.get_supports()
+            if s.t_start > current.t_start
+        )
+        return Footprints(tuple(_footprint(fs) for fs in current.footsteps), planned)
+
+    # -------------------------------------------------------------------------------- the tick
+
+    def step(self, cmd: WalkCommand, p_world_hands: np.ndarray | None = None) -> np.ndarray:
+        """Advance one tick: follow `cmd`, put the hands' midpoint at `p_world_hands` (world, [m];
+        None keeps the last target); return joint position targets in `joint_names` order."""
+        t0 = time.perf_counter()
+        self.k += 1
+        self.t = self.k * self.cfg.dt
+        if self._request is not None and self._request.k_apply <= self.k:
+            self._apply_request()
+        self._update_walk_state(cmd)
+        if p_world_hands is not None:
+            self._p_world_hands = np.asarray(p_world_hands, dtype=float).copy()
+
+        if self._traj is not None:
+            t = min(self.t, self._traj.t_end)
+            self.tasks.update_tasks_from_trajectory(self._traj, t)
+            yaw = float(placo.frame_yaw(self._traj.get_R_world_trunk(t)))
+            if self.t >= self._traj.t_end and self._request is None:
+                self._traj = None  # the end double support is over: stand on the last targets
+                self._stopping = False
+        else:
+            yaw = float(placo.frame_yaw(np.array(self.tasks.trunk_orientation_task.R_world_frame)))
+        R_dyaw = _R_z(yaw)
+        for side, task in self._hand_tasks.items():
+            T = np.eye(4)
+            T[:3, :3] = R_dyaw @ self._hand_R[side]
+            T[:3, 3] = self._p_world_hands + R_dyaw @ self._hand_offsets[side]
+            task.T_world_frame = T
+
+        t1 = time.perf_counter()
+        self.solver.solve(True)
+        self.robot.update_kinematics()
+        self.last_solve_ms = (time.perf_counter() - t1) * 1e3
+        q = self.q_targets()
+        self.last_step_ms = (time.perf_counter() - t0) * 1e3
+        return q
+
+    def do_pending_work(self) -> float:
+        """Compute a requested (re)plan now (call after publishing a tick's targets).
+
+        Returns its wall time [ms] (0 when there was nothing to do)."""
+        req = self._request
+        if req is None or req.result is not None:
+            return 0.0
+        t0 = time.perf_counter()
+        t_apply = req.k_apply * self.cfg.dt
+        self.planner.configure(*req.step, req.n_steps)
+        if req.kind == "plan":
+            footsteps = self.planner.plan(placo.HumanoidRobot_Side.left, req.T_world_left, req.T_world_right)
+            supports = placo.FootstepsPlanner.make_supports(
+                footsteps, t_apply, True, self.params.has_double_support(), True
+            )
+            req.result = self.walk.plan(supports, req.p_world_com, t_apply)
+        else:
+            supports = self.walk.replan_supports(self.planner, self._traj, t_apply, self._t_last_replan)
+            req.result = self.walk.replan(supports, self._traj, t_apply)
+        req.compute_ms = (time.perf_counter() - t0) * 1e3
+        return req.compute_ms
+
+    # ------------------------------------------------------------------------------ internals
+
+    def _apply_request(self) -> None:
+        req = self._request
+        if req.result is None:
+            self.do_pending_work()  # not computed in the idle time: compute it now, same result
+        self._traj = req.result
+        self._t_last_replan = req.k_apply * self.cfg.dt
+        self._stopping = req.n_steps == 1 and req.step == (0.0, 0.0, 0.0)
+        self.last_plan_ms = req.compute_ms
+        self.n_plans += 1
+        self._request = None
+
+    def _step_of(self, cmd: WalkCommand) -> tuple[float, float, float]:
+        cfg, T = self.cfg, self.step_period
+        vx = float(np.clip(cmd.vx, -cfg.v_max, cfg.v_max))
+        vy = float(np.clip(cmd.vy, -cfg.vy_max, cfg.vy_max))
+        wz = float(np.clip(cmd.wz, -cfg.wz_max, cfg.wz_max))
+        return (vx * T, vy * T, wz * T)
+
+    def _update_walk_state(self, cmd: WalkCommand) -> None:
+        cfg = self.cfg
+        moving = max(abs(cmd.vx), abs(cmd.vy)) > cfg.v_zero or abs(cmd.wz) > cfg.v_zero
+        if moving:
+            self._zero_since = None
+        elif self._zero_since is None:
+            self._zero_since = self.t
+        if self._request is not None:
+            return
+        k_apply = self.k + cfg.replan_delay_ticks
+        t_apply = k_apply * cfg.dt
+        if self._traj is None:
+            if moving:
+                self._request = _Request(
+                    k_apply,
+                    "plan",
+                    self._step_of(cmd),
+                    cfg.planned_steps,
+                    placo.flatten_on_floor(self.robot.get_T_world_left()),
+                    placo.flatten_on_floor(self.robot.get_T_world_right()),
+                    self.robot.com_world().copy(),
+                )
+            return
+        if t_apply - self._t_last_replan < cfg.replan_period - 1e-9:
+            return
+        if t_apply >= self._traj.t_end or not self.walk.can_replan_supports(self._traj, t_apply):
+            return
+        if moving:
+            self._request = _Request(k_apply, "replan", self._step_of(cmd), cfg.planned_steps)
+        elif not self._stopping:
+            if self.t - self._zero_since >= cfg.stop_delay - 1e-9:
+                self._request = _Request(k_apply, "replan", (0.0, 0.0, 0.0), 1)
+            else:
+                self._request = _Request(k_apply, "replan", (0.0, 0.0, 0.0), cfg.planned_steps)

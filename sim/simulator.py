@@ -1,0 +1,375 @@
+"""The simulator's pure core: Talos carrying a beam with a simulated person, stepped on demand.
+
+No clock, thread, socket or environment variable: the caller decides when a control tick
+happens (`step_control()`), what the joint targets are (`apply_command()`) and where the leader's
+hand goes (`set_leader_target()`); `state()` returns copies. Same calls, same bits.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from sim.config import SimCfg
+from sim.leader import LeaderArm
+from sim.posture import StandingPosture, standing_posture
+from sim.robot import ROBOT_NAME, RobotDescription, load_description
+from sim.scene import build_scene
+
+
+@dataclass(frozen=True)
+class SimulatorState:
+    """The world after control tick `tick` (world frame, SI units; arrays are copies)."""
+
+    t: float  # [s] simulation time
+    tick: int  # control ticks since reset
+    base_pos: np.ndarray  # [3] [m] base_link origin
+    base_quat: np.ndarray  # [4] (w, x, y, z)
+    q: np.ndarray  # [32] [rad] joint order of `ModelInfo.joint_names`
+    dq: np.ndarray  # [32] [rad/s]
+    beam_pos: np.ndarray  # [3] [m] beam centre (its centre of mass)
+    beam_quat: np.ndarray  # [4] (w, x, y, z); identity = the beam along +x
+    beam_vel: np.ndarray  # [6] [m/s, rad/s] linear (of the centre) then angular
+    wrench_left: np.ndarray  # [6] [N, N·m] force, then torque about the wrist sensor, BY the left hand ON the beam
+    wrench_right: np.ndarray  # [6] [N, N·m] same for the right hand
+    ft_pos_left: np.ndarray  # [3] [m] the left wrist sensor (the wrench's torque reference point)
+    ft_pos_right: np.ndarray  # [3] [m]
+    leader_force: np.ndarray  # [3] [N] applied by the leader on the beam's far handle
+    leader_target: np.ndarray  # [3] [m] the leader hand's smoothed position (where its spring pulls to)
+    leader_active: bool  # the last set_leader_target() gave a target
+    leader_grip: bool  # the leader holds the beam
+    leader_handle_pos: np.ndarray  # [3] [m] the beam's far handle
+    feet_contact: tuple[bool, bool]  # (left, right) sole touches the floor
+    fallen: bool
+    peak_torque_ratio: float  # max over joints and ticks since reset of |actuator force| / URDF effort
+
+
+@dataclass(frozen=True)
+class ModelInfo:
+    """What a client needs to interpret states and to command the robot (fixed for a model)."""
+
+    robot: str
+    joint_names: tuple[str, ...]
+    joint_lower: tuple[float, ...]  # [rad]
+    joint_upper: tuple[float, ...]  # [rad]
+    effort_limits: tuple[float, ...]  # [N·m] the URDF's
+    dt_physics: float  # [s]
+    dt_control: float  # [s]
+    n_substeps: int
+    gravity: float  # [m/s²]
+    beam_mass: float  # [kg]
+    beam_length: float  # [m]
+    leader_handle_pos: tuple[float, float, float]  # [m] where the leader's hand starts (the far handle)
+    leader_weight_share: float  # [-] fraction of the beam's weight the leader carries
+    robot_handle_left: tuple[float, float, float]  # [m] nominal left robot handle (posture's left hand)
+    robot_handle_right: tuple[float, float, float]  # [m]
+    hand_left: tuple[float, float, float]  # [m] left grasp point in the initial (settled) state
+    hand_right: tuple[float, float, float]  # [m]
+    standing_q: tuple[float, ...]  # [rad] the standing posture's joint targets, joint order above
+    standing_base_pos: tuple[float, float, float]  # [m]
+    standing_base_quat: tuple[float, float, float, float]  # (w, x, y, z)
+
+
+def _vec(value: object, n: int, field: str) -> np.ndarray:
+    a = np.array(value, dtype=float)  # a copy: the caller may reuse their buffer
+    if a.shape != (n,):
+        raise ValueError(f"{field}: expected {n} values, got shape {a.shape}")
+    bad = ~np.isfinite(a)
+    if bad.any():
+        raise ValueError(f"{field}: non-finite value at index {int(np.flatnonzero(bad)[0])}")
+    return a
+
+
+class Simulator:
+    """Talos + beam + leader in MuJoCo; one `step_control()` is one control tick."""
+
+    def __init__(
+        self,
+        cfg: SimCfg | None = None,
+        description: RobotDescription | None = None,
+        cache_dir: Path | None = None,
+    ) -> None:
+        self.cfg = cfg = cfg if cfg is not None else SimCfg()
+        cfg.validate()
+        self.description = description if description is not None else load_description(cache_dir)
+        self.posture: StandingPosture = standing_posture(self.description, cfg.posture, cache_dir)
+        self.model, self.index, qpos_init = build_scene(self.description, cfg, self.posture)
+        self.data = mujoco.MjData(self.model)
+        idx = self.index
+        self.joint_names = tuple(j.name for j in idx.joints)
+        self._lower = np.array([j.lower for j in idx.joints])
+        self._upper = np.array([j.upper for j in idx.joints])
+        self._inv_effort = 1.0 / idx.effort
+        self._n_substeps = cfg.n_substeps
+        self._q_standing = self.posture.q_in(self.joint_names)
+
+        # Views into MjData and scratch buffers, made once: the tick allocates almost nothing.
+        d = self.data
+        ba, bv = idx.beam_qpos_adr, idx.beam_dof_adr
+        self._beam_q = d.qpos[ba : ba + 7]  # position, then quaternion (w, x, y, z)
+        self._beam_v = d.qvel[bv : bv + 6]  # linear (world), then angular (beam frame)
+        self._beam_xfrc = d.xfrc_applied[idx.beam_body]
+        self._r_leader = [float(v) for v in idx.beam_handle_leader]
+        self._act_force = d.actuator_force
+        self._tau_abs = np.zeros(len(idx.joints))
+        self._peak_tau = np.zeros(len(idx.joints))  # [N·m] max |actuator force| per joint since reset
+        self._ft_mass = [float(self.model.body_subtreemass[b]) for b in idx.ft_bodies]
+        noise = cfg.noise
+        self._bias = np.concatenate([noise.force_bias, noise.torque_bias])
+        self._noise_std = np.repeat([noise.force_std, noise.torque_std], 3)
+        self._noisy = bool(self._bias.any() or self._noise_std.any())
+        self._cos_fallen_tilt = float(np.cos(cfg.fallen_tilt))
+
+        d.qpos[:] = qpos_init
+        d.ctrl[:] = self._q_standing
+        mujoco.mj_forward(self.model, d)
+        self._leader_handle0 = self._leader_handle()[0]  # the far handle as built [m]
+        self.leader = LeaderArm(cfg.leader, cfg.beam.mass * cfg.gravity, self._leader_handle0)
+        self._nominal_hands = tuple(d.site_xpos[self.model.site(f"{s}_hand").id].copy() for s in ("left", "right"))
+
+        # Settle once under the standing targets (servo sag, sole and weld compliance), so that
+        # the recorded initial state is a static equilibrium and nothing moves at t = 0. First
+        # half: the leader's hand follows the handle (spring slack: the leader carries exactly its
+        # feed-forward share while the beam finds its height); second half: the hand stays where
+        # the handle came to, and the spring damps the slow beam-on-arms mode out.
+        n_settle = round(cfg.settle_time / cfg.dt_control)
+        for _ in range(n_settle // 2):
+            self.leader.place(self._leader_handle()[0])
+            self._advance()
+        self.leader.place(self._leader_handle()[0])
+        for _ in range(n_settle - n_settle // 2):
+            self._advance()
+        d.time = 0.0
+        self._initial = np.zeros(mujoco.mj_stateSize(self.model, mujoco.mjtState.mjSTATE_INTEGRATION))
+        mujoco.mj_getState(self.model, d, self._initial, mujoco.mjtState.mjSTATE_INTEGRATION)
+        self._fallen_height = cfg.fallen_height_ratio * float(qpos_init[idx.base_qpos_adr + 2])
+        self.reset()
+        self._info = self._model_info()
+
+    # ----------------------------------------------------------------------------- commands
+
+    def reset(self) -> None:
+        """Back to the exact initial state (bit-identical trajectories afterwards)."""
+        mujoco.mj_resetData(self.model, self.data)
+        mujoco.mj_setState(self.model, self.data, self._initial, mujoco.mjtState.mjSTATE_INTEGRATION)
+        mujoco.mj_forward(self.model, self.data)
+        self._q_target = self._q_standing.copy()
+        self.data.ctrl[:] = self._q_target
+        self.leader.reset()
+        self.leader.compute_force(*self._leader_handle()[:2])  # what the first tick applies
+        self._peak_tau[:] = 0.0
+        self._rng = np.random.default_rng(self.cfg.noise.seed)
+        self.tick = 0
+
+    def apply_command(self, q_target: object) -> None:
+        """Joint position targets [rad], joint order; refused (ValueError) unless all are sane.
+
+        Refused: wrong length, a non-finite value, a target more than `joint_limit_tolerance`
+        beyond its joint's limits. Targets within the tolerance are clipped onto the limit. A
+        refused command changes nothing: the last good targets stay.
+        """
+        q = _vec(q_target, len(self.joint_names), "q_target")
+        tol = self.cfg.joint_limit_tolerance
+        out = (q < self._lower - tol) | (q > self._upper + tol)
+        if out.any():
+            i = int(np.flatnonzero(out)[0])
+            raise ValueError(
+                f"q_target[{i}] ({self.joint_names[i]}): {q[i]:.6g} rad is beyond the joint limits "
+                f"[{self._lower[i]:.6g}, {self._upper[i]:.6g}] (tolerance {tol:g} rad)"
+            )
+        np.clip(q, self._lower, self._upper, out=q)
+        self._q_target = q
+        self.data.ctrl[:] = q
+
+    def hold(self) -> None:
+        """Keep the servos on the last accepted targets (the standing posture before any command)."""
+        self.data.ctrl[:] = self._q_target
+
+    @property
+    def q_target(self) -> np.ndarray:
+        """The joint targets in force [rad] (a copy)."""
+        return self._q_target.copy()
+
+    def set_leader_target(self, pos: object | None, grip: bool = True) -> None:
+        """Where the leader's hand goes ([3] world [m]), or None: it stops where it is.
+
+        `grip` False lets go of the beam (zero force); True takes (or keeps) hold of it.
+        """
+        target = None if pos is None else _vec(pos, 3, "leader target pos")
+        p_handle, v_handle, _ = self._leader_handle()
+        self.leader.set_target(target, bool(grip), p_handle, v_handle)
+
+    # ------------------------------------------------------------------------------ stepping
+
+    def step_control(self) -> None:
+        """Advance one control tick: `n_substeps` physics steps with the leader's force held."""
+        self._advance()
+        self.tick += 1
+
+    def _advance(self) -> None:
+        m, d = self.model, self.data
+        self.leader.step(self.cfg.dt_control)
+        p_handle, v_handle, r = self._leader_handle()
+        f = self.leader.compute_force(p_handle, v_handle)
+        # xfrc_applied acts at the body's CoM (the beam centre): add the moment of F at the handle.
+        self._beam_xfrc[:] = [*f, *_cross(r, f)]
+        mujoco.mj_step(m, d, self._n_substeps)
+        # Sampled once a tick (the last substep's servo forces): servo forces are smooth over 5 ms,
+        # and one C call for all substeps keeps the tick within a few % of bare mj_step.
+        np.abs(self._act_force, out=self._tau_abs)
+        np.maximum(self._peak_tau, self._tau_abs, out=self._peak_tau)
+
+    def _leader_handle(self) -> tuple[list[float], list[float], list[float]]:
+        """The far handle's position, velocity and offset from the beam centre, world [m, m/s].
+
+        From the current qpos/qvel (free joint: linear velocity world, angular in the beam frame).
+        Written out in floats: this runs every tick, numpy is slower on 3-vectors.
+        """
+        px, py, pz, w, x, y, z = self._beam_q.tolist()
+        vx, vy, vz, wx, wy, wz = self._beam_v.tolist()
+        # Rotation matrix of the unit quaternion, then r = R r_local and v = v_c + R (w_local x r_local).
+        xx, yy, zz, xy, xz, yz, wx_, wy_, wz_ = x * x, y * y, z * z, x * y, x * z, y * z, w * x, w * y, w * z
+        R = (
+            1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz_), 2.0 * (xz + wy_),
+            2.0 * (xy + wz_), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx_),
+            2.0 * (xz - wy_), 2.0 * (yz + wx_), 1.0 - 2.0 * (xx + yy),
+        )  # fmt: skip
+        a, b, c = self._r_leader
+        r = [R[0] * a + R[1] * b + R[2] * c, R[3] * a + R[4] * b + R[5] * c, R[6] * a + R[7] * b + R[8] * c]
+        ux, uy, uz = wy * c - wz * b, wz * a - wx * c, wx * b - wy * a
+        v = [
+            vx + R[0] * ux + R[1] * uy + R[2] * uz,
+            vy + R[3] * ux + R[4] * uy + R[5] * uz,
+            vz + R[6] * ux + R[7] * uy + R[8] * uz,
+        ]
+        return [px + r[0], py + r[1], pz + r[2]], v, r
+
+    # ------------------------------------------------------------------------------ reading
+
+    def _wrench(self, side: int) -> list[float]:
+        """Force and torque (about the wrist site) by hand `side` on the beam, world [N, N·m].
+
+        MuJoCo's force/torque sensors give what the arm exerts on the sensor's outboard subtree
+        (sensor, gripper, grasp frame); the only other load on that subtree is its weight, so
+        adding the weight back (a tared, gravity-compensated sensor) leaves exactly the wrench
+        the hand passes on to the beam in statics. When the hand accelerates, the subtree's
+        inertia (m ~ 1 kg) adds m·a to the reading, as on a real wrist sensor.
+        """
+        d, idx = self.data, self.index
+        site, body = idx.ft_sites[side], idx.ft_bodies[side]
+        R = d.site_xmat[site].tolist()
+        fa, ta = idx.ft_force_adr[side], idx.ft_torque_adr[side]
+        f_arm = _matvec(R, d.sensordata[fa : fa + 3].tolist())
+        t_arm = _matvec(R, d.sensordata[ta : ta + 3].tolist())
+        weight = [0.0, 0.0, -self._ft_mass[side] * self.cfg.gravity]
+        c, p = d.subtree_com[body].tolist(), d.site_xpos[site].tolist()
+        t_weight = _cross([c[0] - p[0], c[1] - p[1], c[2] - p[2]], weight)
+        return [f_arm[i] + weight[i] for i in range(3)] + [t_arm[i] + t_weight[i] for i in range(3)]
+
+    def state(self) -> SimulatorState:
+        """The current state (copies). Positions and velocities are those after the last substep;
+        sensor, contact and actuator readings come from that substep's dynamics (<= dt_physics old).
+        """
+        d, idx = self.data, self.index
+        wrenches = np.array([self._wrench(0), self._wrench(1)])
+        if self._noisy:
+            wrenches += self._bias + self._noise_std * self._rng.standard_normal((2, 6))
+        qpos = d.qpos
+        ba = idx.base_qpos_adr
+        base_pos = qpos[ba : ba + 3].copy()
+        base_quat = qpos[ba + 3 : ba + 7].copy()
+        beam = self._beam_q.tolist()
+        beam_v = self._beam_v.tolist()
+        contact_geoms = d.contact.geom[: d.ncon]
+        feet = (bool((contact_geoms == idx.sole_geoms[0]).any()), bool((contact_geoms == idx.sole_geoms[1]).any()))
+        _, x, y, _ = base_quat.tolist()
+        cos_tilt = 1.0 - 2.0 * (x * x + y * y)  # world z . base z (unit quaternion)
+        fallen = base_pos[2] < self._fallen_height or cos_tilt < self._cos_fallen_tilt
+        p_handle, _, _ = self._leader_handle()
+        leader = self.leader
+        return SimulatorState(
+            t=float(d.time),
+            tick=self.tick,
+            base_pos=base_pos,
+            base_quat=base_quat,
+            q=qpos[idx.qpos_adr],
+            dq=d.qvel[idx.dof_adr],
+            beam_pos=np.array(beam[0:3]),
+            beam_quat=np.array(beam[3:7]),
+            beam_vel=np.array(beam_v[0:3] + _rotate(beam[3:7], beam_v[3:6])),
+            wrench_left=wrenches[0],
+            wrench_right=wrenches[1],
+            ft_pos_left=d.site_xpos[idx.ft_sites[0]].copy(),
+            ft_pos_right=d.site_xpos[idx.ft_sites[1]].copy(),
+            leader_force=np.array(leader.force),
+            leader_target=np.array(leader.p_hand),
+            leader_active=leader.active,
+            leader_grip=leader.grip,
+            leader_handle_pos=np.array(p_handle),
+            feet_contact=feet,
+            fallen=bool(fallen),
+            peak_torque_ratio=float((self._peak_tau * self._inv_effort).max()),
+        )
+
+    def standing_posture(self) -> StandingPosture:
+        """The initial posture (joint order of `joint_names`, base pose): the controller's start."""
+        return self.posture
+
+    def model_info(self) -> ModelInfo:
+        """The fixed description of this model."""
+        return self._info
+
+    def _model_info(self) -> ModelInfo:
+        cfg, posture, d = self.cfg, self.posture, self.data
+
+        def t3(v: np.ndarray) -> tuple[float, float, float]:
+            return (float(v[0]), float(v[1]), float(v[2]))
+
+        hands = [d.site_xpos[self.model.site(f"{s}_hand").id] for s in ("left", "right")]
+        return ModelInfo(
+            robot=ROBOT_NAME,
+            joint_names=self.joint_names,
+            joint_lower=tuple(float(v) for v in self._lower),
+            joint_upper=tuple(float(v) for v in self._upper),
+            effort_limits=tuple(float(v) for v in self.index.effort),
+            dt_physics=cfg.dt_physics,
+            dt_control=cfg.dt_control,
+            n_substeps=self._n_substeps,
+            gravity=cfg.gravity,
+            beam_mass=cfg.beam.mass,
+            beam_length=cfg.beam.length,
+            leader_handle_pos=t3(self.leader.p_hand),
+            leader_weight_share=cfg.leader.weight_share,
+            robot_handle_left=t3(self._nominal_hands[0]),
+            robot_handle_right=t3(self._nominal_hands[1]),
+            hand_left=t3(hands[0]),
+            hand_right=t3(hands[1]),
+            standing_q=tuple(float(v) for v in self._q_standing),
+            standing_base_pos=t3(np.asarray(posture.base_pos)),
+            standing_base_quat=tuple(float(v) for v in posture.base_quat),  # type: ignore[arg-type]
+        )
+
+
+def _cross(a: list[float], b: list[float]) -> list[float]:
+    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+
+
+def _matvec(R: list[float], v: list[float]) -> list[float]:
+    """R (row-major 9-list) times v."""
+    return [
+        R[0] * v[0] + R[1] * v[1] + R[2] * v[2],
+        R[3] * v[0] + R[4] * v[1] + R[5] * v[2],
+        R[6] * v[0] + R[7] * v[1] + R[8] * v[2],
+    ]
+
+
+def _rotate(quat: list[float], v: list[float]) -> list[float]:
+    """v rotated by the unit quaternion (w, x, y, z): v + 2w (u x v) + 2 u x (u x v)."""
+    w, u = quat[0], quat[1:4]
+    t = _cross(u, v)
+    t = [2.0 * t[0], 2.0 * t[1], 2.0 * t[2]]
+    ut = _cross(u, t)
+    return [v[i] + w * t[i] + ut[i] for i in range(3)]

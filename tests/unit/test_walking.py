@@ -1,0 +1,241 @@
+"""The walking + whole-body IK core (services/controller/walking.py) on the shared Talos posture.
+
+Tolerances come from the walk itself: the planned body trails the integral of the velocity
+command by about one step (the foot in the air keeps its landing spot; shared notes: 1.1-1.4 s),
+and one step is `v * step_period` long.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from services.controller.walking import (
+    ReachLimits,
+    RobotState,
+    WalkCfg,
+    WalkCommand,
+    WalkingController,
+    clamp_reach,
+    urdf_joint_names,
+    walk_velocity,
+)
+from sim.config import PostureCfg
+from sim.posture import standing_posture
+from sim.robot import load_description
+
+V_WALK = 0.15  # [m/s] the notes' validated walking speed
+
+
+@pytest.fixture(scope="module")
+def description():
+    return load_description()
+
+
+@pytest.fixture(scope="module")
+def standing(description) -> RobotState:
+    posture = standing_posture(description, PostureCfg())
+    names = urdf_joint_names(description.urdf_path)
+    return RobotState(posture.q_in(names), np.array(posture.base_pos), np.array(posture.base_quat))
+
+
+def make(description, standing, cfg: WalkCfg | None = None) -> WalkingController:
+    return WalkingController(cfg or WalkCfg(), standing, description.urdf_path)
+
+
+def hands_at_reach(wc: WalkingController) -> np.ndarray:
+    """The hands' midpoint at the nominal reach ahead of the commanded trunk (a following caller)."""
+    p = wc.p_world_trunk + np.array([wc.reach.nominal, 0.0, 0.0])
+    p[2] = wc.p_world_hands_target[2]
+    return p
+
+
+def hand_error(wc: WalkingController) -> float:
+    """Largest distance between a hand's target and where the IK put it [m]."""
+    targets = wc.hand_targets()
+    return max(
+        float(np.linalg.norm(targets[s][:3, 3] - wc.robot.get_T_world_frame(f"{s}_hand")[:3, 3]))
+        for s in ("left", "right")
+    )
+
+
+def frames(wc: WalkingController) -> np.ndarray:
+    r = wc.robot
+    names = ("trunk", "left_foot", "right_foot", "left_hand", "right_hand")
+    return np.array([r.get_T_world_frame(n)[:3, 3] for n in names] + [r.com_world()])
+
+
+def test_standing_still_holds_the_measured_posture(description, standing):
+    wc = make(description, standing)
+    q0, p0 = wc.q_targets(), frames(wc)
+    np.testing.assert_allclose(q0, standing.q, atol=1e-9)
+    for _ in range(round(2.0 / wc.cfg.dt)):
+        q = wc.step(WalkCommand())
+        wc.do_pending_work()
+    assert not wc.is_walking and wc.n_plans == 0
+    assert np.abs(frames(wc) - p0).max() < 1e-3  # [m]
+    assert np.abs(q - q0).max() < 1e-3  # [rad]
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0], ids=["forward", "backward"])
+def test_walk_command_moves_the_body_by_its_integral_and_stops(description, standing, sign):
+    wc = make(description, standing)
+    cfg = wc.cfg
+    v = sign * V_WALK
+    step_length = V_WALK * wc.step_period  # [m]
+    x0_com, x0_trunk = wc.p_world_com_target[0], wc.p_world_trunk[0]
+    integral, err_hands, x_com_end_of_cmd = 0.0, 0.0, None
+    t_on, t_off, t_end = 1.0, 6.0, 12.0
+    for k in range(1, round(t_end / cfg.dt) + 1):
+        t = k * cfg.dt
+        vx = v if t_on <= t < t_off else 0.0
+        integral += vx * cfg.dt
+        wc.step(WalkCommand(vx), hands_at_reach(wc))
+        wc.do_pending_work()
+        err_hands = max(err_hands, hand_error(wc))
+        if x_com_end_of_cmd is None and t >= t_off:
+            x_com_end_of_cmd = wc.p_world_com_target[0] - x0_com
+    # While commanded, the body lags the integral by about one step, never leads it.
+    lag = sign * (integral - x_com_end_of_cmd)
+    assert -0.01 < lag < 1.5 * step_length, lag
+    # Stopped, one closing step later: at rest where the command integral says, within a step.
+    assert not wc.is_walking
+    dx_com = wc.p_world_com_target[0] - x0_com
+    dx_trunk = wc.p_world_trunk[0] - x0_trunk
+    assert abs(dx_com - integral) < 0.5 * step_length, (dx_com, integral)
+    assert abs(dx_trunk - integral) < 0.5 * step_length, (dx_trunk, integral)
+    assert abs(wc.p_world_com_target[1]) < 0.01  # no lateral drift [m]
+    feet = wc.footprints()
+    assert len(feet.current) == 2 and not feet.planned
+    assert all(abs(f.x - x0_com - integral) < 0.5 * step_length for f in feet.current)
+    # Hands following the trunk at their nominal reach stay tracked while walking.
+    assert err_hands < 0.005, err_hands
+    # Standing again: the targets hold.
+    q = wc.q_targets()
+    for _ in range(round(0.5 / cfg.dt)):
+        q_next = wc.step(WalkCommand(), hands_at_reach(wc))
+    assert np.abs(q_next - q).max() < 1e-3
+
+
+def test_hands_are_tracked_within_reach(description, standing):
+    wc = make(description, standing)
+    reach = wc.reach
+    assert reach.min < reach.nominal < reach.max
+    x_trunk = wc.p_world_trunk[0]
+    p_home = wc.p_world_hands_target
+    com0 = wc.p_world_com.copy()
+    for rel_x, dz in ((reach.max, 0.0), (reach.min, 0.05), (reach.nominal, -0.05)):
+        target = p_home.copy()
+        target[0], target[2] = x_trunk + rel_x, p_home[2] + dz
+        for _ in range(round(0.5 / wc.cfg.dt)):
+            wc.step(WalkCommand(), target)
+        assert np.linalg.norm(wc.p_world_hands - target) < 0.003, (rel_x, dz)
+        assert hand_error(wc) < 0.003
+        # the CoM task outweighs the hands: they do not drag the CoM
+        assert np.linalg.norm(wc.p_world_com[:2] - com0[:2]) < 0.005
+
+
+def test_walk_velocity_law_sign_gain_and_cap():
+    reach = ReachLimits(nominal=0.37, min=0.12, max=0.56)
+    k_c, v_max = 0.3, 0.18
+    # hands at nominal reach: walk at the planner's velocity
+    assert walk_velocity(0.1, 1.37, 1.0, reach, k_c, v_max) == pytest.approx(0.1)
+    # hands ahead of nominal: walk faster (catch up); behind: slower / backwards
+    assert walk_velocity(0.0, 1.47, 1.0, reach, k_c, v_max) == pytest.approx(k_c * 0.1)
+    assert walk_velocity(0.0, 1.27, 1.0, reach, k_c, v_max) == pytest.approx(-k_c * 0.1)
+    # capped both ways
+    assert walk_velocity(0.3, 1.37, 1.0, reach, k_c, v_max) == pytest.approx(v_max)
+    assert walk_velocity(-0.1, 0.9, 1.0, reach, k_c, v_max) == pytest.approx(-v_max)
+    # the default gain stays below the notes' limit-cycle threshold
+    assert 0.0 < WalkCfg().k_c < 0.5
+    # reach clamp, for the admittance's anti-windup
+    assert clamp_reach(1.5, 1.0, reach) == (pytest.approx(1.5), False)
+    assert clamp_reach(1.7, 1.0, reach) == (pytest.approx(1.56), True)
+    assert clamp_reach(1.05, 1.0, reach) == (pytest.approx(1.12), True)
+
+
+def _run_profile(wc: WalkingController, idle_work: bool) -> list[np.ndarray]:
+    out = []
+    for k in range(1, round(5.0 / wc.cfg.dt) + 1):
+        t = k * wc.cfg.dt
+        vx = V_WALK if 0.2 <= t < 2.0 else (-0.1 if 2.0 <= t < 3.0 else 0.0)
+        out.append(wc.step(WalkCommand(vx, 0.0, 0.05 if t < 1.0 else 0.0), hands_at_reach(wc)))
+        if idle_work:
+            wc.do_pending_work()
+    return out
+
+
+def test_same_inputs_give_same_targets_with_or_without_idle_replanning(description, standing):
+    a = _run_profile(make(description, standing), idle_work=True)
+    b = _run_profile(make(description, standing), idle_work=False)
+    assert all(np.array_equal(qa, qb) for qa, qb in zip(a, b, strict=True))
+    assert np.abs(a[-1] - a[0]).max() > 0.01  # it did walk
+
+
+def test_a_plan_requested_at_tick_k_is_applied_at_tick_k_plus_d(description, standing):
+    d = 3
+    wc = make(description, standing, WalkCfg(replan_delay_ticks=d))
+    for _ in range(10):
+        wc.step(WalkCommand())
+    k_request = wc.k + 1
+    wc.step(WalkCommand(V_WALK))
+    for _ in range(d - 1):
+        wc.do_pending_work()  # computed early, held back until its tick
+        wc.step(WalkCommand(V_WALK))
+        assert not wc.is_walking
+    wc.step(WalkCommand(V_WALK))
+    assert wc.is_walking and wc.n_plans == 1 and wc.k == k_request + d
+
+
+def test_joint_order_is_the_callers(description, standing):
+    names = urdf_joint_names(description.urdf_path)
+    order = list(reversed(names))
+    perm = [names.index(n) for n in order]
+    state = RobotState(standing.q[perm], standing.p_world_base, standing.quat_world_base)
+    a = make(description, standing)
+    b = WalkingController(WalkCfg(), state, description.urdf_path, joint_names=order)
+    for _ in range(3):
+        qa = a.step(WalkCommand(), a.p_world_hands_target + [0.05, 0.0, 0.0])
+        qb = b.step(WalkCommand(), b.p_world_hands_target + [0.05, 0.0, 0.0])
+    np.testing.assert_allclose(qb, qa[perm], atol=1e-12)
+    with pytest.raises(ValueError, match="RobotState.q"):
+        WalkingController(
+            WalkCfg(),
+            RobotState(standing.q[:5], standing.p_world_base, standing.quat_world_base),
+            description.urdf_path,
+        )
+
+
+def test_planned_footprints_lead_when_walking_forward(description, standing):
+    wc = make(description, standing)
+    for _ in range(round(2.0 / wc.cfg.dt)):
+        wc.step(WalkCommand(V_WALK))
+        wc.do_pending_work()
+    feet = wc.footprints()
+    assert wc.is_walking and feet.planned
+    x_now = max(f.x for f in feet.current)
+    assert max(f.x for s in feet.planned for f in s) > x_now
+
+
+def test_timing_report(description, standing):
+    """Prints the per-tick cost (not asserted: it depends on the machine)."""
+    wc = make(description, standing)
+    step_ms, solve_ms, plan_ms, inline_ms = [], [], [], []
+    for k in range(1, round(8.0 / wc.cfg.dt) + 1):
+        t = k * wc.cfg.dt
+        vx = V_WALK if 0.5 <= t < 5.0 else 0.0
+        wc.step(WalkCommand(vx), hands_at_reach(wc))
+        step_ms.append(wc.last_step_ms)
+        solve_ms.append(wc.last_solve_ms)
+        ms = wc.do_pending_work()
+        if ms:
+            plan_ms.append(ms)
+            inline_ms.append(wc.last_step_ms + ms)  # what a tick costs if the plan ran inside it
+    p = np.percentile
+    print(
+        f"\nwalking tick: step() p50 {p(step_ms, 50):.3f} ms, p99 {p(step_ms, 99):.3f} ms; "
+        f"IK solve p50 {p(solve_ms, 50):.3f} ms; (re)plans n={len(plan_ms)} "
+        f"p50 {p(plan_ms, 50):.2f} ms, p99 {p(plan_ms, 99):.2f} ms (in do_pending_work); "
+        f"a tick with its replan inline p50 {p(inline_ms, 50):.2f} ms, p99 {p(inline_ms, 99):.2f} ms"
+    )
+    assert plan_ms
