@@ -145,6 +145,12 @@ def _decode_value(key: str, name: str, value: Any, spec: Spec) -> Any:
         return value
     if k == "vec":
         _check_len(key, name, value, spec, MAX_VECTOR_LEN)
+        # fast path: plain finite floats within range; the slow path names the bad element
+        if all(type(x) is float and math.isfinite(x) for x in value) and (
+            (spec.lo is None or min(value, default=0.0) >= spec.lo)
+            and (spec.hi is None or max(value, default=0.0) <= spec.hi)
+        ):
+            return tuple(value)
         return tuple(_finite(key, f"{name}[{i}]", x, spec) for i, x in enumerate(value))
     if k == "bools":
         _check_len(key, name, value, spec, MAX_VECTOR_LEN)
@@ -178,17 +184,28 @@ def _decode_value(key: str, name: str, value: Any, spec: Spec) -> Any:
     raise AssertionError(f"unknown spec kind {k}")
 
 
+_SPECS: dict[type, tuple[tuple[str, Spec], ...]] = {}
+
+
+def specs_of(cls: type) -> tuple[tuple[str, Spec], ...]:
+    """(field name, wire spec) of a message class, in declaration order (cached)."""
+    specs = _SPECS.get(cls)
+    if specs is None:
+        specs = tuple((f.name, f.metadata["spec"]) for f in dataclasses.fields(cls))
+        _SPECS[cls] = specs
+    return specs
+
+
 def _decode_fields(key: str, cls: type[M], data: Any, prefix: str = "") -> M:
     if not isinstance(data, Mapping):
         raise ProtocolError(key, prefix.rstrip("."), f"expected a map, got {type(data).__name__}")
     kwargs = {}
-    for f in dataclasses.fields(cls):  # type: ignore[arg-type]
-        spec: Spec = f.metadata["spec"]
-        if f.name not in data:
+    for name, spec in specs_of(cls):
+        if name not in data:
             if spec.optional:
                 continue
-            raise ProtocolError(key, prefix + f.name, "missing")
-        kwargs[f.name] = _decode_value(key, prefix + f.name, data[f.name], spec)
+            raise ProtocolError(key, prefix + name, "missing")
+        kwargs[name] = _decode_value(key, prefix + name, data[name], spec)
     return cls(**kwargs)
 
 
@@ -214,10 +231,7 @@ def _encode_value(value: Any, spec: Spec) -> Any:
 
 def to_map(msg: Any) -> dict[str, Any]:
     """The fields of a message (or nested item) as plain msgpack-ready values."""
-    out: dict[str, Any] = {}
-    for f in dataclasses.fields(msg):
-        out[f.name] = _encode_value(getattr(msg, f.name), f.metadata["spec"])
-    return out
+    return {name: _encode_value(getattr(msg, name), spec) for name, spec in specs_of(type(msg))}
 
 
 def encode(msg: Any) -> bytes:

@@ -15,7 +15,7 @@ MODES = ("follower", "leader", "standalone", "passive")
 FSM_STATES = ("0", "TV", "V", "T0")
 PRIMITIVE_KINDS = ("change", "stay")
 MAX_JOINTS = 128
-MAX_T = 1e9  # [s] time stamps beyond ~30 years are refused as nonsense
+MAX_T = 1e10  # [s] time stamps past the year 2286 (wall clock) are refused as nonsense
 
 
 @dataclass(frozen=True)

@@ -6,7 +6,6 @@ print the UI address; stop them all on Ctrl-C or SIGTERM, leaving no process beh
 from __future__ import annotations
 
 import argparse
-import ctypes
 import os
 import signal
 import socket
@@ -19,7 +18,7 @@ from dataclasses import dataclass, field
 from protocol.client import QueryFailed, RigClient
 from protocol.keys import DEFAULT_RIG, check_name
 from protocol.session import DEFAULT_ROUTER_ENDPOINT, ZenohCfg
-from services.runtime import setup_logging
+from services.runtime import die_with_parent, setup_logging
 
 STOP_GRACE_S = 8.0  # [s] SIGINT, then SIGTERM, then SIGKILL after this much each
 
@@ -43,15 +42,6 @@ def add_args(parser: argparse.ArgumentParser) -> None:
                         help="extra argument passed to `cocarry controller` (repeatable)")
 
 
-def _set_pdeathsig() -> None:
-    """In the child: die with SIGTERM if the launcher dies, so nothing is ever orphaned."""
-    try:
-        libc = ctypes.CDLL("libc.so.6", use_errno=True)
-        libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-    except OSError:
-        pass
-
-
 @dataclass
 class Child:
     name: str
@@ -60,7 +50,7 @@ class Child:
     reported: bool = field(default=False)
 
     def start(self) -> None:
-        self.proc = subprocess.Popen(self.argv, preexec_fn=_set_pdeathsig, start_new_session=True)
+        self.proc = subprocess.Popen(self.argv, preexec_fn=die_with_parent, start_new_session=True)
 
     def alive(self) -> bool:
         return self.proc is not None and self.proc.poll() is None

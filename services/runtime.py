@@ -6,6 +6,7 @@ loop schedule that counts overruns, and clean shutdown on SIGINT/SIGTERM.
 from __future__ import annotations
 
 import collections
+import ctypes
 import logging
 import signal
 import threading
@@ -40,6 +41,16 @@ class Received:
     key: str
     payload: bytes
     wall_time: float  # [s] time.monotonic() at reception
+
+
+def die_with_parent() -> None:
+    """For `subprocess.Popen(preexec_fn=...)`: the child gets SIGTERM when its parent dies, so a
+    killed launcher, benchmark or test never leaves orphans (Linux; a no-op elsewhere)."""
+    try:
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except OSError:
+        pass
 
 
 class LatestSlot(Generic[T]):

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import pytest
 
+from services.runtime import die_with_parent
+
 REPO = Path(__file__).resolve().parents[1]
 ARTIFACTS = REPO / "test-artifacts"
 
@@ -37,7 +39,7 @@ def wait_port(port: int, timeout: float = 15.0) -> None:
 def cocarry(*args: str, **kw) -> subprocess.Popen:
     """Start `cocarry ARGS...` as a subprocess in its own process group."""
     return subprocess.Popen([sys.executable, "-m", "services.cli", *args], cwd=REPO,
-                            start_new_session=True, **kw)
+                            start_new_session=True, preexec_fn=die_with_parent, **kw)
 
 
 def stop(proc: subprocess.Popen, timeout: float = 15.0) -> int:

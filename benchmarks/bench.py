@@ -1,0 +1,201 @@
+"""`cocarry bench [--json] [--only SECTION ...]`: cocarry's speed and memory figures.
+
+Each section measures its figure beside its baseline in the same run (these machines are shared
+and noisy: compare ratios, not absolute numbers). `--json` prints one JSON object; otherwise a
+table with the goals.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from services.runtime import die_with_parent
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@dataclass(frozen=True)
+class Goal:
+    """A goal on a figure: `figure <= limit` or `figure >= limit` (optionally of a ratio)."""
+
+    text: str
+    check: Callable[[dict], bool]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_port(port: int, timeout: float = 15.0) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            with socket.create_connection(("127.0.0.1", port), timeout=0.5):
+                return
+        except OSError:
+            time.sleep(0.05)
+    raise RuntimeError(f"nothing listening on 127.0.0.1:{port}")
+
+
+class Router:
+    """A `cocarry router` subprocess on a free loopback port."""
+
+    def __init__(self) -> None:
+        self.port = free_port()
+        self.endpoint = f"tcp/127.0.0.1:{self.port}"
+        self.proc = subprocess.Popen([sys.executable, "-m", "services.cli", "router", "--listen", self.endpoint],
+                                     cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                     start_new_session=True, preexec_fn=die_with_parent)
+        wait_port(self.port)
+
+    def close(self) -> None:
+        terminate(self.proc)
+
+
+def terminate(proc: subprocess.Popen, timeout: float = 10.0) -> None:
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGINT)
+        try:
+            proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+
+
+def rss_mb(pid: int) -> float:
+    """Resident set size of a process [MB], from /proc."""
+    with open(f"/proc/{pid}/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024.0
+    return float("nan")
+
+
+def percentile_us(samples: list[float], q: float) -> float:
+    return float(np.percentile(np.asarray(samples) * 1e6, q))
+
+
+def bench_protocol(n: int = 2000, rounds: int = 4) -> dict:
+    """Round trip of a typed LeaderHand (encode + put + subscribe + decode + reply) between two
+    processes through `cocarry router`, and the same bytes through bare zenoh."""
+    import zenoh
+
+    from protocol.codec import decode, encode
+    from protocol.messages import LeaderHand
+    from protocol.session import ZenohCfg, open_session
+
+    router = Router()
+    prefix = f"bench/{os.getpid()}"
+    echo = subprocess.Popen([sys.executable, "-m", "benchmarks.echo", "--connect", router.endpoint,
+                             "--prefix", prefix], cwd=REPO, start_new_session=True,
+                            preexec_fn=die_with_parent)
+    session = open_session(ZenohCfg(connect=(router.endpoint,)))
+    try:
+        deadline = time.monotonic() + 20
+        while not list(session.liveliness().get(f"{prefix}/ready", timeout=1.0)):
+            if time.monotonic() > deadline or echo.poll() is not None:
+                raise RuntimeError("benchmark echo peer did not start")
+        cc = zenoh.CongestionControl.BLOCK
+        got = threading.Event()
+        pong_key = f"{prefix}/typed/pong"
+
+        def on_typed(sample: zenoh.Sample) -> None:
+            decode(pong_key, LeaderHand, sample.payload.to_bytes())
+            got.set()
+
+        def on_raw(sample: zenoh.Sample) -> None:
+            sample.payload.to_bytes()
+            got.set()
+
+        subs = [session.declare_subscriber(pong_key, on_typed),
+                session.declare_subscriber(f"{prefix}/raw/pong", on_raw)]
+        pubs = {kind: session.declare_publisher(f"{prefix}/{kind}/ping", congestion_control=cc, express=True)
+                for kind in ("typed", "raw")}
+        raw_bytes = encode(LeaderHand(t=time.time(), pos=(1.0, 0.0, 0.9), grip=True))
+        samples: dict[str, list[float]] = {"typed": [], "raw": []}
+
+        def once(kind: str) -> float | None:
+            got.clear()
+            t0 = time.perf_counter()
+            if kind == "typed":
+                pubs[kind].put(encode(LeaderHand(t=time.time(), pos=(1.0, 0.0, 0.9), grip=True)))
+            else:
+                pubs[kind].put(raw_bytes)
+            if not got.wait(1.0):
+                return None
+            return time.perf_counter() - t0
+
+        for kind in ("typed", "raw"):  # warm up both paths
+            for _ in range(200):
+                once(kind)
+        for _ in range(rounds):  # interleave blocks so drift of the machine hits both alike
+            for kind in ("typed", "raw"):
+                for _ in range(n // rounds):
+                    dt = once(kind)
+                    if dt is not None:
+                        samples[kind].append(dt)
+        for s in subs:
+            s.undeclare()
+    finally:
+        session.close()
+        terminate(echo)
+        router.close()
+    out = {
+        "protocol_rtt_p50_us": percentile_us(samples["typed"], 50),
+        "protocol_rtt_p99_us": percentile_us(samples["typed"], 99),
+        "raw_zenoh_rtt_p50_us": percentile_us(samples["raw"], 50),
+        "raw_zenoh_rtt_p99_us": percentile_us(samples["raw"], 99),
+        "protocol_rtt_samples": len(samples["typed"]),
+    }
+    out["protocol_to_raw_rtt_ratio"] = out["protocol_rtt_p50_us"] / out["raw_zenoh_rtt_p50_us"]
+    return out
+
+
+SECTIONS: dict[str, Callable[[], dict]] = {
+    "protocol": bench_protocol,
+}
+
+GOALS: list[Goal] = [
+    Goal("protocol/raw round-trip p50 ratio <= 1.3", lambda r: r["protocol_to_raw_rtt_ratio"] <= 1.3),
+]
+
+
+def add_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--only", action="append", choices=sorted(SECTIONS), help="run only these sections")
+
+
+def run(args: argparse.Namespace) -> int:
+    results: dict[str, float | int | str] = {}
+    for name in args.only or list(SECTIONS):
+        print(f"bench: {name} ...", file=sys.stderr, flush=True)
+        results.update(SECTIONS[name]())
+    if args.json:
+        print(json.dumps(results, sort_keys=True))
+        return 0
+    width = max(len(k) for k in results)
+    for k, v in results.items():
+        print(f"{k:<{width}}  {v:.4g}" if isinstance(v, float) else f"{k:<{width}}  {v}")
+    print()
+    for goal in GOALS:
+        try:
+            verdict = "met" if goal.check(results) else "NOT met"
+        except KeyError:
+            continue
+        print(f"goal: {goal.text}: {verdict}")
+    return 0
