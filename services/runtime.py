@@ -228,7 +228,7 @@ class Service:
         now = time.monotonic()
         if now - self._last_log.get(key, -1e9) > 1.0:
             self._last_log[key] = now
-            self.log.warning("refused input on %s: %s", key, text)
+            self.log.warning("errors/%s: %s: %s", self.name, key, text)
 
     def decode_or_report(self, item: Received, cls: type[T]) -> T | None:
         try:

@@ -1,0 +1,308 @@
+"""`cocarry sim`: the simulator service. A thin zenoh shell around `sim.Simulator`.
+
+Publishes `sim/state` every control tick, applies `robot/command` joint targets and `leader/hand`
+targets, answers `sim/model`, `sim/reset` and `sim/pause`. Two clocks:
+
+- real time (default): the physics advances with the wall clock on an absolute schedule; when
+  commands stop for more than `command_timeout` the robot holds its last safe targets;
+- lockstep (`--lockstep`): state k is published, and the world steps only when the command
+  answering tick k arrives (after `lockstep_timeout` the service reports, republishes state k and
+  keeps waiting, so a restarted controller picks up where it was).
+
+Every callback only enqueues; the loop drains, validates (refusals go to `errors/sim`), steps.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+from dataclasses import dataclass, field
+
+import zenoh
+
+from protocol.codec import ProtocolError, decode, encode
+from protocol.keys import DEFAULT_RIG
+from protocol.messages import LeaderHand, PauseReply, ResetReply, RobotCommand, SimModel, SimState
+from protocol.session import ZenohCfg, add_zenoh_args, zenoh_cfg_from_args
+from services.runtime import Inbox, LatestSlot, Received, Schedule, Service, reply, reply_error, setup_logging
+from sim import BeamCfg, LeaderArmCfg, SimCfg, Simulator, SimulatorState
+
+
+@dataclass(frozen=True)
+class SimServiceCfg:
+    """The service's own settings (the physics is `SimCfg`)."""
+
+    rig: str = DEFAULT_RIG
+    lockstep: bool = False
+    command_timeout: float = 0.050  # [s] wall time without a command before holding (real time)
+    lockstep_timeout: float = 2.0  # [s] wall time waiting for the answer to a tick (lockstep)
+    leader_stale: float = 0.250  # [s] wall time after which the leader's last target is stale
+    paused_state_period: float = 0.1  # [s] how often state is republished while paused
+    max_ticks: int = 0  # stop after this many ticks (0: run until stopped); for benchmarks
+    sim: SimCfg = field(default_factory=SimCfg)
+
+
+def add_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--rig", default=DEFAULT_RIG)
+    parser.add_argument("--lockstep", action="store_true",
+                        help="step only when the command answering the last state arrives")
+    parser.add_argument("--beam-mass", type=float, default=BeamCfg.mass, help="[kg]")
+    parser.add_argument("--beam-length", type=float, default=BeamCfg.length, help="[m]")
+    parser.add_argument("--leader-stiffness", type=float, default=LeaderArmCfg.stiffness[0],
+                        help="human-arm stiffness [N/m], all three axes")
+    parser.add_argument("--leader-damping", type=float, default=LeaderArmCfg.damping[0],
+                        help="human-arm damping [N·s/m], all three axes")
+    parser.add_argument("--command-timeout", type=float, default=SimServiceCfg.command_timeout,
+                        help="[s] real time without commands before holding")
+    parser.add_argument("--max-ticks", type=int, default=0, help=argparse.SUPPRESS)
+    parser.add_argument("-v", "--verbose", action="store_true")
+    add_zenoh_args(parser)
+
+
+def cfg_from_args(args: argparse.Namespace) -> SimServiceCfg:
+    def positive(name: str, value: float, hi: float) -> float:
+        if not 0.0 < value <= hi:
+            raise ValueError(f"--{name}: {value} is out of range (0, {hi}]")
+        return value
+
+    beam = dataclasses.replace(BeamCfg(), mass=positive("beam-mass", args.beam_mass, 50.0),
+                               length=positive("beam-length", args.beam_length, 5.0))
+    k = positive("leader-stiffness", args.leader_stiffness, 5000.0)
+    b = positive("leader-damping", args.leader_damping, 1000.0)
+    leader = dataclasses.replace(LeaderArmCfg(), stiffness=(k, k, k), damping=(b, b, b))
+    if args.max_ticks < 0:
+        raise ValueError(f"--max-ticks: {args.max_ticks} is negative")
+    return SimServiceCfg(
+        rig=args.rig, lockstep=args.lockstep,
+        command_timeout=positive("command-timeout", args.command_timeout, 10.0),
+        max_ticks=args.max_ticks,
+        sim=dataclasses.replace(SimCfg(), beam=beam, leader=leader),
+    )
+
+
+def state_message(s: SimulatorState, leader_stamp: float, paused: bool, lockstep: bool) -> SimState:
+    return SimState(
+        t=s.t, tick=s.tick, base_pos=tuple(s.base_pos), base_quat=tuple(s.base_quat),
+        q=tuple(s.q), dq=tuple(s.dq), beam_pos=tuple(s.beam_pos), beam_quat=tuple(s.beam_quat),
+        beam_vel=tuple(s.beam_vel), wrench_left=tuple(s.wrench_left), wrench_right=tuple(s.wrench_right),
+        leader_force=tuple(s.leader_force), leader_target=tuple(s.leader_target),
+        leader_active=s.leader_active, feet_contact=tuple(s.feet_contact), fallen=s.fallen,
+        leader_stamp=leader_stamp, peak_torque_ratio=s.peak_torque_ratio, paused=paused, lockstep=lockstep,
+    )
+
+
+class SimService:
+    """The zenoh shell around one `Simulator`."""
+
+    def __init__(self, cfg: SimServiceCfg, zcfg: ZenohCfg, log) -> None:
+        self.cfg = cfg
+        self.log = log
+        t0 = time.monotonic()
+        self.sim = Simulator(cfg.sim)
+        info = self.sim.model_info()
+        log.info("scene built in %.2f s: %s, %d joints, beam %.1f kg x %.2f m, physics %.4f s, control %.3f s",
+                 time.monotonic() - t0, info.robot, len(info.joint_names), info.beam_mass, info.beam_length,
+                 info.dt_physics, info.dt_control)
+        self.svc = Service("sim", cfg.rig, zcfg, log)
+        keys = self.svc.keys
+        self.commands: LatestSlot[Received] = LatestSlot()
+        self.leader_inbox: Inbox[Received] = Inbox(maxlen=256)
+        self.queries: Inbox[zenoh.Query] = Inbox(maxlen=64)
+        self.svc.subscribe(keys.robot_command, self.commands.put)
+        self.svc.subscribe(keys.leader_hand, self.leader_inbox.put)
+        for key in (keys.sim_model, keys.sim_reset, keys.sim_pause):
+            self.svc.queryable(key, self.queries)
+        self.state_pub = self.svc.publisher(keys.sim_state)
+        self.model_msg = SimModel(
+            t=0.0, robot=info.robot, joint_names=info.joint_names, joint_lower=info.joint_lower,
+            joint_upper=info.joint_upper, dt_physics=info.dt_physics, dt_control=info.dt_control,
+            beam_mass=info.beam_mass, beam_length=info.beam_length, leader_handle_pos=info.leader_handle_pos,
+            robot_handle_left=info.robot_handle_left, robot_handle_right=info.robot_handle_right,
+            standing_q=info.standing_q, standing_base_pos=info.standing_base_pos,
+            standing_base_quat=info.standing_base_quat, lockstep=cfg.lockstep, rig=cfg.rig,
+        )
+        self.paused = False
+        self.leader_stamp = 0.0
+        self.leader_last_wall: float | None = None  # monotonic time of the last accepted target
+        self.leader_stale_reported = True  # nothing to report before a first target
+        self.command_last_wall = time.monotonic()
+        self.holding = True  # on the standing posture until a controller answers
+        self.physics_wall = 0.0  # [s] wall time spent stepping (benchmarks)
+
+    # -- inputs -----------------------------------------------------------------------------
+    def _apply_leader_inputs(self, now: float) -> None:
+        latest: LeaderHand | None = None
+        for item in self.leader_inbox.drain():
+            msg = self.svc.decode_or_report(item, LeaderHand)
+            if msg is not None:
+                latest = msg
+        if latest is not None:
+            try:
+                self.sim.set_leader_target(latest.pos, latest.grip)
+            except ValueError as exc:
+                self.svc.report(self.svc.keys.leader_hand, exc, self.sim.data.time)
+            else:
+                self.leader_stamp = latest.t
+                self.leader_last_wall = now
+                if self.leader_stale_reported:
+                    self.log.info("leader target received: the leader's hand follows leader/hand")
+                self.leader_stale_reported = False
+        elif (self.leader_last_wall is not None and not self.leader_stale_reported
+              and now - self.leader_last_wall > self.cfg.leader_stale):
+            self.sim.set_leader_target(None, self.sim.leader.grip)
+            self.leader_stale_reported = True
+            self.svc.report(self.svc.keys.leader_hand,
+                            f"no leader/hand target for {now - self.leader_last_wall:.3f} s (limit "
+                            f"{self.cfg.leader_stale} s): the leader's hand holds still where it is",
+                            self.sim.data.time)
+
+    def _apply_command(self, item: Received, expected_tick: int | None) -> bool:
+        """Validate and apply one command; True if it was applied."""
+        key = self.svc.keys.robot_command
+        try:
+            cmd = decode(item.key, RobotCommand, item.payload)
+        except ProtocolError as exc:
+            self.svc.report(key, exc, self.sim.data.time)
+            return False
+        if expected_tick is not None and cmd.tick != expected_tick:
+            return False  # an answer to an older state (lockstep) or a stale duplicate
+        try:
+            self.sim.apply_command(cmd.q)
+        except ValueError as exc:
+            self.svc.report(key, exc, self.sim.data.time)
+            return False
+        self.command_last_wall = item.wall_time
+        if self.holding:
+            self.log.info("commands resumed at tick %d", cmd.tick)
+            self.holding = False
+        return True
+
+    def _answer_queries(self) -> None:
+        for query in self.queries.drain():
+            suffix = self.svc.keys.suffix_of(str(query.key_expr))
+            t = float(self.sim.data.time)
+            try:
+                if suffix == "sim/model":
+                    reply(query, dataclasses.replace(self.model_msg, t=t))
+                elif suffix == "sim/reset":
+                    self.sim.reset()
+                    self.leader_stamp = 0.0
+                    self.leader_last_wall = None
+                    self.leader_stale_reported = True
+                    self.log.info("reset: scene back at its initial state")
+                    reply(query, ResetReply(t=0.0, ok=True))
+                    self._publish_state()
+                elif suffix == "sim/pause":
+                    value = query.parameters.get("set")
+                    if value is not None:
+                        if value not in ("true", "false"):
+                            raise ValueError(f"parameter 'set': {value!r} is not true or false")
+                        self.paused = value == "true"
+                        self.log.info("physics %s", "paused" if self.paused else "resumed")
+                    reply(query, PauseReply(t=t, paused=self.paused))
+            except ValueError as exc:
+                self.svc.report(str(query.key_expr), exc, t)
+                reply_error(query, "sim", str(exc), t)
+            finally:
+                query.drop()
+
+    # -- loop -------------------------------------------------------------------------------
+    def _publish_state(self) -> None:
+        msg = state_message(self.sim.state(), self.leader_stamp, self.paused, self.cfg.lockstep)
+        self.state_pub.put(encode(msg))
+
+    def _step(self) -> None:
+        t0 = time.perf_counter()
+        self.sim.step_control()
+        self.physics_wall += time.perf_counter() - t0
+
+    def run(self) -> None:
+        self.svc.install_signal_handlers()
+        self.svc.announce()
+        self.log.info("running in %s; holding the standing posture until robot/command arrives",
+                      "lockstep" if self.cfg.lockstep else "real time")
+        if self.cfg.lockstep:
+            self._run_lockstep()
+        else:
+            self._run_realtime()
+        self.log.info("stopped at tick %d (t = %.2f s)", self.sim.tick, self.sim.data.time)
+
+    def _done(self) -> bool:
+        return self.svc.stop.is_set() or (self.cfg.max_ticks > 0 and self.sim.tick >= self.cfg.max_ticks)
+
+    def _run_realtime(self) -> None:
+        dt = self.cfg.sim.dt_control
+        schedule = Schedule(dt)
+        last_paused_pub = 0.0
+        while not self._done():
+            now = time.monotonic()
+            self._answer_queries()
+            self._apply_leader_inputs(now)
+            item = self.commands.take()
+            if item is not None:
+                self._apply_command(item, None)
+            if not self.holding and now - self.command_last_wall > self.cfg.command_timeout:
+                self.sim.hold()
+                self.holding = True
+                self.svc.report(self.svc.keys.robot_command,
+                                f"no robot/command for {1e3 * (now - self.command_last_wall):.0f} ms "
+                                f"(limit {1e3 * self.cfg.command_timeout:.0f} ms): holding the last safe targets",
+                                self.sim.data.time)
+            if self.paused:
+                if now - last_paused_pub >= self.cfg.paused_state_period:
+                    self._publish_state()
+                    last_paused_pub = now
+                self.command_last_wall = now  # no commands are expected while paused
+            else:
+                self._step()
+                self._publish_state()
+            schedule.sleep(self.svc.stop)
+            if schedule.overruns and schedule.overruns % 200 == 1:
+                self.log.warning("%d ticks overran the %.1f ms period", schedule.overruns, 1e3 * dt)
+
+    def _run_lockstep(self) -> None:
+        self._publish_state()
+        waiting_since = time.monotonic()
+        reported = False
+        while not self._done():
+            self._answer_queries()
+            if self.paused:
+                self.svc.stop.wait(self.cfg.paused_state_period)
+                self._publish_state()
+                waiting_since = time.monotonic()
+                continue
+            item = self.commands.wait(0.05)
+            now = time.monotonic()
+            if item is not None and self._apply_command(item, self.sim.tick):
+                self._apply_leader_inputs(now)
+                self._step()
+                self._publish_state()
+                waiting_since = now
+                reported = False
+                continue
+            self._apply_leader_inputs(now)
+            if now - waiting_since > self.cfg.lockstep_timeout:
+                if not reported:
+                    self.svc.report(self.svc.keys.robot_command,
+                                    f"no robot/command answering tick {self.sim.tick} for "
+                                    f"{self.cfg.lockstep_timeout} s: holding (lockstep waits for the controller)",
+                                    self.sim.data.time)
+                    reported = True
+                self.sim.hold()
+                self._publish_state()
+                waiting_since = now
+
+    def close(self) -> None:
+        self.svc.close()
+
+
+def run(args: argparse.Namespace) -> int:
+    log = setup_logging("sim", args.verbose)
+    cfg = cfg_from_args(args)
+    service = SimService(cfg, zenoh_cfg_from_args(args), log)
+    try:
+        service.run()
+    finally:
+        service.close()
+    return 0
