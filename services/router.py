@@ -28,7 +28,8 @@ def run(args: argparse.Namespace) -> int:
         signal.signal(sig, lambda *_: stop.set())
     session = open_session(cfg)
     log.info("zenoh router %s listening on %s", session.info.zid(), ", ".join(cfg.listen))
-    stop.wait()
+    while not stop.wait(0.2):  # a timed wait lets the signal handler run promptly
+        pass
     session.close()
     log.info("stopped")
     return 0

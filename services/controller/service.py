@@ -1,0 +1,213 @@
+"""`cocarry controller`: the controller service. A thin zenoh shell around `CarryController`.
+
+Reads `sim/state`, answers each tick with `robot/command` and `controller/telemetry`, and serves
+`controller/mode`, `controller/config` and `controller/plan`. Slow work (walking replans) runs
+after the tick's command is out, so it never delays a tick. Re-initialises when the simulator's
+ticks restart (a reset or a new simulator) and, when itself restarted, picks up from the current
+`sim/state`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import zenoh
+
+from protocol.client import QueryFailed, RigClient
+from protocol.codec import ProtocolError, decode, encode
+from protocol.keys import DEFAULT_RIG
+from protocol.messages import (
+    MODES,
+    ConfigReply,
+    ControllerTelemetry,
+    ModeReply,
+    Plan,
+    PlanReply,
+    RobotCommand,
+    SimModel,
+    SimState,
+    Support,
+)
+from protocol.session import ZenohCfg, add_zenoh_args, zenoh_cfg_from_args
+from services.controller.carry import CarryCfg, CarryController, CarryTelemetry, apply_updates, params
+from services.runtime import Inbox, LatestSlot, Received, Service, reply, reply_error, setup_logging
+from sim.robot import load_description
+
+
+def add_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--rig", default=DEFAULT_RIG)
+    parser.add_argument("--control-mode", choices=MODES, default="follower",
+                        help="planner at start (--mode is the zenoh session mode)")
+    parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                        help="set a gain or planner parameter at start (repeatable), e.g. --set k_xy=40")
+    parser.add_argument("-v", "--verbose", action="store_true")
+    add_zenoh_args(parser)
+
+
+def parse_assignments(items: list[str]) -> dict[str, str]:
+    out = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or not name:
+            raise ValueError(f"--set {item!r}: expected NAME=VALUE")
+        out[name.strip()] = value.strip()
+    return out
+
+
+def telemetry_message(tel: CarryTelemetry, cycle_ms: float) -> ControllerTelemetry:
+    return ControllerTelemetry(
+        t=tel.t, tick=tel.tick, mode=tel.mode, fsm=tel.fsm, x=tel.x, x_d=tel.x_d, x_0=tel.x_0, X=tel.X,
+        xdot=tel.v, v_d=tel.v_d, V=tel.V, F=tel.F, F_passive=tel.F_passive, cycle_ms=cycle_ms,
+        walking=bool(tel.walking), walk_vx=float(tel.walk_vx), hands_pos=tuple(float(v) for v in tel.hands_pos),
+        supports=tuple(Support(x=float(x), y=float(y), yaw=float(yaw), side=str(side))
+                       for x, y, yaw, side in tel.supports),
+    )
+
+
+class ControllerService:
+    """The zenoh shell around one `CarryController`."""
+
+    def __init__(self, rig: str, zcfg: ZenohCfg, mode: str, cfg: CarryCfg, log) -> None:
+        self.log = log
+        self.cfg = cfg
+        self.mode = mode
+        self.urdf_path = load_description().urdf_path
+        self.svc = Service("controller", rig, zcfg, log)
+        keys = self.svc.keys
+        self.client = RigClient(rig, session=self.svc.session)
+        self.states: LatestSlot[Received] = LatestSlot()
+        self.queries: Inbox[zenoh.Query] = Inbox(maxlen=64)
+        self.svc.subscribe(keys.sim_state, self.states.put)
+        for key in (keys.controller_mode, keys.controller_config, keys.controller_plan):
+            self.svc.queryable(key, self.queries)
+        self.command_pub = self.svc.publisher(keys.robot_command)
+        self.telemetry_pub = self.svc.publisher(keys.controller_telemetry)
+        self.model: SimModel | None = None
+        self.core: CarryController | None = None
+        self.last_tick = -1
+        self.t_sim = 0.0  # [s] simulation time of the last answered state
+        self.plan: tuple[tuple[str, float, float], ...] = ()
+
+    # -- set-up -----------------------------------------------------------------------------
+    def _fetch_model(self) -> SimModel | None:
+        try:
+            return self.client.model(timeout=2.0)
+        except (QueryFailed, ProtocolError) as exc:
+            self.log.info("waiting for the simulator's sim/model (%s)", exc)
+            return None
+
+    def _init_core(self, state: SimState) -> None:
+        if self.model is None or state.tick == 0:
+            model = self._fetch_model()
+            if model is None:
+                return
+            self.model = model
+        t0 = time.perf_counter()
+        self.core = CarryController(self.cfg, self.model, state, self.urdf_path)
+        if self.mode != "follower":
+            self.core.set_mode(self.mode)
+        if self.plan:
+            self.core.set_plan(self.plan)
+        self.log.info("controller initialised from sim/state tick %d in %.2f s (mode %s)", state.tick,
+                      time.perf_counter() - t0, self.mode)
+
+    # -- queries ----------------------------------------------------------------------------
+    def _answer_queries(self, t: float) -> None:
+        for query in self.queries.drain():
+            suffix = self.svc.keys.suffix_of(str(query.key_expr))
+            try:
+                if suffix == "controller/mode":
+                    self._mode_query(query, t)
+                elif suffix == "controller/config":
+                    self._config_query(query, t)
+                elif suffix == "controller/plan":
+                    self._plan_query(query, t)
+            except (ValueError, ProtocolError) as exc:
+                reason = exc.reason if isinstance(exc, ProtocolError) else str(exc)
+                field = f"field '{exc.field}': " if isinstance(exc, ProtocolError) and exc.field else ""
+                self.svc.report(str(query.key_expr), f"{field}{reason}", t)
+                reply_error(query, "controller", f"{field}{reason}", t)
+            finally:
+                query.drop()
+
+    def _mode_query(self, query: zenoh.Query, t: float) -> None:
+        value = query.parameters.get("set")
+        if value is not None:
+            if value not in MODES:
+                raise ValueError(f"parameter 'set': {value!r} is not one of {', '.join(MODES)}")
+            if self.core is not None:
+                self.core.set_mode(value)
+            if value != self.mode:
+                self.log.info("mode %s -> %s", self.mode, value)
+            self.mode = value
+        reply(query, ModeReply(t=t, mode=self.mode))
+
+    def _config_query(self, query: zenoh.Query, t: float) -> None:
+        updates = {k: v for k, v in query.parameters if not k.startswith("_")}
+        if updates:
+            cfg = apply_updates(self.cfg, updates)  # raises ValueError naming the parameter
+            self.cfg = cfg
+            if self.core is not None:
+                self.core.set_cfg(cfg)
+            self.log.info("config: %s", ", ".join(f"{k}={v}" for k, v in updates.items()))
+        reply(query, ConfigReply(t=t, params=params(self.cfg)))
+
+    def _plan_query(self, query: zenoh.Query, t: float) -> None:
+        if query.payload is None:
+            raise ValueError("a controller/plan query needs a Plan payload (msgpack map with 'primitives')")
+        plan = decode(str(query.key_expr), Plan, query.payload.to_bytes())
+        if not plan.primitives:
+            raise ValueError("field 'primitives': the sequence is empty")
+        prims = tuple((p.kind, p.V, p.T) for p in plan.primitives)
+        duration = self.core.set_plan(prims) if self.core is not None else sum(p.T for p in plan.primitives)
+        self.plan = prims
+        self.log.info("plan of %d primitives (%.1f s) accepted", len(prims), duration)
+        reply(query, PlanReply(t=t, ok=True, n=len(prims), duration=float(duration)))
+
+    # -- loop -------------------------------------------------------------------------------
+    def run(self) -> None:
+        self.svc.install_signal_handlers()
+        self.svc.announce()
+        waiting_logged = False
+        while not self.svc.stop.is_set():
+            item = self.states.wait(0.1)
+            self._answer_queries(self.t_sim)
+            if item is None:
+                if not waiting_logged and self.core is None:
+                    self.log.info("waiting for sim/state on %s", self.svc.keys.sim_state)
+                    waiting_logged = True
+                continue
+            state = self.svc.decode_or_report(item, SimState)
+            if state is None:
+                continue
+            if state.tick == self.last_tick:
+                continue  # a republished state (paused, or lockstep waiting): already answered
+            if self.core is None or state.tick < self.last_tick:
+                if self.core is not None:
+                    self.log.info("sim ticks restarted (%d -> %d): re-initialising", self.last_tick, state.tick)
+                self._init_core(state)
+                if self.core is None:
+                    continue
+            t0 = time.perf_counter()
+            out = self.core.step(state)
+            cycle_ms = 1e3 * (time.perf_counter() - t0)
+            self.command_pub.put(encode(RobotCommand(t=state.t, tick=state.tick, q=tuple(out.q_target))))
+            self.telemetry_pub.put(encode(telemetry_message(out.telemetry, cycle_ms)))
+            self.last_tick = state.tick
+            self.t_sim = state.t
+            self.core.do_pending_work()
+
+    def close(self) -> None:
+        self.svc.close()
+
+
+def run(args: argparse.Namespace) -> int:
+    log = setup_logging("controller", args.verbose)
+    cfg = apply_updates(CarryCfg(), parse_assignments(args.set)) if args.set else CarryCfg()
+    service = ControllerService(args.rig, zenoh_cfg_from_args(args), args.control_mode, cfg, log)
+    try:
+        service.run()
+    finally:
+        service.close()
+    return 0
