@@ -166,12 +166,60 @@ def bench_protocol(n: int = 2000, rounds: int = 4) -> dict:
     return out
 
 
+def bench_sim(ticks: int = 3000) -> dict:
+    """The simulator service stepping as fast as it can while publishing every `sim/state`
+    (free run, no controller), beside bare `mj_step` on the same model in this process."""
+    import mujoco
+
+    from protocol.client import RigClient
+    from protocol.session import ZenohCfg
+    from sim import Simulator
+
+    sim = Simulator()
+    n_sub = sim.cfg.n_substeps
+    router = Router()
+    rig = f"bench{os.getpid()}"
+    proc = subprocess.Popen([sys.executable, "-m", "services.cli", "sim", "--rig", rig, "--connect",
+                             router.endpoint, "--free-run", "--max-ticks", str(ticks + 100_000)],
+                            cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True, preexec_fn=die_with_parent)
+    client = RigClient(rig, ZenohCfg(connect=(router.endpoint,)))
+    try:
+        client.wait_alive(["sim"], timeout=60)
+        first = client.wait_state(timeout=10)
+        marks: list[tuple[int, float]] = []
+        client.on_state(lambda s: marks.append((s.tick, time.perf_counter())))
+        client.wait_state(timeout=60, predicate=lambda s: s.tick >= first.tick + ticks)
+        sim_rss = rss_mb(proc.pid)
+    finally:
+        client.close()
+        terminate(proc)
+        router.close()
+    (k0, t0), (k1, t1) = marks[0], marks[-1]
+    service_rate = (k1 - k0) * n_sub / (t1 - t0)
+    m, d = sim.model, sim.data
+    n_bare = (k1 - k0) * n_sub
+    t_start = time.perf_counter()
+    for _ in range(n_bare):
+        mujoco.mj_step(m, d)
+    bare_rate = n_bare / (time.perf_counter() - t_start)
+    return {
+        "physics_steps_per_s": service_rate,
+        "bare_mujoco_steps_per_s": bare_rate,
+        "sim_service_to_bare_ratio": service_rate / bare_rate,
+        "sim_rss_mb": sim_rss,
+    }
+
+
 SECTIONS: dict[str, Callable[[], dict]] = {
     "protocol": bench_protocol,
+    "sim": bench_sim,
 }
 
 GOALS: list[Goal] = [
     Goal("protocol/raw round-trip p50 ratio <= 1.3", lambda r: r["protocol_to_raw_rtt_ratio"] <= 1.3),
+    Goal("simulator service >= 80% of bare mj_step", lambda r: r["sim_service_to_bare_ratio"] >= 0.8),
+    Goal("simulator RSS < 400 MB", lambda r: r["sim_rss_mb"] < 400),
 ]
 
 

@@ -210,7 +210,10 @@ def _decode_fields(key: str, cls: type[M], data: Any, prefix: str = "") -> M:
 
 
 def _encode_value(value: Any, spec: Spec) -> Any:
-    if spec.kind in ("vec",):
+    if spec.kind == "vec":
+        # numpy arrays (the simulator's state) convert in C; other sequences element by element
+        if getattr(getattr(value, "dtype", None), "kind", None) == "f":
+            return value.tolist()
         return [float(x) for x in value]
     if spec.kind in ("bools",):
         return [bool(x) for x in value]

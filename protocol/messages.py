@@ -1,6 +1,7 @@
 """Every message of protocol v1: one frozen dataclass per key (see protocol/README.md).
 
-Each field declares its wire shape (`protocol.codec` spec helpers); vectors are tuples of floats,
+Each field declares its wire shape (`protocol.codec` spec helpers); vectors are tuples of floats
+when decoded (a sender may fill them with float numpy arrays, which encode faster),
 quaternions `(w, x, y, z)`, frames are world unless said otherwise, SI units. `t` is seconds:
 simulation time for what the simulator and controller publish, wall-clock time for clients.
 """

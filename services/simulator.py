@@ -40,6 +40,7 @@ class SimServiceCfg:
     leader_stale: float = 0.250  # [s] wall time after which the leader's last target is stale
     paused_state_period: float = 0.1  # [s] how often state is republished while paused
     max_ticks: int = 0  # stop after this many ticks (0: run until stopped); for benchmarks
+    free_run: bool = False  # step as fast as possible, commands optional (benchmarks)
     sim: SimCfg = field(default_factory=SimCfg)
 
 
@@ -56,6 +57,7 @@ def add_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--command-timeout", type=float, default=SimServiceCfg.command_timeout,
                         help="[s] real time without commands before holding")
     parser.add_argument("--max-ticks", type=int, default=0, help=argparse.SUPPRESS)
+    parser.add_argument("--free-run", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("-v", "--verbose", action="store_true")
     add_zenoh_args(parser)
 
@@ -76,17 +78,18 @@ def cfg_from_args(args: argparse.Namespace) -> SimServiceCfg:
     return SimServiceCfg(
         rig=args.rig, lockstep=args.lockstep,
         command_timeout=positive("command-timeout", args.command_timeout, 10.0),
-        max_ticks=args.max_ticks,
+        max_ticks=args.max_ticks, free_run=args.free_run,
         sim=dataclasses.replace(SimCfg(), beam=beam, leader=leader),
     )
 
 
 def state_message(s: SimulatorState, leader_stamp: float, paused: bool, lockstep: bool) -> SimState:
+    """The wire message of a simulator state (its vectors stay numpy arrays: encoded in C)."""
     return SimState(
-        t=s.t, tick=s.tick, base_pos=tuple(s.base_pos), base_quat=tuple(s.base_quat),
-        q=tuple(s.q), dq=tuple(s.dq), beam_pos=tuple(s.beam_pos), beam_quat=tuple(s.beam_quat),
-        beam_vel=tuple(s.beam_vel), wrench_left=tuple(s.wrench_left), wrench_right=tuple(s.wrench_right),
-        leader_force=tuple(s.leader_force), leader_target=tuple(s.leader_target),
+        t=s.t, tick=s.tick, base_pos=s.base_pos, base_quat=s.base_quat,
+        q=s.q, dq=s.dq, beam_pos=s.beam_pos, beam_quat=s.beam_quat,
+        beam_vel=s.beam_vel, wrench_left=s.wrench_left, wrench_right=s.wrench_right,
+        leader_force=s.leader_force, leader_target=s.leader_target,
         leader_active=s.leader_active, feet_contact=tuple(s.feet_contact), fallen=s.fallen,
         leader_stamp=leader_stamp, peak_torque_ratio=s.peak_torque_ratio, paused=paused, lockstep=lockstep,
     )
@@ -222,7 +225,9 @@ class SimService:
         self.svc.announce()
         self.log.info("running in %s; holding the standing posture until robot/command arrives",
                       "lockstep" if self.cfg.lockstep else "real time")
-        if self.cfg.lockstep:
+        if self.cfg.free_run:
+            self._run_free()
+        elif self.cfg.lockstep:
             self._run_lockstep()
         else:
             self._run_realtime()
@@ -260,6 +265,19 @@ class SimService:
             schedule.sleep(self.svc.stop)
             if schedule.overruns and schedule.overruns % 200 == 1:
                 self.log.warning("%d ticks overran the %.1f ms period", schedule.overruns, 1e3 * dt)
+
+    def _run_free(self) -> None:
+        """Step as fast as the machine allows, publishing every state (the service's stepping
+        rate, for `cocarry bench`); commands are applied when they come."""
+        while not self._done():
+            now = time.monotonic()
+            self._answer_queries()
+            self._apply_leader_inputs(now)
+            item = self.commands.take()
+            if item is not None:
+                self._apply_command(item, None)
+            self._step()
+            self._publish_state()
 
     def _run_lockstep(self) -> None:
         self._publish_state()

@@ -1,0 +1,152 @@
+"""The simulator service over zenoh: refusals on errors/sim, stale inputs, lockstep determinism."""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import msgpack
+import pytest
+
+from protocol.client import RigClient
+from protocol.codec import encode
+from protocol.messages import ErrorReport, RobotCommand, SimState
+from protocol.session import ZenohCfg
+from tests.conftest import cocarry, stop
+
+
+class Errors:
+    """Collects errors/sim reports."""
+
+    def __init__(self, client: RigClient) -> None:
+        self.items: list[ErrorReport] = []
+        self._lock = threading.Lock()
+        client.on_error(self._add)
+
+    def _add(self, e: ErrorReport) -> None:
+        with self._lock:
+            self.items.append(e)
+
+    def wait_for(self, text: str, timeout: float = 10.0) -> ErrorReport:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            with self._lock:
+                for e in self.items:
+                    if text in e.reason:
+                        return e
+            time.sleep(0.02)
+        raise AssertionError(f"no error report containing {text!r}; got {[e.reason for e in self.items]}")
+
+
+@pytest.fixture
+def realtime_sim(router: str):
+    proc = cocarry("sim", "--rig", "simrt", "--connect", router)
+    client = RigClient("simrt", ZenohCfg(connect=(router,)))
+    try:
+        client.wait_alive(["sim"], timeout=120)
+        yield client
+    finally:
+        client.close()
+        assert stop(proc) == 0
+
+
+def test_bad_commands_are_refused_with_the_field_and_the_service_keeps_stepping(realtime_sim: RigClient) -> None:
+    client = realtime_sim
+    errors = Errors(client)
+    model = client.model()
+    n = len(model.joint_names)
+    pub = client.session.declare_publisher(client.keys.robot_command)
+    before = client.wait_state()
+
+    pub.put(encode(RobotCommand(t=0.0, tick=before.tick, q=tuple(model.standing_q[:-1]))))
+    e = errors.wait_for(f"expected {n}")
+    assert e.service == "sim" and e.key.endswith("robot/command")
+
+    q_nan = list(model.standing_q)
+    q_nan[3] = math.nan
+    pub.put(msgpack.packb({"v": 1, "t": 0.0, "tick": before.tick, "q": q_nan}))
+    assert "q[3]" in errors.wait_for("must be finite").reason
+
+    q_far = list(model.standing_q)
+    q_far[0] = model.joint_upper[0] + 0.5
+    pub.put(encode(RobotCommand(t=0.0, tick=before.tick, q=tuple(q_far))))
+    errors.wait_for("limit")
+
+    pub.put(msgpack.packb({"v": 7, "t": 0.0, "tick": 0, "q": list(model.standing_q)}))
+    errors.wait_for("protocol version 7 is not supported")
+
+    after = client.wait_state(predicate=lambda s: s.tick > before.tick + 50)
+    assert not after.fallen
+    # none of the refused targets reached the physics: the robot still stands where it stood
+    assert math.dist(after.base_pos, before.base_pos) < 0.01
+
+
+def test_stale_leader_holds_still_and_is_reported(realtime_sim: RigClient) -> None:
+    client = realtime_sim
+    errors = Errors(client)
+    model = client.model()
+    x0, y0, z0 = model.leader_handle_pos
+    client.send_leader((x0 + 0.05, y0, z0), grip=True)
+    active = client.wait_state(predicate=lambda s: s.leader_active)
+    assert active.leader_stamp > 0
+    report = errors.wait_for("the leader's hand holds still")
+    assert report.key.endswith("leader/hand")
+    still = client.wait_state(predicate=lambda s: not s.leader_active)
+    later = client.wait_state(predicate=lambda s: s.tick > still.tick + 40)
+    # the person stops where they are: the hand target does not run away
+    assert math.dist(later.leader_target, still.leader_target) < 0.01
+    # a bad leader target is refused, naming the field
+    client.session.put(client.keys.leader_hand, msgpack.packb({"v": 1, "t": 1.0, "pos": [0, 0], "grip": True}))
+    assert "pos" in errors.wait_for("expected 3 elements").reason
+
+
+def test_commands_that_stop_make_the_robot_hold_and_are_reported(realtime_sim: RigClient) -> None:
+    client = realtime_sim
+    errors = Errors(client)
+    model = client.model()
+    pub = client.session.declare_publisher(client.keys.robot_command)
+    state = client.wait_state()
+    for _ in range(20):  # a controller that answers a few ticks, then dies
+        pub.put(encode(RobotCommand(t=state.t, tick=state.tick, q=model.standing_q)))
+        state = client.wait_state()
+    errors.wait_for("holding the last safe targets")
+    later = client.wait_state(predicate=lambda s: s.tick > state.tick + 100)
+    assert not later.fallen
+
+
+def _run_lockstep(client: RigClient, q: tuple[float, ...], ticks: int) -> list[SimState]:
+    """Answer `ticks` states with `q`, as a lockstep controller would; returns the states."""
+    pub = client.session.declare_publisher(client.keys.robot_command)
+    states = [client.wait_state(predicate=lambda s: s.tick == 0, timeout=10)]
+    for k in range(ticks):
+        pub.put(encode(RobotCommand(t=states[-1].t, tick=states[-1].tick, q=q)))
+        states.append(client.wait_state(predicate=lambda s, k=k: s.tick == k + 1, timeout=10))
+    pub.undeclare()
+    return states
+
+
+def test_lockstep_steps_only_when_answered_and_is_bit_identical_after_reset(router: str) -> None:
+    proc = cocarry("sim", "--rig", "simls", "--connect", router, "--lockstep")
+    client = RigClient("simls", ZenohCfg(connect=(router,)))
+    try:
+        client.wait_alive(["sim"], timeout=120)
+        model = client.model()
+        assert model.lockstep
+        client.reset()
+        # unanswered, the world does not move on
+        waiting = client.wait_state()
+        assert waiting.tick == 0 and waiting.lockstep
+        q = tuple(v + (0.05 if name.startswith("arm_left") else 0.0)
+                  for name, v in zip(model.joint_names, model.standing_q, strict=True))
+        first = _run_lockstep(client, q, 120)
+        client.reset()
+        second = _run_lockstep(client, q, 120)
+        assert [s.tick for s in first] == list(range(121))
+        for a, b in zip(first, second, strict=True):
+            assert a.q == b.q and a.base_pos == b.base_pos and a.wrench_left == b.wrench_left
+            assert a.t == b.t
+        assert first[-1].q != first[0].q  # the command really moved the arm
+    finally:
+        client.close()
+        assert stop(proc) == 0
