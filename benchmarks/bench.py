@@ -211,15 +211,62 @@ def bench_sim(ticks: int = 3000) -> dict:
     }
 
 
+def bench_lockstep(sim_seconds: float = 12.0, wall_limit: float = 120.0) -> dict:
+    """Simulated seconds per wall second of router + simulator + controller in lockstep over zenoh
+    (200 Hz control), with a leader walking the beam forward so that the walker replans."""
+    from protocol.client import RigClient
+    from protocol.session import ZenohCfg
+
+    port = free_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    rig = f"benchls{os.getpid()}"
+    up = subprocess.Popen([sys.executable, "-m", "services.cli", "up", "--headless", "--lockstep", "--rig", rig,
+                           "--listen", endpoint], cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                          start_new_session=True, preexec_fn=die_with_parent)
+    try:
+        wait_port(port, timeout=30)
+        client = RigClient(rig, ZenohCfg(connect=(endpoint,)))
+        try:
+            client.wait_alive(["sim", "controller"], timeout=120)
+            x0, y0, z0 = client.model().leader_handle_pos
+            state = client.wait_state(timeout=30, predicate=lambda s: s.tick > 0)
+            controller_pid = _pid_of(f"services.cli controller --rig {rig}")
+            t_sim0, t_wall0 = state.t, time.perf_counter()
+            while state.t - t_sim0 < sim_seconds and time.perf_counter() - t_wall0 < wall_limit:
+                dx = min(1.0, 0.15 * max(0.0, state.t - t_sim0 - 1.0))  # a leader walking forward
+                client.send_leader((x0 + dx, y0, z0), grip=True)
+                state = client.wait_state(timeout=10)
+            rtf = (state.t - t_sim0) / (time.perf_counter() - t_wall0)
+            controller_rss = rss_mb(controller_pid) if controller_pid else float("nan")
+        finally:
+            client.close()
+    finally:
+        terminate(up, timeout=30)
+    return {"lockstep_rtf": rtf, "lockstep_fallen": bool(state.fallen), "controller_rss_mb": controller_rss}
+
+
+def _pid_of(fragment: str) -> int | None:
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                if fragment in (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode():
+                    return int(entry.name)
+            except OSError:
+                continue
+    return None
+
+
 SECTIONS: dict[str, Callable[[], dict]] = {
     "protocol": bench_protocol,
     "sim": bench_sim,
+    "lockstep": bench_lockstep,
 }
 
 GOALS: list[Goal] = [
     Goal("protocol/raw round-trip p50 ratio <= 1.3", lambda r: r["protocol_to_raw_rtt_ratio"] <= 1.3),
     Goal("simulator service >= 80% of bare mj_step", lambda r: r["sim_service_to_bare_ratio"] >= 0.8),
     Goal("simulator RSS < 400 MB", lambda r: r["sim_rss_mb"] < 400),
+    Goal("lockstep >= 10x real time", lambda r: r["lockstep_rtf"] >= 10.0),
 ]
 
 
