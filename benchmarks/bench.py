@@ -211,7 +211,7 @@ def bench_sim(ticks: int = 3000) -> dict:
     }
 
 
-def bench_lockstep(sim_seconds: float = 12.0, wall_limit: float = 120.0) -> dict:
+def bench_lockstep(sim_seconds: float = 12.0, wall_limit: float = 120.0, service_mode: str = "client") -> dict:
     """Simulated seconds per wall second of router + simulator + controller in lockstep over zenoh
     (200 Hz control), with a leader walking the beam forward so that the walker replans."""
     from protocol.client import RigClient
@@ -221,7 +221,7 @@ def bench_lockstep(sim_seconds: float = 12.0, wall_limit: float = 120.0) -> dict
     endpoint = f"tcp/127.0.0.1:{port}"
     rig = f"benchls{os.getpid()}"
     up = subprocess.Popen([sys.executable, "-m", "services.cli", "up", "--headless", "--lockstep", "--rig", rig,
-                           "--listen", endpoint], cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                           "--listen", endpoint, "--service-mode", service_mode], cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                           start_new_session=True, preexec_fn=die_with_parent)
     try:
         wait_port(port, timeout=30)

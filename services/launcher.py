@@ -32,6 +32,9 @@ def add_args(parser: argparse.ArgumentParser) -> None:
                         help=f"the router's endpoint (default {DEFAULT_ROUTER_ENDPOINT})")
     parser.add_argument("--ui-port", type=int, default=8080, help="web UI port (default 8080)")
     parser.add_argument("--ui-host", default="127.0.0.1", help="web UI bind address (default 127.0.0.1)")
+    parser.add_argument("--service-mode", choices=("client", "peer"), default="client",
+                        help="zenoh mode of the services: clients of the router, or peers that also "
+                             "connect to each other directly (one hop less)")
     parser.add_argument("--no-router", action="store_true",
                         help="connect to a router already listening on --listen instead of starting one")
     parser.add_argument("--ready-timeout", type=float, default=90.0,
@@ -114,7 +117,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--ui-port: {args.ui_port} is not a TCP port (1-65535)")
     host, port = _endpoint_host_port(args.listen)
     exe = [sys.executable, "-m", "services.cli"]
-    common = ["--rig", args.rig, "--connect", args.listen]
+    common = ["--rig", args.rig, "--connect", args.listen, "--mode", args.service_mode]
     children: list[Child] = []
     if not args.no_router:
         children.append(Child("router", exe + ["router", "--listen", args.listen]))
