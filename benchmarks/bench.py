@@ -220,8 +220,9 @@ def bench_lockstep(sim_seconds: float = 12.0, wall_limit: float = 120.0, service
     port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     rig = f"benchls{os.getpid()}"
-    up = subprocess.Popen([sys.executable, "-m", "services.cli", "up", "--headless", "--lockstep", "--rig", rig,
-                           "--listen", endpoint, "--service-mode", service_mode], cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    argv = [sys.executable, "-m", "services.cli", "up", "--headless", "--lockstep", "--rig", rig,
+            "--listen", endpoint, "--service-mode", service_mode]
+    up = subprocess.Popen(argv, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                           start_new_session=True, preexec_fn=die_with_parent)
     try:
         wait_port(port, timeout=30)

@@ -111,6 +111,7 @@ class FollowerCfg:
     serves both signs of motion. Braking is detected when u < min(v_brake, brake_fraction·U), U
     being |V| in state V and the peak u since entering TV in state TV: a slow-down to a speed that
     is still above v_brake (or above brake_fraction of the planned speed) is not a stop.
+    With v_filter_tau > 0 the FSM sees v low-passed (`planners.FollowerPlanner`).
     """
 
     T: float = _num(1.0, 0.0, 60.0, lo_open=True)  # primitive duration T of the FSM [s]
@@ -118,6 +119,10 @@ class FollowerCfg:
     v_start: float = _num(0.05, 0.0, 1.0, lo_open=True)  # |v| above this in state 0 is a start [m/s]
     v_brake: float = _num(0.06, 0.0, 1.0, lo_open=True)  # absolute braking threshold on u [m/s]
     brake_fraction: float = _num(0.5, 0.0, 1.0, lo_open=True)  # relative braking threshold [-]
+    # Time constant of a first-order low-pass on the v the FSM sees [s]; 0 is the paper's raw v.
+    # Stepping shakes the object velocity (the paper's Fig. 6 oscillations): one noisy sample of v
+    # would become V for a whole T.
+    v_filter_tau: float = _num(0.0, 0.0, 5.0)
 
     def __post_init__(self) -> None:
         _validate(self)

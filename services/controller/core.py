@@ -6,7 +6,10 @@ tick (zero-order hold, so x trails a ramp x_d by about dt/2):
 
 1. the admittance integrates eq. (2) over dt from the measured wrist forces;
 2. the hands are clamped to the optional reach box (anti-windup), which marks the tick saturated;
-3. the planner steps from the new x, ẋ, and eq. (3) (or the planner's override) gives x_0.
+3. the planner steps from the new x, ẋ; with a reach box and an axis along a world axis, x_d is
+   kept inside the box too (a planner with `shift_x_d`): a plan that runs ahead of the hands'
+   reach would otherwise leave a lasting k·(x_d - x) force once the motion is over;
+4. eq. (3) (or the planner's override) gives x_0.
 
 Everything reported is at the tick's end time t. Planners can be switched at any tick
 (Section III-C): the new planner starts from the current x_d, v_d, a_d, so x_d does not jump.
@@ -89,10 +92,20 @@ class AdmittanceController:
         self.admittance.cfg = cfg.admittance
         self.planner.set_cfg(cfg)
 
-    def step(self, F_meas_world, dt: float, reach=None) -> ControllerTelemetry:
+    def _axis_bounds(self, lo_world, hi_world) -> tuple[float, float] | None:
+        """The reach box's range along the axis, when the axis is a world axis (else None)."""
+        i = int(np.argmax(np.abs(self.axis)))
+        if abs(abs(self.axis[i]) - 1.0) > _AXIS_EPS:
+            return None
+        lo, hi = float(np.asarray(lo_world)[i]), float(np.asarray(hi_world)[i])
+        return (lo, hi) if self.axis[i] > 0 else (-hi, -lo)
+
+    def step(self, F_meas_world, dt: float, reach=None, hold: bool = False) -> ControllerTelemetry:
         """One tick of dt [s] from F_meas_world, the sum of the wrist forces robot-on-beam [N].
 
         `reach` is an optional (x_min_world, x_max_world) box for the hands [m] (anti-windup).
+        `hold` tells the planner that v says nothing about the partner this tick, as when the
+        hands are saturated (the follower FSM then neither starts, brakes nor samples V).
         """
         a = self.axis
         adm = self.admittance
@@ -109,7 +122,11 @@ class AdmittanceController:
         if was_estimating:
             plan = self._last
         else:
-            plan = self.planner.step(PlannerObs(s, v, F_axis, saturated), dt)
+            plan = self.planner.step(PlannerObs(s, v, F_axis, saturated or hold), dt)
+            if reach is not None and hasattr(self.planner, "shift_x_d"):
+                bounds = self._axis_bounds(*reach)
+                if bounds is not None and not bounds[0] <= plan.x_d <= bounds[1]:
+                    plan = self.planner.shift_x_d(min(max(plan.x_d, bounds[0]), bounds[1]) - plan.x_d)
             self._last = plan
         if plan.x_0 is not None:
             x_0_world = self._x_perp + plan.x_0 * a

@@ -11,6 +11,7 @@ time does not make x_d jump.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Protocol
@@ -67,7 +68,9 @@ def _plan(interp: Interpolator, **extra) -> PlanOutput:
 class FollowerPlanner:
     """Proactive follower of Section IV: FSM (IV-B) → V → interpolator (IV-A) → x_d.
 
-    Every primitive, FSM-made, lasts the FSM's T (`FollowerCfg.T`).
+    Every primitive, FSM-made, lasts the FSM's T (`FollowerCfg.T`). With
+    `FollowerCfg.v_filter_tau` > 0 the FSM sees v through an exact first-order low-pass, started
+    at v_d and held while the hands are saturated (v then says nothing about the partner).
     """
 
     name = "follower"
@@ -75,20 +78,33 @@ class FollowerPlanner:
     def __init__(self, follower: FollowerCfg, primitive: PrimitiveCfg):
         self.fsm = FollowerFsm(follower)
         self.interp = Interpolator(primitive)
+        self.v_filtered = 0.0  # [m/s]
 
     def reset(self, x_d: float, v_d: float = 0.0, a_d: float = 0.0) -> None:
         self.fsm.reset()
         self.interp.reset(x_d, v_d, a_d)
+        self.v_filtered = float(v_d)
+
+    def shift_x_d(self, dx: float) -> PlanOutput:
+        """Move x_d by dx [m] (the reach anti-windup); returns the shifted output of this step."""
+        self.interp.shift(dx)
+        return dataclasses.replace(self._out, x_d=self.interp.x_d)
 
     def set_cfg(self, cfg: ControllerCfg) -> None:
         self.fsm.cfg = cfg.follower
         self.interp.cfg = cfg.primitive
 
     def step(self, obs: PlannerObs, dt: float) -> PlanOutput:
-        out = self.fsm.step(obs.v, dt, obs.saturated)
+        tau = self.fsm.cfg.v_filter_tau
+        if tau <= 0.0:
+            self.v_filtered = obs.v
+        elif not obs.saturated:
+            self.v_filtered += (obs.v - self.v_filtered) * -math.expm1(-dt / tau)
+        out = self.fsm.step(self.v_filtered, dt, obs.saturated)
         self.interp.set_target(out.V, self.fsm.cfg.T)
         self.interp.step(dt)
-        return _plan(self.interp, fsm_state=out.state.value, events=out.events)
+        self._out = _plan(self.interp, fsm_state=out.state.value, events=out.events)
+        return self._out
 
 
 class _SequenceClock:
@@ -136,6 +152,11 @@ class StandalonePlanner:
         self.clock.tau = 0.0
         self.interp.reset(x_d, v_d, a_d)
 
+    def shift_x_d(self, dx: float) -> PlanOutput:
+        """Move x_d by dx [m] (the reach anti-windup); returns the shifted output of this step."""
+        self.interp.shift(dx)
+        return dataclasses.replace(self._out, x_d=self.interp.x_d)
+
     def set_cfg(self, cfg: ControllerCfg) -> None:
         self.clock.T_default = cfg.primitive.T
         self.interp.cfg = cfg.primitive
@@ -144,7 +165,8 @@ class StandalonePlanner:
         self.interp.set_target(*self.clock.target())
         self.interp.step(dt)
         self.clock.tau += dt
-        return _plan(self.interp)
+        self._out = _plan(self.interp)
+        return self._out
 
 
 class LeaderPlanner:
@@ -175,6 +197,11 @@ class LeaderPlanner:
         self.alpha = 1.0
         self.interp.reset(x_d, v_d, a_d)
 
+    def shift_x_d(self, dx: float) -> PlanOutput:
+        """Move x_d by dx [m] (the reach anti-windup); returns the shifted output of this step."""
+        self.interp.shift(dx)
+        return dataclasses.replace(self._out, x_d=self.interp.x_d)
+
     def set_cfg(self, cfg: ControllerCfg) -> None:
         self.cfg = cfg.leader
         self.clock.T_default = cfg.primitive.T
@@ -188,7 +215,8 @@ class LeaderPlanner:
         self.interp.set_target(self.alpha * V_seq, T)
         self.interp.step(dt)
         self.clock.tau += self.alpha * dt
-        return _plan(self.interp)
+        self._out = _plan(self.interp)
+        return self._out
 
 
 class PassivePlanner:

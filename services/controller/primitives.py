@@ -7,6 +7,7 @@ seconds". The `Interpolator` turns the current target V into a smooth desired mo
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -99,6 +100,11 @@ class Interpolator:
         self.V = float(V)
         self.T = self.cfg.T if T is None else float(T)
         self._start_segment()
+
+    def shift(self, dx: float) -> None:
+        """Move x_d by dx [m], keeping v_d, a_d, X and the transition in progress (anti-windup)."""
+        self.x_d += dx
+        self._segment = dataclasses.replace(self._segment, x0=self._segment.x0 + dx)
 
     def step(self, dt: float) -> None:
         """Advance x_d, v_d, a_d and X by dt [s]."""

@@ -1,7 +1,8 @@
 """The acceptance of the follower, end to end: `cocarry up --headless --lockstep` and a scripted
 leader that moves its hand 1 m forward at about 0.2 m/s, holds, comes back and holds.
 
-The robot must walk forward and back under the beam without falling, keep the beam level, and its
+The move is minimum-jerk (peak 0.2 m/s, the paper's V_default for HRP-2; the walking cap is
+0.18 m/s). The robot must walk forward and back under the beam without falling, keep the beam level, and its
 FSM must go 0 -> TV -> V -> T0 -> 0 once per motion with the motion's sign, while the leader's
 force stays moderate. The same task in `passive` mode runs for comparison.
 """
@@ -17,21 +18,20 @@ import pytest
 from protocol.client import RigClient
 from protocol.messages import ControllerTelemetry, SimState
 from protocol.session import ZenohCfg
-from services.profiles import ProfileOpts, paper
+from services.profiles import ProfileOpts, minjerk
 from tests.conftest import cocarry, free_port, stop, wait_port
 
 pytestmark = pytest.mark.e2e
 
 DISTANCE = 1.0  # [m]
 SPEED = 0.2  # [m/s]
-HOLD = 3.0  # [s] at the far point and at the end
+HOLD = 5.0  # [s] at the far point and at the end
 
 
 @dataclass
 class Run:
     states: list[SimState] = field(default_factory=list)
     telemetry: list[ControllerTelemetry] = field(default_factory=list)
-    t_moves: tuple[float, float] = (0.0, 0.0)  # [s] sim time the leader starts forward, back
 
 
 def pitch_deg(q: tuple[float, ...]) -> float:
@@ -56,11 +56,10 @@ def lead(mode: str) -> Run:
             client.on_telemetry(run.telemetry.append)
             model = client.model()
             x0, y0, z0 = model.leader_handle_pos
-            profile = paper(ProfileOpts(distance=DISTANCE, speed=SPEED, hold_start=2.0, hold_mid=HOLD,
-                                        hold_end=HOLD))
+            profile = minjerk(ProfileOpts(distance=DISTANCE, speed=SPEED, hold_start=2.0, hold_mid=HOLD,
+                                          hold_end=HOLD))
             state = client.wait_state(timeout=30)
             t0 = state.t
-            run.t_moves = (t0 + 2.0, t0 + 2.0 + DISTANCE / SPEED + HOLD)
             while state.t - t0 < profile.duration and not state.fallen:
                 dx, dy, dz = profile.offset(state.t - t0)
                 client.send_leader((x0 + dx, y0 + dy, z0 + dz), grip=True)
@@ -110,9 +109,10 @@ def test_follower_fsm_detects_each_motion_with_its_sign(follower_run: Run) -> No
 def test_follower_leader_force_stays_moderate(follower_run: Run) -> None:
     forces = [math.hypot(s.leader_force[0], s.leader_force[1]) for s in follower_run.states]
     rms = math.sqrt(sum(f * f for f in forces) / len(forces))
-    # a person pulling with one arm at a comfortable effort: tens of newtons, not the bound (150 N)
-    assert rms < 30.0
-    assert max(forces) < 80.0
+    # the proactive law should beat the passive damper's force at the leader's peak speed, b·V = 17 N
+    # (Fig. 7); the peak stays well below a person's one-arm effort and the sim's 150 N bound
+    assert rms < 17.0
+    assert max(forces) < 60.0
 
 
 def test_passive_follower_runs_for_comparison() -> None:

@@ -1,0 +1,94 @@
+"""Simulator + CarryController in one process at 200 Hz, with a leader walking the robot forward.
+
+    python -m benchmarks.inprocess [--seconds S]
+
+Reports the real-time factor of the whole loop and the controller's per-tick cost. The leader
+starts a 1 m minimum-jerk move (peak 0.2 m/s) after 0.5 s, so the robot walks and the walker
+replans every 0.1 s during most of the run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from services.controller.carry import CarryCfg, CarryController
+from sim import Simulator
+
+LEADER_ONSET = 0.5  # [s]
+LEADER_DISTANCE = 1.0  # [m]
+LEADER_DURATION = 9.375  # [s] minimum jerk: peak speed 1.875 D/T = 0.2 m/s
+
+
+def _leader_dx(t: float) -> float:
+    s = min(max((t - LEADER_ONSET) / LEADER_DURATION, 0.0), 1.0)
+    return LEADER_DISTANCE * s**3 * (10.0 - 15.0 * s + 6.0 * s * s)
+
+
+def bench_inprocess(sim_seconds: float = 10.0) -> dict:
+    """Run the loop for `sim_seconds` of simulated time and return its timings.
+
+    - inprocess_rtf: simulated seconds per wall second of the whole loop (leader, controller step,
+      replans, physics, state readout);
+    - controller_tick_p50_ms / _p99_ms: `CarryController.step` alone (admittance, FSM, walk
+      tasks, IK solve; a replan lands inside it only when it was not precomputed);
+    - controller_tick_with_replan_p50_ms / _p99_ms: step plus that tick's `do_pending_work`
+      (the walker's replans, ~every 0.1 s while walking);
+    - ik_solve_p50_ms / _p99_ms: placo's KinematicsSolver.solve + update_kinematics alone;
+    - replan_p50_ms / _p99_ms over the ticks that replanned, and their count.
+    """
+    sim = Simulator()
+    info = sim.model_info()
+    state = sim.state()
+    cc = CarryController(CarryCfg(), info, state, sim.description.urdf_path)
+    p_leader0 = np.array(info.leader_handle_pos)
+    n = round(sim_seconds / info.dt_control)
+    step_ms = np.empty(n)
+    work_ms = np.empty(n)
+    ik_ms = np.empty(n)
+    wall0 = time.perf_counter()
+    for k in range(n):
+        sim.set_leader_target(p_leader0 + np.array([_leader_dx(state.t), 0.0, 0.0]))
+        t0 = time.perf_counter()
+        out = cc.step(state)
+        t1 = time.perf_counter()
+        work = cc.do_pending_work()
+        step_ms[k] = (t1 - t0) * 1e3
+        work_ms[k] = work
+        ik_ms[k] = cc.walker.last_solve_ms
+        sim.apply_command(out.q_target)
+        sim.step_control()
+        state = sim.state()
+    wall = time.perf_counter() - wall0
+    replans = work_ms[work_ms > 0.0]
+    both = step_ms + work_ms
+    return {
+        "sim_seconds": sim_seconds,
+        "inprocess_rtf": sim_seconds / wall,
+        "controller_tick_p50_ms": float(np.percentile(step_ms, 50)),
+        "controller_tick_p99_ms": float(np.percentile(step_ms, 99)),
+        "controller_tick_with_replan_p50_ms": float(np.percentile(both, 50)),
+        "controller_tick_with_replan_p99_ms": float(np.percentile(both, 99)),
+        "ik_solve_p50_ms": float(np.percentile(ik_ms, 50)),
+        "ik_solve_p99_ms": float(np.percentile(ik_ms, 99)),
+        "replan_count": int(replans.size),
+        "replan_p50_ms": float(np.percentile(replans, 50)) if replans.size else 0.0,
+        "replan_p99_ms": float(np.percentile(replans, 99)) if replans.size else 0.0,
+        "fallen": bool(state.fallen),
+    }
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=10.0, help="simulated seconds")
+    args = parser.parse_args(argv)
+    results = bench_inprocess(args.seconds)
+    for key, value in results.items():
+        print(f"{key}: {value:.3f}" if isinstance(value, float) else f"{key}: {value}")
+    return results
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,519 @@
+"""The whole carrying controller, pure: admittance + planner + FSM (Sections III-IV) driving the
+reactive walker and whole-body IK (Section V-A), one control tick at a time.
+
+`CarryController.step(obs)` takes a simulator state (duck-typed: `sim.SimulatorState` or the wire's
+`protocol.messages.SimState`) and returns joint targets and the paper's signals. It opens no
+socket and starts no thread; the zenoh service wraps it.
+
+One tick:
+
+1. F_meas = sum of the wrist forces robot-on-beam (world);
+2. the admittance (eq. (2)) moves the hands' midpoint x, clamped to the arms' reach about the
+   planned CoM (anti-windup: at the clamp the FSM neither starts, brakes nor samples V, and x_d
+   stays in the box); while the walker closes a walk, the FSM does not start either (the
+   stopping body pushes the beam, which the wrists cannot tell from the partner);
+3. the planner (follower FSM, plan, or passive) gives x_d, V and, by eq. (3), x_0;
+4. the walker is commanded v_walk = V + k_c·dz(x - s_walk - (reach_nominal - walk_lead·V)),
+   capped at v_max, zero below v_walk_min. s_walk is the integral of the walk command since the
+   walker last stood, where the body will be: the walker trails it by ~1.1 s, so feeding back
+   the body itself would put that lag in the loop (the prototype's limit cycle); walk_lead·V
+   lets the command run ahead of the hands so that the lagging body keeps them near mid-reach.
+   It steps as soon as the FSM enters TV (V = ±V_default); the dead band keeps a still leader's
+   residual force from making the robot shuffle;
+5. the whole-body IK puts the hands at x and returns the joint targets.
+
+The transport axis is the robot's initial heading, which must be a world axis (the reach box of
+`AdmittanceController.step` is per world axis); the simulator's robot faces +x.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+
+from services.controller.config import ControllerCfg, _choice, _coerce, _num, _validate
+from services.controller.config import apply_updates as _apply_controller_updates
+from services.controller.core import AdmittanceController, ControllerTelemetry
+from services.controller.planners import FollowerPlanner, LeaderPlanner, PassivePlanner, StandalonePlanner
+from services.controller.primitives import CvpSequence, Primitive
+from services.controller.walk_config import WalkCfg
+from services.controller.walking import ReachLimits, RobotState, WalkCommand, WalkingController, walk_velocity
+
+MODES = ("follower", "leader", "standalone", "passive")
+FSM_STATES = ("0", "TV", "V", "T0")
+
+# The heading may be this far off a world axis [rad] (the reach box is per world axis).
+_AXIS_TOL = math.radians(2.0)
+
+
+@dataclass(frozen=True)
+class CouplingCfg:
+    """The glue between the admittance and the walker: reach box, dead band, start mode."""
+
+    mode: str = _choice("follower", MODES)  # mode at start-up
+    # The admittance's reach box lies this far inside the walker's reach limits along the axis, so
+    # the IK is never asked for an arm at its joint limits [m].
+    reach_margin: float = _num(0.02, 0.0, 0.1)
+    # Reach error (x - x_trunk - nominal) below this gives no walk correction [m]: 0.05 m of reach
+    # is the admittance's answer (F = k·dx) to a 2 N residual at k = 40 N/m.
+    reach_deadband: float = _num(0.05, 0.0, 0.2)
+    # The walk command leads the hands by walk_lead·V [m] while moving, so that the walker, which
+    # trails its command integral by ~1.2 s, keeps the hands near mid-reach [s].
+    walk_lead: float = _num(0.6, 0.0, 3.0)
+    # Walk commands slower than this are zero, so that the walker closes its walk and stands
+    # instead of shuffling on with millimetre steps (which it does not stop from) [m/s].
+    v_walk_min: float = _num(0.02, 0.0, 0.2)
+    lateral_reach: float = _num(0.08, 0.0, 0.3)  # hands' box across the axis, about the start [m]
+    vertical_reach: float = _num(0.08, 0.0, 0.3)  # hands' box in height, about the start [m]
+
+    def __post_init__(self) -> None:
+        _validate(self)
+
+
+def _default_controller() -> ControllerCfg:
+    """The paper's gains; the FSM sees v low-passed over 0.25 s (stepping shakes v by ±0.06 m/s)."""
+    c = ControllerCfg()
+    return dataclasses.replace(c, follower=dataclasses.replace(c.follower, v_filter_tau=0.25))
+
+
+@dataclass(frozen=True)
+class CarryCfg:
+    """Everything the carrying controller needs, built once at start-up and passed down."""
+
+    controller: ControllerCfg = field(default_factory=_default_controller)
+    walk: WalkCfg = field(default_factory=WalkCfg)
+    carry: CouplingCfg = field(default_factory=CouplingCfg)
+
+
+# WalkCfg has no range metadata (walk_config.py): its ranges and whether a change takes effect at
+# run time ("live") or only at construction. (lo, hi, live); lo is open for durations and gains.
+_WALK_FIELDS: dict[str, tuple[float, float, bool]] = {
+    "dt": (0.0, 0.1, False),
+    "single_support_duration": (0.1, 5.0, False),
+    "single_support_timesteps": (2, 1000, False),
+    "double_support_ratio": (0.0, 5.0, False),
+    "startend_double_support_ratio": (0.0, 10.0, False),
+    "planned_timesteps": (10, 10_000, False),
+    "foot_height": (0.0, 0.3, False),
+    "feet_spacing": (0.05, 0.5, False),
+    "foot_length": (0.05, 0.5, False),
+    "foot_width": (0.02, 0.3, False),
+    "zmp_margin": (0.0, 0.1, False),
+    "max_step_forward": (0.0, 0.5, False),
+    "max_step_backward": (0.0, 0.5, False),
+    "max_step_lateral": (0.0, 0.3, False),
+    "max_step_yaw": (0.0, 1.0, False),
+    "planned_steps": (2, 20, True),
+    "replan_period": (0.0, 10.0, True),
+    "replan_delay_ticks": (0, 100, True),
+    "stop_delay": (0.0, 10.0, True),
+    "v_zero": (0.0, 0.1, True),
+    "k_c": (0.0, 1.0, True),
+    "v_max": (0.0, 0.5, True),
+    "vy_max": (0.0, 0.3, True),
+    "wz_max": (0.0, 1.0, True),
+    "reach_forward": (0.0, 0.4, True),
+    "reach_backward": (0.0, 0.4, True),
+    "com_weight": (0.0, 1e6, False),
+    "feet_weight": (0.0, 1e6, False),
+    "trunk_orientation_weight": (0.0, 1e6, False),
+    "hand_position_weight": (0.0, 1e6, False),
+    "hand_orientation_weight": (0.0, 1e6, False),
+    "posture_weight": (0.0, 1e6, False),
+    "regularization": (0.0, 1e6, False),
+}
+# Short names that are not unique across sections, mapped to the paper's meaning: T is the
+# primitive duration of the follower FSM (Section IV-B).
+_ALIASES = {"T": ("follower", "T")}
+
+
+def _sections(cfg: CarryCfg) -> dict[str, object]:
+    ctrl = cfg.controller
+    out = {f.name: getattr(ctrl, f.name) for f in dataclasses.fields(ctrl)}
+    out["walk"] = cfg.walk
+    out["carry"] = cfg.carry
+    return out
+
+
+def _numeric_fields(section: object) -> list[str]:
+    return [
+        f.name
+        for f in dataclasses.fields(section)  # type: ignore[arg-type]
+        if isinstance(getattr(section, f.name), (int, float)) and not isinstance(getattr(section, f.name), bool)
+    ]
+
+
+def _all_fields(cfg: CarryCfg) -> dict[str, list[str]]:
+    return {s: [f.name for f in dataclasses.fields(sub)] for s, sub in _sections(cfg).items()}  # type: ignore[arg-type]
+
+
+def _resolve(cfg: CarryCfg, name: str) -> tuple[str, str]:
+    fields = _all_fields(cfg)
+    if "." in name:
+        section, _, fname = name.partition(".")
+        if fname in fields.get(section, ()):
+            return section, fname
+        raise ValueError(f"{name}: unknown parameter")
+    if name in _ALIASES:
+        return _ALIASES[name]
+    owners = [s for s, names in fields.items() if name in names]
+    if not owners:
+        raise ValueError(f"{name}: unknown parameter")
+    if len(owners) > 1:
+        raise ValueError(f"{name}: ambiguous, use one of {', '.join(f'{s}.{name}' for s in owners)}")
+    return owners[0], name
+
+
+def _coerce_walk(name: str, value: object, default: object, startup: bool) -> object:
+    if name not in _WALK_FIELDS:
+        raise ValueError(f"walk.{name}: not settable by name")
+    lo, hi, live = _WALK_FIELDS[name]
+    if not (live or startup):
+        raise ValueError(f"walk.{name}: takes effect only at start-up, not while running")
+    if isinstance(value, bool):
+        raise ValueError(f"walk.{name}={value!r}: not a number")
+    try:
+        number = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise ValueError(f"walk.{name}={value!r}: not a number") from None
+    if not math.isfinite(number):
+        raise ValueError(f"walk.{name}={value!r}: not a finite number")
+    if isinstance(default, int):
+        if number != int(number):
+            raise ValueError(f"walk.{name}={value!r}: must be an integer")
+        number = int(number)
+    if not lo <= number <= hi:
+        raise ValueError(f"walk.{name}={value!r}: out of range, must be in [{lo}, {hi}]")
+    return number
+
+
+def apply_updates(cfg: CarryCfg, updates: Mapping[str, object], *, startup: bool = False) -> CarryCfg:
+    """A copy of `cfg` with `updates` ({name: value}) applied; `cfg` itself is left untouched.
+
+    Names are dotted (``admittance.k_xy``, ``walk.k_c``, ``carry.reach_margin``) or bare when one
+    section has the field (``k_xy``, ``b_z``, ``V_default``, ``k_c``); ``T`` is the follower FSM's
+    T. Values may be numbers or their text. All are checked before any is applied; a bad one
+    raises ValueError whose message starts with the dotted name and says why. Walking settings
+    that the placo walker reads only at construction are refused unless `startup`.
+    """
+    per_section: dict[str, dict[str, object]] = {}
+    for name, value in updates.items():
+        section, fname = _resolve(cfg, name)
+        per_section.setdefault(section, {})[fname] = value
+    ctrl_updates = {
+        f"{s}.{n}": v for s, changes in per_section.items() if s not in ("walk", "carry") for n, v in changes.items()
+    }
+    controller = _apply_controller_updates(cfg.controller, ctrl_updates) if ctrl_updates else cfg.controller
+    walk = cfg.walk
+    if "walk" in per_section:
+        changes = {n: _coerce_walk(n, v, getattr(cfg.walk, n), startup) for n, v in per_section["walk"].items()}
+        walk = dataclasses.replace(cfg.walk, **changes)
+    carry = cfg.carry
+    if "carry" in per_section:
+        changes = {}
+        for n, v in per_section["carry"].items():
+            try:
+                changes[n] = _coerce(CouplingCfg, n, v)
+            except ValueError as e:
+                raise ValueError(f"carry.{e}") from None
+        try:
+            carry = dataclasses.replace(cfg.carry, **changes)
+        except ValueError as e:
+            raise ValueError(f"carry.{e}") from None
+    return CarryCfg(controller, walk, carry)
+
+
+def params(cfg: CarryCfg) -> dict[str, float]:
+    """Every numeric setting by the name `apply_updates` takes: bare where unique, else dotted.
+
+    ``T`` (the follower FSM's) is listed bare besides ``follower.T`` and ``primitive.T``.
+    """
+    fields = _all_fields(cfg)
+    counts: dict[str, int] = {}
+    for names in fields.values():
+        for n in names:
+            counts[n] = counts.get(n, 0) + 1
+    out: dict[str, float] = {}
+    for section, sub in _sections(cfg).items():
+        for n in _numeric_fields(sub):
+            if section == "walk" and n not in _WALK_FIELDS:
+                continue
+            out[n if counts[n] == 1 else f"{section}.{n}"] = float(getattr(sub, n))
+    for alias, (section, n) in _ALIASES.items():
+        out[alias] = float(getattr(_sections(cfg)[section], n))
+    return out
+
+
+class ModelLike(Protocol):
+    """What the controller needs of the simulated model (`sim.ModelInfo`, `protocol` SimModel)."""
+
+    joint_names: Sequence[str]
+    dt_control: float  # [s]
+    beam_mass: float  # [kg]
+
+
+class ObsLike(Protocol):
+    """The measured state of one tick (`sim.SimulatorState`, `protocol.messages.SimState`)."""
+
+    t: float
+    tick: int
+    base_pos: Sequence[float]
+    base_quat: Sequence[float]
+    q: Sequence[float]
+    dq: Sequence[float]
+    beam_pos: Sequence[float]
+    beam_quat: Sequence[float]
+    beam_vel: Sequence[float]
+    wrench_left: Sequence[float]
+    wrench_right: Sequence[float]
+
+
+@dataclass(frozen=True)
+class CarryTelemetry:
+    """One tick: the paper's signals along the transport axis and the walker's state."""
+
+    tick: int  # the answered state's tick
+    t: float  # [s] the answered state's simulation time
+    mode: str
+    fsm: str  # "0", "TV", "V", "T0"; "0" outside the follower mode
+    x: float  # [m] admittance output, eq. (2)
+    x_d: float  # [m]
+    x_0: float  # [m] eq. (3)
+    X: float  # [m] integral of V
+    v: float  # [m/s] hands' (object) velocity
+    v_d: float  # [m/s]
+    V: float  # [m/s]
+    F: float  # [N] eq. (1), robot on object
+    F_passive: float  # [N] -b·v
+    walking: bool
+    walk_vx: float  # [m/s] walking command along the axis (heading frame)
+    hands_pos: tuple[float, float, float]  # [m] commanded hands' midpoint (world)
+    supports: tuple[tuple[float, float, float, str], ...]  # current then planned (x, y, yaw, side)
+    saturated: bool  # hands at the reach box along the axis
+    estimating: bool  # still estimating m (hands held)
+    m: float  # [kg] robot's share of the object mass (nan while estimating)
+    reach: float  # [m] hands minus planned CoM along the axis
+    cycle_ms: float  # [ms] wall time of this step (replans done here included)
+    events: tuple  # FSM transitions of this tick (`fsm.FsmEvent`)
+
+
+@dataclass(frozen=True)
+class TickOutput:
+    q_target: np.ndarray  # [rad] joint order of the model
+    telemetry: CarryTelemetry
+
+
+def _default_plan(cfg: ControllerCfg) -> CvpSequence:
+    return CvpSequence((Primitive("stay", 0.0, cfg.primitive.T),))
+
+
+class CarryController:
+    """Admittance + planner + walker + IK for the robot carrying a beam with a partner."""
+
+    def __init__(self, cfg: CarryCfg, model: ModelLike, obs: ObsLike, urdf_path: str | Path) -> None:
+        """Start at rest from the measured state `obs` (the hands where the IK puts them)."""
+        if abs(cfg.walk.dt - model.dt_control) > 1e-12:
+            raise ValueError(f"walk.dt={cfg.walk.dt!r}: must equal the model's dt_control {model.dt_control!r}")
+        self.cfg = cfg
+        self.joint_names = tuple(model.joint_names)
+        self.beam_mass = float(model.beam_mass)
+        self.dt = float(model.dt_control)
+        state = RobotState(
+            np.asarray(obs.q, dtype=float),
+            np.asarray(obs.base_pos, dtype=float),
+            np.asarray(obs.base_quat, dtype=float),
+        )
+        self.walker = WalkingController(cfg.walk, state, urdf_path, joint_names=self.joint_names)
+        R = self.walker.T_world_trunk[:3, :3]
+        yaw = math.atan2(R[1, 0], R[0, 0])
+        quarter = round(yaw / (math.pi / 2))
+        if abs(yaw - quarter * math.pi / 2) > _AXIS_TOL:
+            raise ValueError(f"robot heading {math.degrees(yaw):.1f} deg: must be along a world axis")
+        yaw = quarter * math.pi / 2
+        self.axis = np.array([round(math.cos(yaw)), round(math.sin(yaw)), 0.0])
+        self._p_hands0 = self.walker.p_world_hands
+        # The reach is measured from the planned CoM, not the trunk: the IK leans the trunk back
+        # as the arms reach forward (the CoM task holds the CoM), so hands-minus-trunk grows
+        # faster than the hands move and a trunk-relative box shrinks as it is used.
+        self._reach_nominal = float(self.axis @ (self._p_hands0 - self.walker.p_world_com_target))
+        self._set_reach(cfg.walk)
+        self.admittance = AdmittanceController(cfg.controller)
+        self.admittance.reset(self._p_hands0, self.axis)
+        self._plan = _default_plan(cfg.controller)
+        self._mode = "follower"
+        self.admittance.set_planner(self._planner_for(cfg.carry.mode))
+        self._mode = cfg.carry.mode
+        # Where the walker takes the trunk along the axis: the integral of the walk command since
+        # it last stood (the body trails it by ~1.2 s and stops within half a step of it).
+        self._s_walk = float(self.axis @ self.walker.p_world_trunk)
+        self._vx = 0.0  # [m/s] the last walk command
+        self._supports_wanted = self._footprints_key()
+        self._supports_key: tuple | None = None
+        self._supports: tuple = ()
+        self._update_footprints()
+        self.last: CarryTelemetry | None = None
+
+    # --------------------------------------------------------------------------- settings
+
+    @property
+    def mode(self) -> str:
+        return self._mode
+
+    def _set_reach(self, walk: WalkCfg) -> None:
+        n = self._reach_nominal
+        self.reach = ReachLimits(n, n - walk.reach_backward, n + walk.reach_forward)  # about the CoM
+
+    def set_cfg(self, cfg: CarryCfg) -> None:
+        """Use new settings from the next tick on; walking settings read only at construction
+        (see `apply_updates`) must be unchanged (ValueError naming the first that differs)."""
+        for name, (_, _, live) in _WALK_FIELDS.items():
+            if not live and getattr(cfg.walk, name) != getattr(self.cfg.walk, name):
+                raise ValueError(f"walk.{name}: takes effect only at start-up, not while running")
+        self.cfg = cfg
+        self.admittance.set_cfg(cfg.controller)
+        self.walker.cfg = cfg.walk
+        self._set_reach(cfg.walk)
+
+    def _planner_for(self, mode: str):
+        c = self.cfg.controller
+        if mode == "follower":
+            return FollowerPlanner(c.follower, c.primitive)
+        if mode == "standalone":
+            return StandalonePlanner(self._plan, c.primitive)
+        if mode == "leader":
+            return LeaderPlanner(self._plan, c.primitive, c.leader)
+        if mode == "passive":
+            return PassivePlanner()
+        raise ValueError(f"mode={mode!r}: must be one of {', '.join(MODES)}")
+
+    def set_mode(self, mode: str) -> None:
+        """Switch planners at the next tick without a jump in x_d (Section III-C); the standalone
+        and leader modes start the last plan (`set_plan`) from its beginning."""
+        self.admittance.set_planner(self._planner_for(mode))
+        self._mode = mode
+
+    def set_plan(self, primitives: Sequence[tuple[str, float, float]], start: bool = True) -> float:
+        """Set the CVP sequence of the standalone and leader modes; returns its duration [s].
+
+        `primitives` are (kind "change"|"stay", V [m/s], T [s]); invalid input raises ValueError
+        naming the primitive and field. In the standalone or leader mode with `start`, the plan
+        starts now (from the current x_d).
+        """
+        try:
+            seq = CvpSequence(tuple(Primitive(str(k), float(V), float(T)) for k, V, T in primitives))
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"primitives: malformed ({e}), expected (kind, V, T) triples") from None
+        seq.validate(self.cfg.controller.primitive)
+        self._plan = seq
+        if start and self._mode in ("standalone", "leader"):
+            self.set_mode(self._mode)
+        return seq.duration
+
+    # ------------------------------------------------------------------------------ the tick
+
+    def step(self, obs: ObsLike) -> TickOutput:
+        """One control tick from the measured state `obs`: joint targets and telemetry."""
+        t0 = time.perf_counter()
+        cfg, wc, a = self.cfg, self.walker, self.axis
+        wl, wr = obs.wrench_left, obs.wrench_right
+        F_meas = np.array([wl[0] + wr[0], wl[1] + wr[1], wl[2] + wr[2]], dtype=float)
+        s_body = float(a @ wc.p_world_com_target)
+        box = self._reach_box(s_body)
+        # A walker closing its walk (zero command, still stepping) pushes the beam with its own
+        # stopping body, which the wrists read as the partner: no FSM start from state 0 then.
+        closing = wc.is_walking and self._vx == 0.0 and (self.last is None or self.last.fsm == "0")
+        tel: ControllerTelemetry = self.admittance.step(F_meas, self.dt, reach=box, hold=closing)
+        if not wc.is_walking:
+            self._s_walk = s_body
+        if tel.estimating:
+            vx = 0.0
+        else:
+            c = cfg.carry
+            err = tel.x - self._s_walk - (self.reach.nominal - c.walk_lead * tel.V)
+            dz = math.copysign(max(abs(err) - c.reach_deadband, 0.0), err)
+            vx = walk_velocity(tel.V, self.reach.nominal + dz, 0.0, self.reach, cfg.walk.k_c, cfg.walk.v_max)
+            if abs(vx) < c.v_walk_min:
+                vx = 0.0
+        self._s_walk += vx * self.dt
+        self._vx = vx
+        # The command is in the heading frame: forward = the transport axis.
+        if self._supports_key != self._supports_wanted:
+            self._update_footprints()  # do_pending_work was skipped: same result, computed here
+        q = wc.step(WalkCommand(vx), tel.x_world)
+        self._supports_wanted = self._footprints_key()
+        out = CarryTelemetry(
+            tick=int(obs.tick),
+            t=float(obs.t),
+            mode=self._mode,
+            fsm=tel.fsm if tel.fsm in FSM_STATES else "0",
+            x=tel.x,
+            x_d=tel.x_d,
+            x_0=tel.x_0,
+            X=tel.X,
+            v=tel.v,
+            v_d=tel.v_d,
+            V=tel.V,
+            F=tel.F,
+            F_passive=tel.F_passive,
+            walking=wc.is_walking,
+            walk_vx=vx,
+            hands_pos=(float(tel.x_world[0]), float(tel.x_world[1]), float(tel.x_world[2])),
+            supports=self._supports,
+            saturated=tel.saturated,
+            estimating=tel.estimating,
+            m=tel.m,
+            reach=tel.x - s_body,
+            cycle_ms=(time.perf_counter() - t0) * 1e3,
+            events=tel.events,
+        )
+        self.last = out
+        return TickOutput(q, out)
+
+    def do_pending_work(self) -> float:
+        """Slow work between ticks: a requested walking replan, and the footprints telemetry
+        after a plan or support change; returns its wall time [ms] (0 when there was none).
+
+        Optional: what is not done here is done by the next `step`, with the same result."""
+        ms = self.walker.do_pending_work()
+        if self._supports_key != self._supports_wanted:
+            t0 = time.perf_counter()
+            self._update_footprints()
+            ms += (time.perf_counter() - t0) * 1e3
+        return ms
+
+    # ------------------------------------------------------------------------------ internals
+
+    def _reach_box(self, s_body: float) -> tuple[np.ndarray, np.ndarray]:
+        """World box for the hands: the reach (less the margin) along the axis about the planned
+        CoM, the lateral and vertical reach about the start across it."""
+        c, r = self.cfg.carry, self.reach
+        lo_s, hi_s = s_body + r.min + c.reach_margin, s_body + r.max - c.reach_margin
+        p0 = self._p_hands0
+        lo = np.array([p0[0] - c.lateral_reach, p0[1] - c.lateral_reach, p0[2] - c.vertical_reach])
+        hi = np.array([p0[0] + c.lateral_reach, p0[1] + c.lateral_reach, p0[2] + c.vertical_reach])
+        i = int(np.argmax(np.abs(self.axis)))
+        if self.axis[i] > 0:
+            lo[i], hi[i] = lo_s, hi_s
+        else:
+            lo[i], hi[i] = -hi_s, -lo_s
+        return lo, hi
+
+    def _footprints_key(self) -> tuple:
+        """Changes when the plan or the current support does (what the footprints depend on)."""
+        wc = self.walker
+        traj = wc._traj
+        return (wc.n_plans, traj is not None and traj.get_support(min(wc.t, traj.t_end)).t_start)
+
+    def _update_footprints(self) -> None:
+        """Current and planned supports as of the last tick (0.4-0.8 ms, so kept out of `step`:
+        the telemetry's supports are those at the end of the previous tick)."""
+        fp = self.walker.footprints()
+        self._supports = tuple((f.x, f.y, f.yaw, f.side) for group in (fp.current, *fp.planned) for f in group)
+        self._supports_key = self._supports_wanted

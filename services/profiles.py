@@ -1,0 +1,344 @@
+"""Scripted leaders: the leader hand's motion as a pure function of time (no I/O but `load_csv`).
+
+A profile gives the offset [m] of the leader's hand target from where the hand starts (sim/model
+`leader_handle_pos`), at time t [s] since the profile started, along the transport axis +x unless
+said otherwise. Before t = 0 a profile is at its first offset, after `duration` at its last.
+
+Built-in profiles (`build_profile`):
+
+- `paper`: the paper's task (Section II-A): hold, the beam forward `distance`, straight back to the
+  start, hold. The velocity is the four-CVP trapezoid of Section II-D (zero, forwards, backwards,
+  zero) with smooth (minimum-jerk) velocity blends, at a speed a walking Talos can follow.
+- `trapezoid`: one forward move with a trapezoidal velocity (linear ramps), the human velocity
+  V = 0.6 m/s (Section IV-B) scaled by `speed_scale` to what the robot can follow.
+- `minjerk`: a minimum-jerk point-to-point move forward, hold, and the same back.
+- `hit`: the hand still, then a brief push (Section III-A's "third person punctually hits the
+  hand"): a smooth forward-and-back displacement pulse, then still again.
+- `csv:FILE`: rows of `t, x, y, z` offsets, linearly interpolated.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+V_HUMAN = 0.6  # [m/s] a human dyad's transport velocity (Section IV-B: "about 0.6 m/s")
+MIN_JERK_PEAK = 1.875  # peak velocity of a minimum-jerk move of distance D in time T is 1.875 D / T
+BUILTIN = ("paper", "trapezoid", "minjerk", "hit")
+
+
+@dataclass(frozen=True)
+class ArmImpedance:
+    """A human-arm endpoint impedance between the leader's hand and the beam handle."""
+
+    stiffness: float  # [N/m]
+    damping: float  # [N·s/m]
+    note: str
+
+
+# Human arm endpoint stiffness is a few hundred N/m relaxed (Mussa-Ivaldi, Hogan & Bizzi,
+# J. Neurosci. 1985: ~200-700 N/m) and up to ~1000 N/m co-contracting (Burdet et al., Nature 2001);
+# endpoint damping ~5-50 N·s/m (Tsuji et al., IEEE SMC 1995). `normal` is the simulator's default
+# (sim/config.py LeaderArmCfg). The simulator owns the arm impedance and takes it only at start-up
+# (`cocarry sim --leader-stiffness K --leader-damping D`); protocol v1 has no key to change it.
+ARM_PRESETS: dict[str, ArmImpedance] = {
+    "relaxed": ArmImpedance(200.0, 40.0, "low end of the relaxed range"),
+    "normal": ArmImpedance(350.0, 60.0, "middle of the relaxed range; the simulator's default"),
+    "stiff": ArmImpedance(800.0, 90.0, "co-contracting arm"),
+}
+
+
+def _blend(u: np.ndarray, smooth: bool) -> tuple[np.ndarray, np.ndarray]:
+    """A velocity blend s(u) from 0 to 1 on u in [0, 1] and its integral S(u) = ∫0^u s.
+
+    Linear (s = u) gives a trapezoid; smooth is the minimum-jerk blend 10u³ - 15u⁴ + 6u⁵, whose
+    acceleration is continuous. Both satisfy s(u) + s(1 - u) = 1, so S(1) = 1/2.
+    """
+    if smooth:
+        return u**3 * (10 - 15 * u + 6 * u**2), u**4 * (2.5 - 3 * u + u**2)
+    return u, u**2 / 2
+
+
+class _AlongX:
+    """A motion along +x only: subclasses give `x(t)`."""
+
+    def x(self, t: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def offsets(self, t: np.ndarray) -> np.ndarray:
+        """The (x, y, z) offsets [m] at times t [s], shape (len(t), 3)."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        out = np.zeros((t.size, 3))
+        out[:, 0] = self.x(t)
+        return out
+
+    def offset(self, t: float) -> tuple[float, float, float]:
+        x, y, z = self.offsets(np.array([t]))[0]
+        return float(x), float(y), float(z)
+
+
+@dataclass(frozen=True)
+class VelocityKnots(_AlongX):
+    """A velocity along +x through knots (t_i, v_i), blended between knots, integrated exactly."""
+
+    name: str
+    times: tuple[float, ...]  # [s] non-decreasing, times[0] = 0
+    velocities: tuple[float, ...]  # [m/s]
+    smooth: bool = False
+
+    @property
+    def duration(self) -> float:
+        return self.times[-1]
+
+    def x(self, t: np.ndarray) -> np.ndarray:
+        """The offset along x [m] at times t [s]."""
+        t = np.clip(np.asarray(t, dtype=float), 0.0, self.duration)
+        ts = np.asarray(self.times)
+        vs = np.asarray(self.velocities)
+        dt = np.diff(ts)
+        # position at each knot: the area of each blended segment is its mean velocity x dt
+        x_knots = np.concatenate(([0.0], np.cumsum((vs[:-1] + vs[1:]) / 2 * dt)))
+        i = np.clip(np.searchsorted(ts, t, side="right") - 1, 0, len(dt) - 1)
+        tau = t - ts[i]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            u = np.where(dt[i] > 0, tau / np.where(dt[i] > 0, dt[i], 1.0), 0.0)
+        _, S = _blend(u, self.smooth)
+        return x_knots[i] + vs[i] * tau + (vs[i + 1] - vs[i]) * dt[i] * S
+
+
+@dataclass(frozen=True)
+class MinJerk(_AlongX):
+    """Hold, a minimum-jerk move of `distance` in `move_time`, hold, the same back, hold."""
+
+    name: str
+    distance: float  # [m]
+    move_time: float  # [s]
+    hold_start: float  # [s]
+    hold_mid: float  # [s]
+    hold_end: float  # [s]
+
+    @property
+    def duration(self) -> float:
+        return self.hold_start + 2 * self.move_time + self.hold_mid + self.hold_end
+
+    def x(self, t: np.ndarray) -> np.ndarray:
+        t = np.asarray(t, dtype=float)
+
+        def mj(tau: np.ndarray) -> np.ndarray:
+            u = np.clip(tau / self.move_time, 0.0, 1.0)
+            return u**3 * (10 - 15 * u + 6 * u**2)
+
+        t_back = self.hold_start + self.move_time + self.hold_mid
+        return self.distance * (mj(t - self.hold_start) - mj(t - t_back))
+
+
+@dataclass(frozen=True)
+class Hit(_AlongX):
+    """The hand still, then a brief push: a sin² pulse of height `amplitude` lasting `push_time`."""
+
+    name: str
+    amplitude: float  # [m] peak forward displacement of the hand
+    push_time: float  # [s]
+    hold_start: float  # [s]
+    hold_end: float  # [s]
+
+    @property
+    def duration(self) -> float:
+        return self.hold_start + self.push_time + self.hold_end
+
+    def x(self, t: np.ndarray) -> np.ndarray:
+        u = np.clip((np.asarray(t, dtype=float) - self.hold_start) / self.push_time, 0.0, 1.0)
+        return self.amplitude * np.sin(np.pi * u) ** 2
+
+
+@dataclass(frozen=True)
+class Table:
+    """Offsets (x, y, z) [m] at times t [s], linearly interpolated (a `csv:FILE` profile)."""
+
+    name: str
+    t: tuple[float, ...]
+    xyz: tuple[tuple[float, float, float], ...]
+
+    @property
+    def duration(self) -> float:
+        return self.t[-1]
+
+    def offsets(self, t: np.ndarray) -> np.ndarray:
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        ts, xyz = np.asarray(self.t), np.asarray(self.xyz)
+        return np.stack([np.interp(t, ts, xyz[:, j]) for j in range(3)], axis=1)
+
+    def offset(self, t: float) -> tuple[float, float, float]:
+        x, y, z = self.offsets(np.array([t]))[0]
+        return float(x), float(y), float(z)
+
+
+Profile = VelocityKnots | MinJerk | Hit | Table
+
+
+@dataclass(frozen=True)
+class ProfileOpts:
+    """Command-line options of a profile; None takes the profile's default."""
+
+    distance: float | None = None  # [m] how far forward (the push's height for `hit`)
+    speed: float | None = None  # [m/s] cruise speed (peak speed for `minjerk`)
+    speed_scale: float = 1 / 3  # [-] `trapezoid`: V = 0.6 m/s x speed_scale
+    ramp: float = 1.0  # [s] time to reach the cruise speed from rest
+    hold_start: float | None = None  # [s] still before moving
+    hold_mid: float | None = None  # [s] still at the far point (`paper`, `minjerk`)
+    hold_end: float | None = None  # [s] still at the end
+    push_time: float = 0.3  # [s] `hit`: duration of the push
+    short: bool = False  # shorter defaults (tests, `cocarry experiment --short`)
+
+
+def _positive(name: str, value: float, allow_zero: bool = False) -> float:
+    if not math.isfinite(value) or value < 0 or (value == 0 and not allow_zero):
+        raise ValueError(f"--{name.replace('_', '-')}: must be {'>= 0' if allow_zero else '> 0'}, got {value}")
+    return float(value)
+
+
+def _pick(value: float | None, default: float) -> float:
+    return default if value is None else value
+
+
+def paper(opts: ProfileOpts = ProfileOpts()) -> VelocityKnots:
+    """The paper's transport task: forward `distance`, straight back, four CVPs (Section II-D).
+
+    Velocity knots: 0 until hold_start, ramp to +V, cruise, ramp (twice as long, same
+    acceleration) through 0 to -V, cruise, ramp to 0, hold. The cruises are as long as puts the far
+    point `distance` ahead; the hand comes back to the start. A `hold_mid` > 0
+    stops at the far point instead (then the velocity is no longer four CVPs).
+    """
+    D = _positive("distance", _pick(opts.distance, 0.6 if opts.short else 1.5))
+    V = _positive("speed", _pick(opts.speed, 0.15))
+    r = _positive("ramp", opts.ramp)
+    h0 = _positive("hold_start", _pick(opts.hold_start, 2.0 if opts.short else 3.0), True)
+    hm = _positive("hold_mid", _pick(opts.hold_mid, 0.0), True)
+    h1 = _positive("hold_end", _pick(opts.hold_end, 3.0 if opts.short else 4.0), True)
+    # distance covered while ramping, over the forward leg: r/2 at each ramp from or to rest, and
+    # over the first half of a reversal 2r (1 - 4 S(1/2)) r (r/2 for linear blends, 0.6875 r here)
+    _, S_half = _blend(np.array(0.5), smooth=True)
+    ramps = r if hm > 0 else r / 2 + (1 - 4 * float(S_half)) * r
+    cruise = D / V - ramps
+    if cruise < 0:
+        raise ValueError(f"--distance {D} m is too short for --speed {V} m/s and --ramp {r} s: "
+                         f"it must be at least {V * ramps:.3g} m")
+    if hm > 0:
+        knots = [(0, 0), (h0, 0), (r, V), (cruise, V), (r, 0), (hm, 0), (r, -V), (cruise, -V), (r, 0), (h1, 0)]
+    else:
+        knots = [(0, 0), (h0, 0), (r, V), (cruise, V), (2 * r, -V), (cruise, -V), (r, 0), (h1, 0)]
+    return _from_steps("paper", knots, smooth=True)
+
+
+def trapezoid(opts: ProfileOpts = ProfileOpts()) -> VelocityKnots:
+    """One forward move of `distance` with a trapezoidal velocity: linear ramps of `ramp` s to
+    V = 0.6 m/s x speed_scale (or `speed`), cruise, linear ramp down."""
+    D = _positive("distance", _pick(opts.distance, 0.5 if opts.short else 1.0))
+    V = _positive("speed", _pick(opts.speed, V_HUMAN * _positive("speed_scale", opts.speed_scale)))
+    r = _positive("ramp", opts.ramp)
+    h0 = _positive("hold_start", _pick(opts.hold_start, 2.0), True)
+    h1 = _positive("hold_end", _pick(opts.hold_end, 3.0), True)
+    cruise = D / V - r
+    if cruise < 0:
+        raise ValueError(f"--distance {D} m is too short for a trapezoid at {V:.3g} m/s with --ramp {r} s: "
+                         f"it must be at least speed x ramp = {V * r:.3g} m")
+    return _from_steps("trapezoid", [(0, 0), (h0, 0), (r, V), (cruise, V), (r, 0), (h1, 0)], smooth=False)
+
+
+def minjerk(opts: ProfileOpts = ProfileOpts()) -> MinJerk:
+    """Minimum-jerk point-to-point forward `distance` and back; `speed` is the peak speed."""
+    D = _positive("distance", _pick(opts.distance, 0.5 if opts.short else 1.0))
+    V = _positive("speed", _pick(opts.speed, 0.15))
+    return MinJerk(
+        "minjerk", D, MIN_JERK_PEAK * D / V,
+        hold_start=_positive("hold_start", _pick(opts.hold_start, 2.0), True),
+        hold_mid=_positive("hold_mid", _pick(opts.hold_mid, 2.0), True),
+        hold_end=_positive("hold_end", _pick(opts.hold_end, 3.0), True),
+    )
+
+
+def hit(opts: ProfileOpts = ProfileOpts()) -> Hit:
+    """The hand still, a push of height `distance` (default 5 cm) for `push_time`, still again."""
+    return Hit(
+        "hit",
+        amplitude=_positive("distance", _pick(opts.distance, 0.05)),
+        push_time=_positive("push_time", opts.push_time),
+        hold_start=_positive("hold_start", _pick(opts.hold_start, 2.0), True),
+        hold_end=_positive("hold_end", _pick(opts.hold_end, 3.0), True),
+    )
+
+
+def _from_steps(name: str, steps: list[tuple[float, float]], smooth: bool) -> VelocityKnots:
+    """Knots from (duration since the previous knot, velocity reached) steps."""
+    times, t = [], 0.0
+    for dt, _ in steps:
+        t += dt
+        times.append(t)
+    return VelocityKnots(name, tuple(times), tuple(float(v) for _, v in steps), smooth)
+
+
+def parse_csv(text: str, source: str = "<csv>") -> Table:
+    """A `Table` from `t, x, y, z` rows (relative offsets [s, m, m, m]).
+
+    An optional first row `t,x,y,z` is a header; blank lines and lines starting with '#'
+    are skipped. Raises ValueError naming the line and column of the first bad value: times must
+    be finite, >= 0 and strictly increasing, offsets finite and within 10 m.
+    """
+    columns = ("t", "x", "y", "z")
+    t_rows: list[float] = []
+    xyz: list[tuple[float, float, float]] = []
+    seen_row = False
+    for lineno, row in enumerate(csv.reader(text.splitlines()), start=1):
+        cells = [c.strip() for c in row]
+        if not cells or all(c == "" for c in cells) or cells[0].startswith("#"):
+            continue
+        if not seen_row:
+            seen_row = True
+            if [c.lower() for c in cells] == list(columns):
+                continue
+        if len(cells) != 4:
+            raise ValueError(f"{source}: line {lineno}: expected 4 columns (t, x, y, z), got {len(cells)}")
+        values = []
+        for col, (name, cell) in enumerate(zip(columns, cells, strict=True), start=1):
+            try:
+                value = float(cell)
+            except ValueError:
+                raise ValueError(f"{source}: line {lineno}, column {col} ({name}): {cell!r} is not a number") from None
+            if not math.isfinite(value):
+                raise ValueError(f"{source}: line {lineno}, column {col} ({name}): {cell!r} is not finite")
+            if name != "t" and abs(value) > 10.0:
+                raise ValueError(f"{source}: line {lineno}, column {col} ({name}): offset {value} m is beyond 10 m")
+            values.append(value)
+        if values[0] < 0:
+            raise ValueError(f"{source}: line {lineno}, column 1 (t): time {values[0]} s is negative")
+        if t_rows and values[0] <= t_rows[-1]:
+            raise ValueError(f"{source}: line {lineno}, column 1 (t): time {values[0]} s does not increase "
+                             f"(previous row {t_rows[-1]} s)")
+        t_rows.append(values[0])
+        xyz.append((values[1], values[2], values[3]))
+    if not t_rows:
+        raise ValueError(f"{source}: no data rows (expected t, x, y, z)")
+    return Table(f"csv:{source}", tuple(t_rows), tuple(xyz))
+
+
+def load_csv(path: str | Path) -> Table:
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise ValueError(f"csv profile {str(p)!r}: {exc.strerror or exc}") from None
+    return parse_csv(text, str(p))
+
+
+def build_profile(spec: str, opts: ProfileOpts = ProfileOpts()) -> Profile:
+    """The profile named `spec` (one of BUILTIN, or `csv:FILE`)."""
+    if spec.startswith("csv:"):
+        return load_csv(spec[4:])
+    makers = {"paper": paper, "trapezoid": trapezoid, "minjerk": minjerk, "hit": hit}
+    if spec not in makers:
+        raise ValueError(f"unknown profile {spec!r}: choose one of {', '.join(BUILTIN)} or csv:FILE")
+    return makers[spec](opts)

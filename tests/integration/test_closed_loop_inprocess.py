@@ -1,0 +1,137 @@
+"""The acceptance of the carrying controller in one process: Simulator + CarryController.
+
+A scripted leader moves its hand 1 m forward along a minimum-jerk path (peak 0.2 m/s, the paper's
+V_default), holds, comes back, holds; the same is run with the passive controller (x_0 = x).
+Bounds come from the physics: the trunk tilt that keeps the CoM (0.85 m high) over the sole
+(0.10 m half length) is atan(0.10/0.85) = 6.7°; the robot's hands move at most `vertical_reach`
+in height on a 1.8 m beam, so the beam pitches by at most asin(0.08/1.8) = 2.5° from its start;
+the passive damper's force at the leader's peak speed, b·V = 17 N, is what the paper's proactive
+law should beat (Fig. 7).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from services.controller.carry import CarryCfg, CarryController
+from services.profiles import ProfileOpts, minjerk
+from sim import Simulator
+
+V_PEAK, DIST = 0.2, 1.0  # [m/s], [m]
+PROFILE = minjerk(ProfileOpts(distance=DIST, speed=V_PEAK, hold_start=1.5, hold_mid=5.0, hold_end=6.0))
+T_MOVE = PROFILE.move_time  # [s] 1.875 D / V for a minimum-jerk move
+ONSETS = (1.5, 1.5 + T_MOVE + 5.0)  # [s] forward, then back
+T_END = PROFILE.duration  # [s]
+
+
+def leader_dx(t: float) -> float:
+    return PROFILE.offset(t)[0]
+
+
+def pitch_deg(q) -> float:
+    w, x, y, z = q
+    return math.degrees(math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x)))))
+
+
+def tilt_deg(q) -> float:
+    _, x, y, _ = q
+    return math.degrees(math.acos(max(-1.0, min(1.0, 1 - 2 * (x * x + y * y)))))
+
+
+def closed_loop(sim: Simulator, mode: str) -> dict:
+    sim.reset()
+    info = sim.model_info()
+    state = sim.state()
+    cc = CarryController(CarryCfg(), info, state, sim.description.urdf_path)
+    cc.set_mode(mode)
+    p0 = np.array(info.leader_handle_pos)
+    t, F, tilt, pitch, base, events = [], [], [], [], [], []
+    for _ in range(round(T_END / info.dt_control)):
+        sim.set_leader_target(p0 + np.array([leader_dx(state.t), 0.0, 0.0]))
+        out = cc.step(state)
+        sim.apply_command(out.q_target)
+        cc.do_pending_work()
+        sim.step_control()
+        state = sim.state()
+        events += [(out.telemetry.t, e) for e in out.telemetry.events]
+        t.append(state.t)
+        F.append(np.linalg.norm(state.leader_force[:2]))
+        tilt.append(tilt_deg(state.base_quat))
+        pitch.append(pitch_deg(state.beam_quat))
+        base.append(state.base_pos[0])
+        if state.fallen:
+            break
+    return dict(
+        t=np.array(t),
+        F=np.array(F),
+        tilt=np.array(tilt),
+        pitch=np.array(pitch),
+        base=np.array(base),
+        events=events,
+        fallen=state.fallen,
+        cfg=cc.cfg,
+    )
+
+
+@pytest.fixture(scope="module")
+def runs():
+    sim = Simulator()
+    return {mode: closed_loop(sim, mode) for mode in ("follower", "passive")}
+
+
+def moving(r: dict) -> np.ndarray:
+    t = r["t"]
+    return np.any([(t >= on) & (t < on + T_MOVE) for on in ONSETS], axis=0)
+
+
+def test_follower_carries_forward_and_back_without_falling(runs):
+    r = runs["follower"]
+    assert not r["fallen"]
+    assert r["t"][-1] == pytest.approx(T_END, abs=0.01)
+    assert r["tilt"].max() < math.degrees(math.atan(0.10 / 0.85))
+    vertical = r["cfg"].carry.vertical_reach
+    assert np.abs(r["pitch"] - r["pitch"][0]).max() < math.degrees(math.asin(vertical / 1.8))
+    # the body went forward and came back with the beam, within the arms' reach (0.19 / 0.25 m)
+    reach = r["cfg"].walk
+    t_back = ONSETS[1]
+    x_fwd = r["base"][np.searchsorted(r["t"], t_back)] - r["base"][0]
+    assert DIST - reach.reach_forward - reach.reach_backward < x_fwd < DIST + reach.reach_backward
+    assert abs(r["base"][-1] - r["base"][0]) < reach.reach_forward + reach.reach_backward
+
+
+def test_follower_fsm_runs_0_tv_v_t0_0_once_per_motion_with_its_sign(runs):
+    r = runs["follower"]
+    T = r["cfg"].controller.follower.T
+    steps = [(e.src.value, e.dst.value) for _, e in r["events"]]
+    cycle = [("0", "TV"), ("TV", "V"), ("V", "T0"), ("T0", "0")]
+    assert steps == cycle * 2, steps
+    for i, (onset, sign) in enumerate(zip(ONSETS, (1.0, -1.0), strict=True)):
+        (t_start, start), _, (t_brake, _), _ = r["events"][4 * i : 4 * i + 4]
+        assert math.copysign(1.0, start.V) == sign
+        # the start is seen before the leader is half way, the stop after its peak speed and within
+        # two FSM periods of its end
+        assert onset < t_start < onset + T_MOVE / 2
+        assert onset + T_MOVE / 2 < t_brake < onset + T_MOVE + 2 * T
+
+
+def test_follower_leader_force_stays_below_the_passive_damper(runs):
+    follower, passive = runs["follower"], runs["passive"]
+    b, V = follower["cfg"].controller.admittance.b_xy, V_PEAK
+    F = follower["F"][moving(follower)]
+    rms, peak = float(np.sqrt(np.mean(F**2))), float(F.max())
+    print(f"\nleader |F_xy| while moving: follower RMS {rms:.1f} N, peak {peak:.1f} N")
+    assert rms < b * V
+    assert peak < 2 * b * V
+    # the passive controller (Fig. 7), over the same span of its own run (it may fall earlier)
+    n = len(passive["t"])
+    Fp = passive["F"][moving(passive)]
+    rms_p = float(np.sqrt(np.mean(Fp**2)))
+    rms_same = float(np.sqrt(np.mean(follower["F"][:n][moving(passive)] ** 2)))
+    print(
+        f"passive RMS {rms_p:.1f} N (fell: {passive['fallen']} at {passive['t'][-1]:.1f} s); "
+        f"follower over the same span {rms_same:.1f} N"
+    )
+    assert rms_same < rms_p

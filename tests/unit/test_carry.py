@@ -1,0 +1,186 @@
+"""The pure carrying controller (services/controller/carry.py) on the simulator's initial state.
+
+Tolerances: the hands' targets move by less than the admittance's answer to sensor-level residual
+forces (1 N at k = 40 N/m is 2.5 cm; standing still must stay well under it), joint targets by
+less than a milliradian (the walking core's own standing-hold bound).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from protocol.messages import SimState
+from services.controller.carry import CarryCfg, CarryController, TickOutput, apply_updates, params
+from sim import Simulator
+
+
+@pytest.fixture(scope="module")
+def sim() -> Simulator:
+    return Simulator()
+
+
+def make(sim: Simulator, cfg: CarryCfg | None = None) -> CarryController:
+    sim.reset()
+    return CarryController(cfg or CarryCfg(), sim.model_info(), sim.state(), sim.description.urdf_path)
+
+
+def run(sim: Simulator, cc: CarryController, seconds: float, leader_dx=None, on_tick=None) -> list[TickOutput]:
+    info = sim.model_info()
+    p0 = np.array(info.leader_handle_pos)
+    outs = []
+    state = sim.state()
+    for _ in range(round(seconds / info.dt_control)):
+        if leader_dx is not None:
+            sim.set_leader_target(p0 + np.array([leader_dx(state.t), 0.0, 0.0]))
+        out = cc.step(state)
+        if on_tick is not None:
+            on_tick(cc, out)
+        sim.apply_command(out.q_target)
+        cc.do_pending_work()
+        sim.step_control()
+        state = sim.state()
+        outs.append(out)
+    return outs
+
+
+def test_construction_and_first_tick_match_the_standing_robot(sim):
+    cc = make(sim)
+    out = cc.step(sim.state())
+    assert out.q_target.shape == (len(sim.joint_names),)
+    np.testing.assert_allclose(out.q_target, sim.state().q, atol=1e-3)  # starts from the measured q
+    tel = out.telemetry
+    assert tel.mode == "follower" and tel.fsm == "0" and tel.estimating
+    assert not tel.walking and tel.walk_vx == 0.0
+    hands = np.mean([sim.model_info().hand_left, sim.model_info().hand_right], axis=0)
+    assert np.linalg.norm(np.array(tel.hands_pos) - hands) < 0.01  # IK hands vs simulated grasp [m]
+    assert {s[3] for s in tel.supports} == {"left", "right"}
+    assert cc.axis.tolist() == [1.0, 0.0, 0.0]
+
+
+def test_standing_still_holds_after_the_mass_estimate(sim):
+    cc = make(sim)
+    outs = run(sim, cc, 3.0)
+    est = next(i for i, o in enumerate(outs) if not o.telemetry.estimating)
+    m = outs[-1].telemetry.m
+    # the robot carries about the half the leader does not (weight_share 0.5)
+    assert m == pytest.approx(0.5 * sim.model_info().beam_mass, rel=0.2)
+    after = outs[est:]
+    x = np.array([o.telemetry.hands_pos for o in after])
+    assert np.abs(x - x[0]).max() < 0.01  # [m] the hands settle on the residual force, then hold
+    last = np.array([o.q_target for o in outs[-round(1.0 / cc.dt) :]])
+    assert np.abs(last - last[0]).max() < 1e-3  # [rad] over the last second: no drift
+    assert all(o.telemetry.fsm == "0" and not o.telemetry.walking for o in after)
+    assert not sim.state().fallen
+
+
+def test_mode_switching_keeps_x_d_continuous(sim):
+    cc = make(sim)
+    assert cc.set_plan([("change", 0.1, 1.0), ("stay", 0.1, 1.0), ("change", 0.0, 1.0)]) == pytest.approx(3.0)
+    switches = {
+        round(0.6 / cc.dt): "passive",
+        round(1.0 / cc.dt): "standalone",
+        round(1.8 / cc.dt): "leader",
+        round(2.4 / cc.dt): "follower",
+    }
+    ticks = iter(range(10**6))
+
+    def on_tick(c, out):
+        k = next(ticks)
+        if k in switches:
+            c.set_mode(switches[k])
+
+    outs = run(sim, cc, 3.0, on_tick=on_tick)
+    x_d = np.array([o.telemetry.x_d for o in outs])
+    modes = [o.telemetry.mode for o in outs]
+    assert {"passive", "standalone", "leader", "follower"} <= set(modes)
+    # x_d moves at most at the plan's speed (0.1 m/s) or the hands' (well under 0.5 m/s): no jump
+    assert np.abs(np.diff(x_d)).max() < 0.5 * cc.dt
+    assert not sim.state().fallen
+    with pytest.raises(ValueError, match="mode"):
+        cc.set_mode("dancing")
+    with pytest.raises(ValueError, match=r"primitives\[0\]\.kind"):
+        cc.set_plan([("jump", 0.1, 1.0)])
+
+
+def test_config_updates_by_short_names():
+    cfg = CarryCfg()
+    new = apply_updates(
+        cfg,
+        {
+            "k_xy": 50,
+            "b_xy": "90",
+            "k_z": 300,
+            "b_z": 210,
+            "T": 1.5,
+            "V_default": 0.15,
+            "k_c": 0.2,
+            "reach_deadband": 0.04,
+        },
+    )
+    p = params(new)
+    assert (p["k_xy"], p["b_xy"], p["k_z"], p["b_z"]) == (50.0, 90.0, 300.0, 210.0)
+    assert p["T"] == p["follower.T"] == 1.5 and p["V_default"] == 0.15
+    assert p["k_c"] == 0.2 and p["reach_deadband"] == 0.04
+    assert params(cfg)["k_xy"] == 40.0  # the original is untouched
+    assert all(isinstance(v, float) for v in p.values())
+    for updates, name in (
+        ({"k_xy": -1}, "admittance.k_xy"),
+        ({"k_xy": "soft"}, "admittance.k_xy"),
+        ({"k_c": 5}, "walk.k_c"),
+        ({"reach_margin": 1.0}, "carry.reach_margin"),
+        ({"nope": 1}, "nope"),
+        ({"single_support_duration": 0.6}, "walk.single_support_duration"),
+    ):
+        with pytest.raises(ValueError, match=rf"^{name}"):
+            apply_updates(cfg, updates)
+    assert apply_updates(cfg, {"single_support_duration": 0.6}, startup=True).walk.single_support_duration == 0.6
+
+
+def test_set_cfg_applies_at_run_time_and_refuses_startup_fields(sim):
+    cc = make(sim)
+    cc.set_cfg(apply_updates(cc.cfg, {"k_xy": 60, "k_c": 0.25}))
+    assert cc.admittance.admittance.cfg.k_xy == 60 and cc.walker.cfg.k_c == 0.25
+    bad = dataclasses.replace(cc.cfg, walk=dataclasses.replace(cc.cfg.walk, single_support_duration=0.6))
+    with pytest.raises(ValueError, match="walk.single_support_duration"):
+        cc.set_cfg(bad)
+
+
+def _leader(t: float) -> float:
+    """0.3 m minimum-jerk move in 2 s from t = 0.3 s: the walker starts and replans."""
+    s = min(max((t - 0.3) / 2.0, 0.0), 1.0)
+    return 0.3 * s**3 * (10 - 15 * s + 6 * s * s)
+
+
+def test_two_identical_runs_are_identical(sim):
+    q = []
+    for _ in range(2):
+        cc = make(sim)
+        outs = run(sim, cc, 1.5, leader_dx=_leader)
+        q.append(np.array([o.q_target for o in outs]))
+        walking = any(o.telemetry.walking for o in outs)
+    assert walking
+    np.testing.assert_array_equal(q[0], q[1])
+
+
+def test_protocol_sim_state_drives_it_like_the_simulator_state(sim):
+    fields = [f.name for f in dataclasses.fields(SimState)]
+    qs = []
+    for wire in (False, True):
+        cc = make(sim)
+        state = sim.state()
+        for _ in range(80):
+            if wire:
+                kw = {n: getattr(state, n) for n in fields if hasattr(state, n)}
+                kw = {n: tuple(v.tolist()) if isinstance(v, np.ndarray) else v for n, v in kw.items()}
+                obs = SimState(**kw)
+            else:
+                obs = state
+            out = cc.step(obs)
+            sim.apply_command(out.q_target)
+            sim.step_control()
+            state = sim.state()
+        qs.append(out.q_target)
+    np.testing.assert_array_equal(qs[0], qs[1])
