@@ -257,17 +257,30 @@ def _pid_of(fragment: str) -> int | None:
     return None
 
 
+def bench_closed_loop() -> dict:
+    """The same simulator and controller cores stepped in one process, then as three processes in
+    lockstep over zenoh, in one run: their ratio is the price of the distribution."""
+    from benchmarks.inprocess import bench_inprocess
+
+    results = {k: v for k, v in bench_inprocess(10.0).items() if k not in ("sim_seconds", "fallen")}
+    results.update(bench_lockstep())
+    results["lockstep_to_inprocess_ratio"] = results["lockstep_rtf"] / results["inprocess_rtf"]
+    return results
+
+
 SECTIONS: dict[str, Callable[[], dict]] = {
     "protocol": bench_protocol,
     "sim": bench_sim,
-    "lockstep": bench_lockstep,
+    "closedloop": bench_closed_loop,
 }
 
 GOALS: list[Goal] = [
     Goal("protocol/raw round-trip p50 ratio <= 1.3", lambda r: r["protocol_to_raw_rtt_ratio"] <= 1.3),
     Goal("simulator service >= 80% of bare mj_step", lambda r: r["sim_service_to_bare_ratio"] >= 0.8),
     Goal("simulator RSS < 400 MB", lambda r: r["sim_rss_mb"] < 400),
+    Goal("controller tick p99 <= 1 ms", lambda r: r["controller_tick_p99_ms"] <= 1.0),
     Goal("lockstep >= 10x real time", lambda r: r["lockstep_rtf"] >= 10.0),
+    Goal("lockstep >= 0.6 of in-process", lambda r: r["lockstep_to_inprocess_ratio"] >= 0.6),
 ]
 
 

@@ -15,16 +15,11 @@ import time
 import numpy as np
 
 from services.controller.carry import CarryCfg, CarryController
+from services.profiles import ProfileOpts, minjerk
 from sim import Simulator
 
-LEADER_ONSET = 0.5  # [s]
-LEADER_DISTANCE = 1.0  # [m]
-LEADER_DURATION = 9.375  # [s] minimum jerk: peak speed 1.875 D/T = 0.2 m/s
-
-
-def _leader_dx(t: float) -> float:
-    s = min(max((t - LEADER_ONSET) / LEADER_DURATION, 0.0), 1.0)
-    return LEADER_DISTANCE * s**3 * (10.0 - 15.0 * s + 6.0 * s * s)
+# a 1 m minimum-jerk move (peak 0.2 m/s) after 0.5 s
+LEADER = minjerk(ProfileOpts(distance=1.0, speed=0.2, hold_start=0.5, hold_mid=2.0, hold_end=2.0))
 
 
 def bench_inprocess(sim_seconds: float = 10.0) -> dict:
@@ -50,7 +45,7 @@ def bench_inprocess(sim_seconds: float = 10.0) -> dict:
     ik_ms = np.empty(n)
     wall0 = time.perf_counter()
     for k in range(n):
-        sim.set_leader_target(p_leader0 + np.array([_leader_dx(state.t), 0.0, 0.0]))
+        sim.set_leader_target(p_leader0 + np.array(LEADER.offset(state.t)))
         t0 = time.perf_counter()
         out = cc.step(state)
         t1 = time.perf_counter()
