@@ -1,0 +1,199 @@
+"""`cocarry lead PROFILE`: a scripted leader. Publishes `leader/hand` targets from a profile of
+`services.profiles`, keyed to simulation time, in real time or lockstep, and ends by itself at the
+profile's end.
+
+target(t) = leader_handle_pos (sim/model) + profile(t_sim - t_start), t_start being the simulation
+time of the first sim/state received. A target is sent whenever simulation time has advanced by
+1/rate since the last one (so in lockstep, however fast the simulation runs, the hand is
+commanded at `rate` in simulation time), and at least every 1/rate of wall time (a paused
+simulation keeps a fresh target).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from protocol.client import QueryFailed, RigClient
+from protocol.keys import DEFAULT_RIG
+from protocol.messages import SimState
+from protocol.session import add_zenoh_args, zenoh_cfg_from_args
+from services.profiles import ARM_PRESETS, BUILTIN, Profile, ProfileOpts, build_profile
+from services.runtime import LatestSlot, setup_logging
+
+MIN_RATE = 50.0  # [Hz]
+
+
+@dataclass(frozen=True)
+class LeaderScript:
+    """The pure core: where the leader's hand should be at simulation time t."""
+
+    profile: Profile
+    origin: tuple[float, float, float]  # [m] leader_handle_pos
+    t_start: float  # [s] simulation time at which the profile starts
+
+    def elapsed(self, t_sim: float) -> float:
+        return t_sim - self.t_start
+
+    def target(self, t_sim: float) -> tuple[float, float, float]:
+        dx, dy, dz = self.profile.offset(self.elapsed(t_sim))
+        return self.origin[0] + dx, self.origin[1] + dy, self.origin[2] + dz
+
+    def done(self, t_sim: float) -> bool:
+        return self.elapsed(t_sim) >= self.profile.duration
+
+
+@dataclass(frozen=True)
+class Progress:
+    """What the status line shows."""
+
+    elapsed: float  # [s] simulation time since the start
+    duration: float  # [s]
+    target: tuple[float, float, float]
+    state: SimState
+    fsm: str
+
+
+@dataclass(frozen=True)
+class LeadResult:
+    sent: int  # leader/hand messages published
+    t_start: float  # [s] simulation time
+    t_end: float  # [s]
+    wall_s: float  # [s] wall time the profile took
+    peak_leader_force: float  # [N] max |leader_force x| seen
+    fell_at: float | None  # [s] simulation time of the first fallen state, if any
+
+
+class LeadError(RuntimeError):
+    """The run could not go on (no simulator, a stall, a reset)."""
+
+
+def lead(client: RigClient, profile: Profile, rate: float = 100.0, wait: float = 30.0, stall: float = 15.0,
+         on_progress: Callable[[Progress], None] | None = None, stop: threading.Event | None = None) -> LeadResult:
+    """Drive the rig's leader hand through `profile` to its end; returns what happened."""
+    if not rate >= MIN_RATE:
+        raise ValueError(f"--rate must be at least {MIN_RATE:g} Hz, got {rate}")
+    model = client.model(timeout=wait)
+    slot: LatestSlot[SimState] = LatestSlot()
+    client.on_state(slot.put)
+    client.latest_telemetry()  # subscribe, for the FSM state in the status line
+    first = slot.wait(wait)
+    if first is None:
+        raise LeadError(f"no sim/state on rig '{client.keys.rig}' within {wait} s")
+    script = LeaderScript(profile, tuple(model.leader_handle_pos), first.t)  # type: ignore[arg-type]
+    period = 1.0 / rate
+    state = first
+    last_sim = -1e9
+    last_wall = 0.0
+    last_shown = 0.0
+    sent = 0
+    peak = 0.0
+    fell_at = None
+    target = script.target(state.t)
+    wall0 = time.monotonic()
+    last_state_wall = wall0
+    while stop is None or not stop.is_set():
+        new = slot.wait(period)
+        now = time.monotonic()
+        if new is not None:
+            if new.t < state.t - 1e-9:
+                raise LeadError(f"simulation time went back from {state.t:.3f} s to {new.t:.3f} s (reset?)")
+            state, last_state_wall = new, now
+            peak = max(peak, abs(state.leader_force[0]))
+            if state.fallen and fell_at is None:
+                fell_at = state.t
+        elif now - last_state_wall > stall:
+            raise LeadError(f"no sim/state for {stall} s (simulator stopped or paused?)")
+        finished = script.done(state.t)
+        if finished or state.t - last_sim >= period - 1e-9 or now - last_wall >= period:
+            if state.t != last_sim:
+                target = script.target(state.t)
+            client.send_leader(target, grip=True)
+            sent += 1
+            last_sim, last_wall = state.t, now
+        if on_progress is not None and (finished or now - last_shown >= 0.2):
+            tel = client.latest_telemetry()
+            on_progress(Progress(script.elapsed(state.t), profile.duration, target, state, tel.fsm if tel else "-"))
+            last_shown = now
+        if finished:
+            break
+    return LeadResult(sent, script.t_start, state.t, time.monotonic() - wall0, peak, fell_at)
+
+
+def format_progress(name: str, p: Progress) -> str:
+    return (f"lead {name}: t {p.elapsed:6.2f}/{p.duration:.2f} s  target x {p.target[0]:+.3f} m  "
+            f"beam x {p.state.beam_pos[0]:+.3f} m  leader force x {p.state.leader_force[0]:+6.1f} N  "
+            f"fsm {p.fsm:<2}" + ("  FALLEN" if p.state.fallen else ""))
+
+
+def add_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("profile", help=f"one of {', '.join(BUILTIN)}, or csv:FILE (rows t,x,y,z: offsets "
+                        "[s, m] from the leader handle's initial position)")
+    g = parser.add_argument_group("profile")
+    g.add_argument("--distance", type=float, help="[m] how far forward (paper 1.5, trapezoid/minjerk 1.0; "
+                   "hit: the push's height, 0.05)")
+    g.add_argument("--speed", type=float, help="[m/s] cruise speed (paper 0.15; minjerk: peak speed, 0.15; "
+                   "trapezoid: overrides 0.6 x --speed-scale)")
+    g.add_argument("--speed-scale", type=float, default=1 / 3,
+                   help="trapezoid: V = 0.6 m/s (a human's) x this (default 1/3: 0.2 m/s)")
+    g.add_argument("--ramp", type=float, default=1.0, help="[s] time to reach the speed from rest (default 1)")
+    g.add_argument("--hold-start", type=float, help="[s] still before moving")
+    g.add_argument("--hold-mid", type=float, help="[s] still at the far point (paper 0, minjerk 2)")
+    g.add_argument("--hold-end", type=float, help="[s] still at the end")
+    g.add_argument("--push-time", type=float, default=0.3, help="[s] hit: duration of the push")
+    g.add_argument("--short", action="store_true", help="shorter defaults (tests)")
+    g.add_argument("--stiffness", choices=tuple(ARM_PRESETS), default=None,
+                   help="human-arm impedance preset; the simulator owns the arm impedance and takes it at "
+                        "start-up only (--leader-stiffness/--leader-damping), so this prints how to set it")
+    parser.add_argument("--rig", default=DEFAULT_RIG)
+    parser.add_argument("--rate", type=float, default=100.0, help=f"[Hz] targets per second (>= {MIN_RATE:g})")
+    parser.add_argument("--wait", type=float, default=30.0, help="[s] wait this long for the simulator")
+    parser.add_argument("--quiet", action="store_true", help="no status line")
+    add_zenoh_args(parser)
+
+
+def opts_from_args(args: argparse.Namespace) -> ProfileOpts:
+    return ProfileOpts(distance=args.distance, speed=args.speed, speed_scale=args.speed_scale, ramp=args.ramp,
+                       hold_start=args.hold_start, hold_mid=args.hold_mid, hold_end=args.hold_end,
+                       push_time=args.push_time, short=args.short)
+
+
+def run(args: argparse.Namespace) -> int:
+    log = setup_logging("lead")
+    profile = build_profile(args.profile, opts_from_args(args))
+    if args.stiffness:
+        arm = ARM_PRESETS[args.stiffness]
+        log.warning("--stiffness %s (%g N/m, %g N·s/m) cannot change a running simulator (protocol v1 has no "
+                    "key for it); start it with `cocarry up --sim-arg=--leader-stiffness=%g "
+                    "--sim-arg=--leader-damping=%g` (`cocarry experiment --stiffness %s` does)",
+                    args.stiffness, arm.stiffness, arm.damping, arm.stiffness, arm.damping, args.stiffness)
+    tty = sys.stderr.isatty() and not args.quiet
+    last_line = [0.0]
+
+    def show(p: Progress) -> None:
+        line = format_progress(profile.name, p)
+        if tty:
+            print(f"\r{line}\033[K", end="", file=sys.stderr, flush=True)
+        elif not args.quiet and time.monotonic() - last_line[0] >= 2.0:
+            print(line, file=sys.stderr, flush=True)
+            last_line[0] = time.monotonic()
+
+    with RigClient(args.rig, zenoh_cfg_from_args(args)) as client:
+        log.info("leading rig '%s' with profile %s (%.2f s of simulation time)", args.rig, profile.name,
+                 profile.duration)
+        try:
+            result = lead(client, profile, rate=args.rate, wait=args.wait, on_progress=show)
+        except (LeadError, QueryFailed) as exc:
+            log.error("%s", exc)
+            return 1
+        finally:
+            if tty:
+                print(file=sys.stderr)
+    log.info("done: %d targets over %.2f s of simulation time (%.2f s wall), peak leader force %.1f N%s",
+             result.sent, result.t_end - result.t_start, result.wall_s, result.peak_leader_force,
+             f"; the robot FELL at t = {result.fell_at:.2f} s" if result.fell_at is not None else "")
+    return 0

@@ -1,0 +1,418 @@
+"""`cocarry record OUT.mcap` and `cocarry replay OUT.mcap`: every message of a rig into an MCAP
+file, and back onto the network with its original timing.
+
+One MCAP channel per key (topic = the full key, message encoding "msgpack", a JSON schema named
+after the protocol message class, channel metadata `protocol_version` "1" and `rig`). log_time is
+the reception wall time [ns]; publish_time the message's own `t` [ns] when it has one (simulation
+time for the simulator and controller, wall time for clients), else log_time.
+
+The zenoh callback only enqueues the raw sample; the writer loop writes. Chunks are small and
+flushed every `--flush-interval` seconds, so a recorder killed with SIGKILL leaves a file that
+`read_messages` reads up to its last complete chunk. Queries and their replies (sim/model,
+controller/mode, ...) are not puts and are not recorded; neither are liveliness tokens.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import signal
+import struct
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, BinaryIO
+
+import msgpack
+import zenoh
+from mcap.exceptions import InvalidMagic, McapError
+from mcap.records import Channel, Message, Schema
+from mcap.stream_reader import StreamReader
+from mcap.writer import MCAP0_MAGIC, CompressionType, Writer
+
+from protocol.client import QueryFailed, RigClient
+from protocol.codec import PROTOCOL_VERSION, ProtocolError, Spec, decode
+from protocol.keys import ALIVE, DEFAULT_RIG, ROOT, RigKeys
+from protocol.messages import message_class_for
+from protocol.session import add_zenoh_args, open_session, zenoh_cfg_from_args
+from services.runtime import Inbox
+
+try:  # the error zstandard raises on a chunk cut short
+    from zstandard import ZstdError
+except ImportError:  # pragma: no cover - mcap then cannot read zstd chunks at all
+    ZstdError = McapError
+
+MESSAGE_ENCODING = "msgpack"
+SCHEMA_ENCODING = "jsonschema"
+PROFILE = "cocarry"
+DEFAULT_CHUNK_KIB = 128  # [KiB] uncompressed chunk size
+DEFAULT_FLUSH_S = 0.5  # [s] at most this much is lost when the recorder is killed
+_TRUNCATION_ERRORS = (McapError, EOFError, struct.error, ZstdError, ValueError, MemoryError)
+
+
+# -- schemas --------------------------------------------------------------------------------------
+
+
+def _json_type(spec: Spec) -> dict[str, Any]:
+    k = spec.kind
+    if k in ("float", "int"):
+        out: dict[str, Any] = {"type": "number" if k == "float" else "integer"}
+        if spec.lo is not None:
+            out["minimum"] = spec.lo
+        if spec.hi is not None:
+            out["maximum"] = spec.hi
+        return out
+    if k == "bool":
+        return {"type": "boolean"}
+    if k == "str":
+        return {"type": "string", **({"enum": list(spec.choices)} if spec.choices else {})}
+    if k in ("vec", "bools", "strs"):
+        item = {"vec": {"type": "number"}, "bools": {"type": "boolean"}, "strs": {"type": "string"}}[k]
+        out = {"type": "array", "items": item}
+        if spec.length is not None:
+            out["minItems"] = out["maxItems"] = spec.length
+        return out
+    if k == "floatmap":
+        return {"type": "object", "additionalProperties": {"type": "number"}}
+    if k == "list":
+        assert spec.item is not None
+        return {"type": "array", "items": _object_schema(spec.item)}
+    raise AssertionError(f"unknown spec kind {k}")
+
+
+def _object_schema(cls: type) -> dict[str, Any]:
+    props, required = {}, []
+    for f in dataclasses.fields(cls):
+        spec: Spec = f.metadata["spec"]
+        props[f.name] = _json_type(spec)
+        if not spec.optional:
+            required.append(f.name)
+    doc = (cls.__doc__ or "").strip().splitlines()
+    return {"title": cls.__name__, "description": doc[0] if doc else "", "type": "object",
+            "properties": props, "required": required}
+
+
+def json_schema(cls: type) -> bytes:
+    """The JSON schema of a protocol message's msgpack map (its `v` version field included)."""
+    schema = _object_schema(cls)
+    schema["properties"] = {"v": {"const": PROTOCOL_VERSION}, **schema["properties"]}
+    schema["required"] = ["v", *schema["required"]]
+    schema["$comment"] = f"cocarry protocol v{PROTOCOL_VERSION}, msgpack-encoded"
+    return json.dumps(schema, separators=(",", ":")).encode()
+
+
+# -- writing --------------------------------------------------------------------------------------
+
+
+def _publish_time(payload: bytes, default: int) -> int:
+    """The message's `t` [ns] when it is a msgpack map with a number `t` >= 0, else `default`."""
+    try:
+        data = msgpack.unpackb(payload, raw=False)
+        t = data.get("t") if isinstance(data, dict) else None
+    except Exception:  # a payload the protocol would refuse is still recorded as it came
+        return default
+    if isinstance(t, (int, float)) and not isinstance(t, bool) and 0 <= t < 1e10:
+        return int(round(t * 1e9))
+    return default
+
+
+class McapSink:
+    """Writes raw protocol payloads into an MCAP file, one channel per key."""
+
+    def __init__(self, out: BinaryIO, rig: str, chunk_size: int = DEFAULT_CHUNK_KIB * 1024) -> None:
+        self.rig = rig
+        self._keys = RigKeys(rig)
+        self._out = out
+        self._writer = Writer(out, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        self._writer.start(profile=PROFILE, library="cocarry record")
+        self._writer.add_metadata("cocarry", {"rig": rig, "protocol_version": str(PROTOCOL_VERSION),
+                                              "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")})
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[str, int] = {}
+        self._sequence: dict[int, int] = {}
+        self.count = 0
+        self.per_key: dict[str, int] = {}
+
+    def _channel(self, key: str) -> int:
+        cid = self._channels.get(key)
+        if cid is not None:
+            return cid
+        cls = message_class_for(self._keys.suffix_of(key))
+        schema_id = 0
+        if cls is not None:
+            schema_id = self._schemas.get(cls.__name__, 0)
+            if not schema_id:
+                schema_id = self._writer.register_schema(cls.__name__, SCHEMA_ENCODING, json_schema(cls))
+                self._schemas[cls.__name__] = schema_id
+        cid = self._writer.register_channel(
+            key, MESSAGE_ENCODING, schema_id,
+            {"protocol_version": str(PROTOCOL_VERSION), "rig": self.rig},
+        )
+        self._channels[key] = cid
+        return cid
+
+    def write(self, key: str, payload: bytes, log_time_ns: int) -> None:
+        cid = self._channel(key)
+        seq = self._sequence.get(cid, 0)
+        self._sequence[cid] = seq + 1
+        self._writer.add_message(cid, log_time_ns, payload, _publish_time(payload, log_time_ns), seq)
+        self.count += 1
+        self.per_key[key] = self.per_key.get(key, 0) + 1
+
+    def flush(self) -> None:
+        """Close the chunk in progress and hand everything to the OS (survives SIGKILL)."""
+        self._writer.flush()
+
+    def close(self) -> None:
+        self._writer.finish()
+
+
+# -- reading --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Recorded:
+    """One recorded message."""
+
+    key: str
+    log_time: int  # [ns] reception wall time
+    publish_time: int  # [ns] the message's `t`
+    payload: bytes
+    schema: str  # the protocol message class name, "" when the key has none
+
+
+def read_messages(path: str | Path) -> Iterator[Recorded]:
+    """Every message of a recording in file order; a truncated file (a recorder killed) is read
+    up to its last complete record, without error. CRCs are not checked. Raises ValueError when
+    the file is not an MCAP file."""
+    with open(path, "rb") as f:
+        reader = StreamReader(f, validate_crcs=False)
+        schemas: dict[int, str] = {}
+        channels: dict[int, Channel] = {}
+        records = reader.records
+        while True:
+            try:
+                record = next(records)
+            except StopIteration:
+                return
+            except InvalidMagic:
+                if Path(path).stat().st_size < len(MCAP0_MAGIC):
+                    return  # killed before the magic was written: an empty recording
+                raise ValueError(f"{path}: not an MCAP file") from None
+            except _TRUNCATION_ERRORS:
+                return  # a cut tail: what came before is all there is
+            if isinstance(record, Schema):
+                schemas[record.id] = record.name
+            elif isinstance(record, Channel):
+                channels[record.id] = record
+            elif isinstance(record, Message):
+                ch = channels.get(record.channel_id)
+                if ch is not None:
+                    yield Recorded(ch.topic, record.log_time, record.publish_time, bytes(record.data),
+                                   schemas.get(ch.schema_id, ""))
+
+
+def decode_messages(path: str | Path) -> Iterator[tuple[str, Any, Recorded]]:
+    """(suffix, decoded message, raw) for every recorded message of a protocol key; payloads the
+    protocol refuses are skipped."""
+    for rec in read_messages(path):
+        parts = rec.key.split("/", 2)
+        if len(parts) != 3 or parts[0] != ROOT:
+            continue
+        cls = message_class_for(parts[2])
+        if cls is None:
+            continue
+        try:
+            yield parts[2], decode(rec.key, cls, rec.payload), rec
+        except ProtocolError:
+            continue
+
+
+# -- cocarry record -------------------------------------------------------------------------------
+
+
+def add_record_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("out", type=Path, help="the MCAP file to write")
+    parser.add_argument("--rig", default=DEFAULT_RIG, help="rig to record (keys cocarry/<rig>/**)")
+    parser.add_argument("--duration", type=float, default=0.0, help="stop after this many seconds (0: on Ctrl-C)")
+    parser.add_argument("--chunk-size", type=int, default=DEFAULT_CHUNK_KIB, metavar="KIB",
+                        help=f"uncompressed chunk size in KiB (default {DEFAULT_CHUNK_KIB})")
+    parser.add_argument("--flush-interval", type=float, default=DEFAULT_FLUSH_S, metavar="S",
+                        help=f"close a chunk and flush at least this often (default {DEFAULT_FLUSH_S} s)")
+    parser.add_argument("--quiet", action="store_true", help="no running count on stderr")
+    add_zenoh_args(parser)
+
+
+class _Status:
+    """A running count on stderr: one updating line on a terminal, a line every 5 s otherwise."""
+
+    def __init__(self, quiet: bool) -> None:
+        self.quiet = quiet
+        self.tty = sys.stderr.isatty()
+        self._last = 0.0
+
+    def show(self, text: str, now: float, force: bool = False) -> None:
+        if self.quiet:
+            return
+        if self.tty and (force or now - self._last >= 0.25):
+            print(f"\r{text}\033[K", end="", file=sys.stderr, flush=True)
+            self._last = now
+        elif not self.tty and (force or now - self._last >= 5.0):
+            print(text, file=sys.stderr, flush=True)
+            self._last = now
+
+    def done(self) -> None:
+        if self.tty and not self.quiet:
+            print(file=sys.stderr)
+
+
+def _stop_on_signals() -> threading.Event:
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    return stop
+
+
+def run_record(args: argparse.Namespace) -> int:
+    keys = RigKeys(args.rig)
+    if args.chunk_size < 1:
+        raise ValueError(f"--chunk-size must be at least 1 KiB, got {args.chunk_size}")
+    if not args.flush_interval > 0:
+        raise ValueError(f"--flush-interval must be > 0, got {args.flush_interval}")
+    if args.out.parent and not args.out.parent.exists():
+        raise ValueError(f"{args.out}: directory {str(args.out.parent)!r} does not exist")
+    zcfg = zenoh_cfg_from_args(args)
+    stop = _stop_on_signals()
+    inbox: Inbox[tuple[str, bytes, int]] = Inbox(maxlen=2_000_000)
+    alive_prefix = keys.key(ALIVE + "/")
+
+    def on_sample(sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        if sample.kind == zenoh.SampleKind.PUT and not key.startswith(alive_prefix):
+            inbox.put((key, sample.payload.to_bytes(), time.time_ns()))
+
+    status = _Status(args.quiet)
+    with open(args.out, "wb") as f:
+        sink = McapSink(f, args.rig, chunk_size=args.chunk_size * 1024)
+        sink.flush()
+        session = open_session(zcfg)
+        sub = session.declare_subscriber(keys.all, on_sample)
+        print(f"record: recording {keys.all} into {args.out} (Ctrl-C to stop)", file=sys.stderr, flush=True)
+        t0 = last_flush = time.monotonic()
+        first = True
+        try:
+            while not stop.is_set():
+                stop.wait(0.02)
+                items = inbox.drain()
+                for key, payload, log_ns in items:
+                    sink.write(key, payload, log_ns)
+                if first and items:
+                    first = False
+                    print(f"record: first message received ({items[0][0]})", file=sys.stderr, flush=True)
+                now = time.monotonic()
+                if now - last_flush >= args.flush_interval:
+                    sink.flush()
+                    last_flush = now
+                status.show(f"record: {sink.count} messages on {len(sink.per_key)} keys, "
+                            f"{f.tell() / 2**20:.1f} MiB, {now - t0:.0f} s", now)
+                if args.duration and now - t0 >= args.duration:
+                    break
+        finally:
+            sub.undeclare()
+            for key, payload, log_ns in inbox.drain():
+                sink.write(key, payload, log_ns)
+            sink.close()
+            session.close()
+        status.done()
+    dropped = f", {inbox.dropped} DROPPED (queue full)" if inbox.dropped else ""
+    print(f"record: wrote {sink.count} messages on {len(sink.per_key)} channels to {args.out}{dropped}",
+          file=sys.stderr, flush=True)
+    return 1 if inbox.dropped else 0
+
+
+# -- cocarry replay -------------------------------------------------------------------------------
+
+
+def add_replay_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("recording", type=Path, help="an MCAP file written by `cocarry record`")
+    parser.add_argument("--rig", default=None,
+                        help="rig to publish on (default: the rig it was recorded on)")
+    parser.add_argument("--speed", type=float, default=1.0, help="playback speed factor (default 1)")
+    parser.add_argument("--force", action="store_true",
+                        help="replay even into a rig whose simulator is alive")
+    parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    add_zenoh_args(parser)
+
+
+def replay_schedule(messages: list[Recorded], speed: float) -> list[float]:
+    """The wall-clock offset [s] after the start at which each message is republished."""
+    if not messages:
+        return []
+    t0 = messages[0].log_time
+    return [max(0.0, (m.log_time - t0) / 1e9 / speed) for m in messages]
+
+
+def _retarget(key: str, rig: str) -> str | None:
+    parts = key.split("/", 2)
+    if len(parts) != 3 or parts[0] != ROOT:
+        return None
+    return RigKeys(rig).key(parts[2])
+
+
+def run_replay(args: argparse.Namespace) -> int:
+    if not (args.speed > 0 and args.speed < 1000):
+        raise ValueError(f"--speed must be in (0, 1000), got {args.speed}")
+    if not args.recording.is_file():
+        raise ValueError(f"{args.recording}: no such file")
+    messages = sorted(read_messages(args.recording), key=lambda m: m.log_time)
+    if not messages:
+        raise ValueError(f"{args.recording}: no messages recorded")
+    recorded_rig = messages[0].key.split("/")[1]
+    rig = args.rig or recorded_rig
+    RigKeys(rig)
+    session = open_session(zenoh_cfg_from_args(args))
+    try:
+        client = RigClient(rig, session=session)
+        try:
+            up = client.alive(timeout=1.0)
+        except QueryFailed:
+            up = set()
+        if "sim" in up and not args.force:
+            raise ValueError(f"rig '{rig}' has a live simulator: replaying would mix the recording with "
+                             "live messages; stop it, replay into another --rig, or pass --force")
+        stop = _stop_on_signals()
+        pubs: dict[str, zenoh.Publisher] = {}
+        schedule = replay_schedule(messages, args.speed)
+        status = _Status(args.quiet)
+        span = schedule[-1]
+        print(f"replay: {len(messages)} messages over {span:.1f} s from {args.recording} onto rig '{rig}'",
+              file=sys.stderr, flush=True)
+        start = time.monotonic()
+        sent = 0
+        for msg, offset in zip(messages, schedule, strict=True):
+            key = _retarget(msg.key, rig)
+            if key is None:
+                continue
+            delay = start + offset - time.monotonic()
+            if delay > 0 and stop.wait(delay):
+                break
+            if stop.is_set():
+                break
+            pub = pubs.get(key)
+            if pub is None:
+                pub = pubs[key] = session.declare_publisher(
+                    key, congestion_control=zenoh.CongestionControl.BLOCK, express=True)
+            pub.put(msg.payload)
+            sent += 1
+            status.show(f"replay: {sent}/{len(messages)} messages, {offset:.1f}/{span:.1f} s", time.monotonic())
+        status.done()
+        for pub in pubs.values():
+            pub.undeclare()
+        print(f"replay: published {sent} messages on {len(pubs)} keys", file=sys.stderr, flush=True)
+        return 0
+    finally:
+        session.close()

@@ -1,0 +1,400 @@
+"""`cocarry report RUN.mcap`: figures in the paper's layout and the run's metrics, from any recording.
+
+Writes into `--out DIR` (default: RUN_report/ beside the recording):
+
+- fig5_trajectories.png: x, x_d, x_0, X (Fig. 5), and the leader's hand target shifted to start at x;
+- fig6_velocities.png: v, v_d, V (Fig. 6), the beam's velocity and its four-CVP fit;
+- fig7_forces.png: the robot's force F and the passive part F_passive = -b v (Fig. 7), the leader's;
+- paths_top.png: the beam's and the robot base's paths seen from above;
+- metrics.json, also printed as a table.
+
+FSM switch times are vertical dotted lines. When a recording spans a simulator reset (simulation
+time going back), only the part after the last reset is analysed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections import Counter
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from protocol.codec import ProtocolError, decode
+from protocol.keys import ROOT
+from protocol.messages import ControllerTelemetry, SimState
+from services import metrics as mt
+from services.record import read_messages
+
+
+@dataclass(frozen=True)
+class Run:
+    """A recording as arrays: `s_*` from sim/state, `c_*` from controller/telemetry."""
+
+    path: str
+    s_t: np.ndarray
+    s_tick: np.ndarray
+    base_pos: np.ndarray  # (N, 3)
+    beam_pos: np.ndarray  # (N, 3)
+    beam_vel: np.ndarray  # (N, 6)
+    leader_force: np.ndarray  # (N, 3)
+    leader_target: np.ndarray  # (N, 3)
+    leader_active: np.ndarray
+    fallen: np.ndarray
+    peak_torque_ratio: np.ndarray
+    c_t: np.ndarray
+    c_tick: np.ndarray
+    mode: list[str]
+    fsm: list[str]
+    x: np.ndarray
+    x_d: np.ndarray
+    x_0: np.ndarray
+    X: np.ndarray
+    xdot: np.ndarray
+    v_d: np.ndarray
+    V: np.ndarray
+    F: np.ndarray
+    F_passive: np.ndarray
+    hands_pos: np.ndarray  # (M, 3)
+    counts: dict[str, int]  # messages per key suffix in the whole recording
+
+
+def _after_last_reset(msgs: list[Any]) -> list[Any]:
+    start = 0
+    for i in range(1, len(msgs)):
+        if msgs[i].t < msgs[i - 1].t - 1e-9:
+            start = i
+    kept, seen = [], set()
+    for m in msgs[start:]:
+        if m.tick not in seen:
+            seen.add(m.tick)
+            kept.append(m)
+    return sorted(kept, key=lambda m: m.tick)
+
+
+def load_run(path: str | Path) -> Run:
+    """Read a recording into arrays; raises ValueError when it has no sim/state or telemetry."""
+    states: list[SimState] = []
+    tels: list[ControllerTelemetry] = []
+    counts: Counter[str] = Counter()
+    wanted = {"sim/state": (SimState, states), "controller/telemetry": (ControllerTelemetry, tels)}
+    for rec in read_messages(path):
+        parts = rec.key.split("/", 2)
+        if len(parts) != 3 or parts[0] != ROOT:
+            continue
+        counts[parts[2]] += 1
+        if parts[2] in wanted:  # only what the analysis uses is decoded (and validated)
+            cls, into = wanted[parts[2]]
+            try:
+                into.append(decode(rec.key, cls, rec.payload))
+            except ProtocolError:
+                counts["refused"] += 1
+    if not states:
+        raise ValueError(f"{path}: no sim/state in the recording")
+    if not tels:
+        raise ValueError(f"{path}: no controller/telemetry in the recording")
+    states, tels = _after_last_reset(states), _after_last_reset(tels)
+
+    def col(ms: list[Any], name: str) -> np.ndarray:
+        return np.array([getattr(m, name) for m in ms], dtype=float)
+
+    return Run(
+        path=str(path),
+        s_t=col(states, "t"), s_tick=col(states, "tick").astype(np.int64),
+        base_pos=col(states, "base_pos"), beam_pos=col(states, "beam_pos"), beam_vel=col(states, "beam_vel"),
+        leader_force=col(states, "leader_force"), leader_target=col(states, "leader_target"),
+        leader_active=np.array([s.leader_active for s in states]), fallen=np.array([s.fallen for s in states]),
+        peak_torque_ratio=col(states, "peak_torque_ratio"),
+        c_t=col(tels, "t"), c_tick=col(tels, "tick").astype(np.int64),
+        mode=[m.mode for m in tels], fsm=[m.fsm for m in tels],
+        x=col(tels, "x"), x_d=col(tels, "x_d"), x_0=col(tels, "x_0"), X=col(tels, "X"), xdot=col(tels, "xdot"),
+        v_d=col(tels, "v_d"), V=col(tels, "V"), F=col(tels, "F"), F_passive=col(tels, "F_passive"),
+        hands_pos=col(tels, "hands_pos"), counts=dict(counts),
+    )
+
+
+# -- analysis ---------------------------------------------------------------------------------
+
+
+def leader_velocity(run: Run) -> tuple[np.ndarray, str]:
+    """The leader's velocity along x and its source: the (smoothed) leader target when the leader
+    was driven, else the beam's velocity."""
+    if run.leader_active.any() and np.ptp(run.leader_target[:, 0]) > 1e-6:
+        return mt.velocity(run.s_t, run.leader_target[:, 0]), "leader_target"
+    return run.beam_vel[:, 0], "beam_vel"
+
+
+def _plain(x: Any) -> Any:
+    """numpy scalars as Python values, for json."""
+    if isinstance(x, np.generic):
+        return x.item()
+    raise TypeError(f"{type(x).__name__} is not JSON serialisable")
+
+
+def analyse(run: Run, v_thr: float = mt.V_ONSET) -> dict[str, Any]:
+    """Every metric of the run, as a JSON-ready dict (see the module docstring of services.metrics)."""
+    v_lead, source = leader_velocity(run)
+    onsets = mt.leader_onsets(run.s_t, v_lead, v_thr)
+    switches = mt.fsm_switches(run.c_t, run.fsm, run.V)
+    detections = mt.fsm_detections(switches)
+    delays = mt.delays(onsets, detections)
+
+    # after a fall the beam's and the hands' motion says nothing of the task: fits and the
+    # leader's effort in motion stop at the fall
+    fell = bool(run.fallen.any())
+    t_fall = float(run.s_t[np.argmax(run.fallen)]) if fell else None
+    moving = np.flatnonzero(np.abs(v_lead) > v_thr)
+    t_moving_end = float(run.s_t[moving[-1]]) if moving.size else None
+    # motion window: from the leader's start until 1 s after it last moved (the robot settling)
+    t_motion_end = None if t_moving_end is None else t_moving_end + 1.0
+    if t_fall is not None:
+        t_motion_end = t_fall if t_motion_end is None else min(t_motion_end, t_fall)
+    t_motion = (onsets.start, t_motion_end)
+    v_beam = run.beam_vel[:, 0]
+    lead_motion = mt.force_stats(run.s_t, run.leader_force[:, 0], v_beam, *t_motion) if onsets.start else None
+    lead_whole = mt.force_stats(run.s_t, run.leader_force[:, 0], v_beam)
+    s_ok, c_ok = mt.window(run.s_t, None, t_fall), mt.window(run.c_t, None, t_fall)
+    fit = fit_a = None
+    if s_ok.sum() >= 8 and np.ptp(v_beam[s_ok]) > 1e-6:
+        fit = mt.fit_trapezoid(run.s_t[s_ok], v_beam[s_ok])
+    if c_ok.sum() >= 8 and np.ptp(run.xdot[c_ok]) > 1e-6:
+        fit_a = mt.fit_trapezoid(run.c_t[c_ok], run.xdot[c_ok])
+
+    in_V = np.array([f == "V" for f in run.fsm])
+    gap = mt.spread(run.x_0 - run.x_d, in_V)
+
+    t0, t1 = float(run.s_t[0]), float(run.s_t[-1])
+    cc_start = cc_end = None
+    if onsets.start is not None:
+        cc_start = mt.level(run.c_t, run.F, max(t0 + 0.5, onsets.start - 1.5), onsets.start - 0.1)
+    if t_moving_end is not None and t1 - 1.0 > t_moving_end + 0.5:
+        cc_end = mt.level(run.c_t, run.F, t1 - 1.0, t1)
+    elif onsets.start is None:
+        cc_start = mt.level(run.c_t, run.F, t0 + 0.5, None)
+
+    base_x = np.interp(run.c_t, run.s_t, run.base_pos[:, 0])
+    reach = run.hands_pos[:, 0] - base_x
+    reach0 = mt.level(run.c_t, reach, run.c_t[0], run.c_t[0] + 0.5)
+    dev = reach - (reach0 if reach0 is not None else 0.0)
+
+    modes = Counter(run.mode).most_common()
+    out: dict[str, Any] = {
+        "recording": run.path,
+        "mode": modes[0][0] if modes else None,
+        "modes_seen": [m for m, _ in modes],
+        "duration_s": t1 - t0,
+        "t_first_s": t0,
+        "messages": run.counts,
+        "missing_ticks": {"sim/state": mt.missing_ticks(run.s_tick),
+                          "controller/telemetry": mt.missing_ticks(run.c_tick)},
+        "onset_signal": source,
+        "onset_threshold_mps": v_thr,
+        "leader_onsets_s": asdict(onsets),
+        "fsm_detections_s": asdict(detections),
+        "detection_delays_s": delays,
+        "fsm_switches": [asdict(s) for s in switches],
+        "n_fsm_switches": len(switches),
+        "cvp_fit_beam": fit.as_dict() if fit else None,
+        "cvp_fit_admittance_v": fit_a.as_dict() if fit_a else None,
+        "x0_minus_xd_m": {"median_abs_in_V": gap.median, "max_abs_in_V": gap.max, "samples_in_V": gap.n},
+        "co_contraction_N": {"start": cc_start, "end": cc_end},
+        "leader_force_x": {"motion": lead_motion.as_dict() if lead_motion else None,
+                           "motion_window_s": list(t_motion), "whole": lead_whole.as_dict()},
+        "reach_m": {"initial": reach0, "rms_dev": float(np.sqrt(np.mean(dev**2))),
+                    "max_abs_dev": float(np.max(np.abs(dev)))},
+        "fell": fell,
+        "fell_at_s": t_fall,
+        "cvp_fit_until_s": t_fall if fell else t1,
+        "peak_torque_ratio": float(run.peak_torque_ratio.max()),
+    }
+    r = fit.r if fit else None
+    known = [d for d in delays.values() if d is not None]
+    out["goals"] = {
+        "cvp_fit_r_at_least_0.99": None if r is None else bool(r >= 0.99),
+        "detection_delays_under_0.5_s": bool(known) and all(0 <= d < 0.5 for d in known),
+    }
+    # NaN and infinities (an undefined correlation, say) become null
+    return json.loads(json.dumps(out, default=_plain), parse_constant=lambda _: None)
+
+
+def _fmt(x: Any, unit: str = "", digits: int = 3) -> str:
+    if x is None:
+        return "-"
+    if isinstance(x, bool):
+        return "yes" if x else "no"
+    if isinstance(x, float):
+        return f"{x:.{digits}g}{unit}" if abs(x) < 1e4 else f"{x:.4e}{unit}"
+    return f"{x}{unit}"
+
+
+def table(m: dict[str, Any]) -> str:
+    """The metrics as a printed table."""
+    d, on, det = m["detection_delays_s"], m["leader_onsets_s"], m["fsm_detections_s"]
+    fit, lf = m["cvp_fit_beam"] or {}, m["leader_force_x"]
+    motion = lf["motion"] or {}
+    rows = [
+        ("recording", m["recording"]),
+        ("times", "from the first state received"),
+        ("mode", m["mode"]),
+        ("duration", _fmt(m["duration_s"], " s")),
+        ("missing ticks (state / telemetry)", f"{m['missing_ticks']['sim/state']} / "
+                                              f"{m['missing_ticks']['controller/telemetry']}"),
+        ("FSM switches", str(m["n_fsm_switches"])),
+    ]
+    t0 = m["t_first_s"]
+
+    def rel(t: float | None) -> str:
+        return _fmt(None if t is None else t - t0, " s")
+
+    for name in ("start", "move_back", "stop"):
+        rows.append((f"{name}: leader onset / FSM / delay",
+                     f"{rel(on[name])} / {rel(det[name])} / {_fmt(d[name], ' s')}"))
+    rows += [
+        ("4-CVP fit of beam v: r (paper 0.997)", _fmt(fit.get("r"), "", 4)),
+        ("  V1, V2", f"{_fmt(fit.get('V1'), ' m/s')}, {_fmt(fit.get('V2'), ' m/s')}"),
+        ("  switch times", ", ".join(f"{x - t0:.2f}" for x in fit.get("times", ())) or "-"),
+        ("|x0 - x_d| in V: median / max (paper ~0.3)",
+         f"{_fmt(m['x0_minus_xd_m']['median_abs_in_V'], ' m')} / {_fmt(m['x0_minus_xd_m']['max_abs_in_V'], ' m')}"),
+        ("co-contraction F: start / end", f"{_fmt(m['co_contraction_N']['start'], ' N')} / "
+                                          f"{_fmt(m['co_contraction_N']['end'], ' N')}"),
+        ("leader force x in motion: RMS / peak", f"{_fmt(motion.get('rms'), ' N')} / {_fmt(motion.get('peak'), ' N')}"),
+        ("leader work in motion", _fmt(motion.get("work"), " J")),
+        ("reach deviation: RMS / max",
+         f"{_fmt(m['reach_m']['rms_dev'], ' m')} / {_fmt(m['reach_m']['max_abs_dev'], ' m')}"),
+        ("fell", _fmt(m["fell"])
+         + (f" at {m['fell_at_s'] - t0:.2f} s (fits and effort in motion end there)" if m["fell"] else "")),
+        ("peak joint torque / limit", _fmt(m["peak_torque_ratio"])),
+    ]
+    w = max(len(k) for k, _ in rows)
+    return "\n".join(f"{k:<{w}}  {v}" for k, v in rows)
+
+
+# -- figures -----------------------------------------------------------------------------------
+
+
+def figures(run: Run, m: dict[str, Any], out: Path) -> list[Path]:
+    """Write the PNG figures; returns their paths."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t0 = float(run.s_t[0])
+    tc, ts = run.c_t - t0, run.s_t - t0
+    switch_t = [s["t"] - t0 for s in m["fsm_switches"]]
+    title = f"{Path(run.path).name} ({m['mode']})"
+    paths = []
+
+    t_fall = None if m["fell_at_s"] is None else m["fell_at_s"] - t0
+    s_ok = np.ones(ts.shape, bool) if t_fall is None else ts <= t_fall
+    c_ok = np.ones(tc.shape, bool) if t_fall is None else tc <= t_fall
+
+    def switches(ax) -> None:
+        for t in switch_t:
+            ax.axvline(t, color="k", linestyle=":", linewidth=0.8)
+        if t_fall is not None:
+            ax.axvline(t_fall, color="tab:red", linewidth=1.5, label="fall")
+
+    def limits(ax, *series: np.ndarray) -> None:
+        """y range of the data before a fall (what happens after it would flatten the rest)."""
+        if t_fall is None:
+            return
+        lo = min(float(np.min(y)) for y in series if y.size)
+        hi = max(float(np.max(y)) for y in series if y.size)
+        pad = 0.15 * max(hi - lo, 1e-3)
+        ax.set_ylim(lo - pad, hi + pad)
+
+    def save(fig, name: str) -> None:
+        p = out / name
+        fig.tight_layout()
+        fig.savefig(p, dpi=120)
+        plt.close(fig)
+        paths.append(p)
+
+    # Fig. 5: trajectories; the leader's hand target shifted so that it starts where x starts
+    fig, ax = plt.subplots(figsize=(9, 4.5))
+    lead_x = run.leader_target[:, 0] - run.leader_target[0, 0] + run.x[0]
+    if run.leader_active.any():
+        ax.plot(ts, lead_x, color="tab:blue", linewidth=0.8, linestyle="--", label="leader target (shifted)")
+    ax.plot(tc, run.x_0, color="0.7", linewidth=2.0, label="$x_0$")
+    ax.plot(tc, run.x_d, color="0.35", linewidth=1.5, label="$x_d$")
+    ax.plot(tc, run.x, color="k", linewidth=1.0, label="$x$")
+    ax.plot(tc, run.X, color="tab:red", linestyle=":", linewidth=1.5, label="$X$")
+    switches(ax)
+    limits(ax, run.x[c_ok], run.x_d[c_ok], run.x_0[c_ok], run.X[c_ok])
+    ax.set(xlabel="time [s]", ylabel="position along x [m]", title=f"Trajectories (Fig. 5) - {title}")
+    ax.legend(loc="best", fontsize=8)
+    ax.grid(alpha=0.3)
+    save(fig, "fig5_trajectories.png")
+
+    # Fig. 6: velocities, with the beam's and its four-CVP fit
+    fig, ax = plt.subplots(figsize=(9, 4.5))
+    ax.plot(ts, run.beam_vel[:, 0], color="tab:cyan", linewidth=0.6, label="beam velocity")
+    fit = m["cvp_fit_beam"]
+    if fit:
+        ax.plot(ts, mt.four_cvp(run.s_t, fit["V1"], fit["V2"], fit["times"]), color="tab:green",
+                linestyle="--", linewidth=1.2, label=f"4-CVP fit of the beam (r = {fit['r']:.3f})")
+    ax.plot(tc, run.xdot, color="k", linewidth=1.0, label="$v$")
+    ax.plot(tc, run.v_d, color="0.45", linewidth=1.5, label="$v_d$")
+    ax.plot(tc, run.V, color="tab:red", linestyle=":", linewidth=1.5, label="$V$")
+    switches(ax)
+    limits(ax, run.beam_vel[s_ok, 0], run.xdot[c_ok], run.v_d[c_ok], run.V[c_ok])
+    ax.set(xlabel="time [s]", ylabel="velocity along x [m/s]", title=f"Velocities (Fig. 6) - {title}")
+    ax.legend(loc="best", fontsize=8)
+    ax.grid(alpha=0.3)
+    save(fig, "fig6_velocities.png")
+
+    # Fig. 7: forces
+    fig, ax = plt.subplots(figsize=(9, 4.5))
+    ax.plot(ts, run.leader_force[:, 0], color="tab:blue", linewidth=0.6, label="leader force on the beam")
+    ax.plot(tc, run.F_passive, color="0.5", linestyle="--", linewidth=1.2, label=r"$F_{passive} = -b\,v$")
+    ax.plot(tc, run.F, color="k", linewidth=1.0, label="$F$ (robot on the object)")
+    switches(ax)
+    limits(ax, run.leader_force[s_ok, 0], run.F[c_ok], run.F_passive[c_ok])
+    ax.axhline(0.0, color="0.8", linewidth=0.8)
+    ax.set(xlabel="time [s]", ylabel="force along x [N]", title=f"Forces (Fig. 7) - {title}")
+    ax.legend(loc="best", fontsize=8)
+    ax.grid(alpha=0.3)
+    save(fig, "fig7_forces.png")
+
+    # paths seen from above
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for xy, label, color in ((run.beam_pos, "beam centre", "tab:brown"), (run.base_pos, "robot base", "tab:purple")):
+        ax.plot(xy[:, 0], xy[:, 1], color=color, linewidth=1.2, label=label)
+        ax.plot(xy[0, 0], xy[0, 1], "o", color=color, markersize=5)
+        ax.plot(xy[-1, 0], xy[-1, 1], "s", color=color, markersize=5)
+    ax.set(xlabel="x [m]", ylabel="y [m]", title=f"Paths from above (o start, ■ end) - {title}")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.legend(loc="best", fontsize=8)
+    ax.grid(alpha=0.3)
+    save(fig, "paths_top.png")
+    return paths
+
+
+def report(recording: str | Path, out: str | Path | None = None) -> tuple[dict[str, Any], list[Path]]:
+    """Analyse a recording and write its figures and metrics.json; returns (metrics, files)."""
+    recording = Path(recording)
+    if not recording.is_file():
+        raise ValueError(f"{recording}: no such file")
+    out = Path(out) if out is not None else recording.with_name(recording.stem + "_report")
+    out.mkdir(parents=True, exist_ok=True)
+    run = load_run(recording)
+    m = analyse(run)
+    files = figures(run, m, out)
+    (out / "metrics.json").write_text(json.dumps(m, indent=2) + "\n")
+    return m, [*files, out / "metrics.json"]
+
+
+def add_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("recording", type=Path, help="an MCAP file written by `cocarry record`")
+    parser.add_argument("--out", type=Path, default=None, help="output directory (default RUN_report/)")
+
+
+def run(args: argparse.Namespace) -> int:
+    m, files = report(args.recording, args.out)
+    print(table(m))
+    print(f"wrote {', '.join(str(f) for f in files)}")
+    return 0

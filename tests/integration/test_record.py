@@ -1,0 +1,258 @@
+"""`cocarry record` and `cocarry replay` on a loopback router: every message of a rig lands in an
+MCAP file (one channel per key, schema, metadata, times), a recorder killed with SIGKILL leaves a
+readable file, and a replay republishes with the original timing."""
+
+from __future__ import annotations
+
+import json
+import os
+import queue
+import signal
+import subprocess
+import threading
+import time
+from pathlib import Path
+
+import jsonschema
+import pytest
+import zenoh
+from conftest import cocarry, stop
+from mcap.reader import make_reader
+
+from protocol.codec import decode, encode, to_map
+from protocol.keys import RigKeys
+from protocol.messages import ControllerTelemetry, LeaderHand, SimState
+from protocol.session import ZenohCfg, open_session
+from services.record import decode_messages, json_schema, read_messages, replay_schedule
+
+DT = 0.005  # [s] the control tick
+
+
+def state(tick: int) -> SimState:
+    return SimState(
+        t=tick * DT, tick=tick, base_pos=(0.0, 0.0, 1.0), base_quat=(1.0, 0.0, 0.0, 0.0),
+        q=(0.1,) * 32, dq=(0.0,) * 32, beam_pos=(1.0, 0.0, 0.9), beam_quat=(1.0, 0.0, 0.0, 0.0),
+        beam_vel=(0.0,) * 6, wrench_left=(0.0,) * 6, wrench_right=(0.0,) * 6,
+        leader_force=(1.0, 0.0, 0.0), leader_target=(1.8, 0.0, 0.9), leader_active=True,
+        feet_contact=(True, True), fallen=False,
+    )
+
+
+def telemetry(tick: int) -> ControllerTelemetry:
+    return ControllerTelemetry(t=tick * DT, tick=tick, mode="follower", fsm="0", x=0.0, x_d=0.0, x_0=0.0,
+                               X=0.0, xdot=0.0, v_d=0.0, V=0.0, F=1.0, F_passive=0.0, cycle_ms=0.1)
+
+
+class Stderr:
+    """Collects a subprocess's stderr lines on a thread; `wait_for` waits for a line containing text."""
+
+    def __init__(self, proc: subprocess.Popen) -> None:
+        self.lines: queue.Queue[str] = queue.Queue()
+        self.seen: list[str] = []
+        threading.Thread(target=self._pump, args=(proc,), daemon=True).start()
+
+    def _pump(self, proc: subprocess.Popen) -> None:
+        for raw in proc.stderr:
+            self.lines.put(raw.decode(errors="replace"))
+
+    def wait_for(self, text: str, timeout: float = 20.0, poke=None) -> str:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if poke is not None:
+                poke()
+            try:
+                line = self.lines.get(timeout=0.05)
+            except queue.Empty:
+                continue
+            self.seen.append(line)
+            if text in line:
+                return line
+        raise AssertionError(f"no stderr line containing {text!r} within {timeout} s; got {self.seen}")
+
+
+@pytest.fixture
+def session(router):
+    s = open_session(ZenohCfg(connect=(router,)))
+    yield s
+    s.close()
+
+
+def wait_recorded_tick(out: Path, tick: int, timeout: float = 10.0) -> None:
+    """Wait until the flushed part of the recording holds sim/state `tick`."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if any(r.key.endswith("/sim/state") and decode(r.key, SimState, r.payload).tick == tick
+               for r in read_messages(out)):
+            return
+        time.sleep(0.1)
+    raise AssertionError(f"tick {tick} not in {out} after {timeout} s")
+
+
+def start_recorder(router: str, out: Path, rig: str, *extra: str) -> tuple[subprocess.Popen, Stderr]:
+    proc = cocarry("record", str(out), "--rig", rig, "--connect", router, *extra, stderr=subprocess.PIPE)
+    err = Stderr(proc)
+    err.wait_for("recording cocarry/")
+    return proc, err
+
+
+def prime(err: Stderr, pub: zenoh.Publisher) -> None:
+    """Publish a throw-away tick until the recorder has received its first message (no fixed sleep
+    for the subscription to propagate)."""
+    err.wait_for("first message received", poke=lambda: pub.put(encode(state(0))))
+
+
+def test_record_writes_one_channel_per_key_with_schema_metadata_and_times(router, session, tmp_path):
+    rig = "rec1"
+    keys = RigKeys(rig)
+    out = tmp_path / "run.mcap"
+    proc, err = start_recorder(router, out, rig)
+    block = zenoh.CongestionControl.BLOCK
+    pub_state = session.declare_publisher(keys.sim_state, congestion_control=block)
+    pub_tel = session.declare_publisher(keys.controller_telemetry, congestion_control=block)
+    pub_lead = session.declare_publisher(keys.leader_hand, congestion_control=block)
+    prime(err, pub_state)
+    n = 1000
+    sent_lead = []
+    for k in range(1, n + 1):
+        pub_state.put(encode(state(k)))
+        pub_tel.put(encode(telemetry(k)))
+        if k % 10 == 0:
+            msg = LeaderHand(t=k * DT, pos=(1.8 + k * 1e-4, 0.0, 0.9), grip=True)
+            sent_lead.append(msg)
+            pub_lead.put(encode(msg))
+    session.put(keys.key("notes/free-text"), b"not a protocol message")
+    pub_state.put(encode(state(n + 1)))  # published last: once it is in the file, all is
+    wait_recorded_tick(out, n + 1)
+    assert stop(proc) == 0
+
+    recs = list(read_messages(out))
+    by_key: dict[str, list] = {}
+    for r in recs:
+        by_key.setdefault(r.key, []).append(r)
+    assert set(by_key) == {keys.sim_state, keys.controller_telemetry, keys.leader_hand,
+                           keys.key("notes/free-text")}
+    ticks = [decode(r.key, SimState, r.payload).tick for r in by_key[keys.sim_state]]
+    assert ticks[-(n + 1):] == list(range(1, n + 2))  # every tick, in order, no gap
+    assert [decode(r.key, ControllerTelemetry, r.payload).tick for r in by_key[keys.controller_telemetry]] == \
+        list(range(1, n + 1))
+    assert [decode(r.key, LeaderHand, r.payload) for r in by_key[keys.leader_hand]] == sent_lead
+    # publish_time is the message's own t (simulation time here), log_time the reception wall time
+    for r in by_key[keys.sim_state][-n:]:
+        assert r.publish_time == round(decode(r.key, SimState, r.payload).t * 1e9)
+    log_times = [r.log_time for r in recs]
+    assert log_times == sorted(log_times)
+    assert abs(log_times[-1] / 1e9 - time.time()) < 60
+    free = by_key[keys.key("notes/free-text")][0]
+    assert free.payload == b"not a protocol message" and free.schema == ""
+    assert free.publish_time == free.log_time
+
+    # the file is a complete MCAP (summary, statistics) that the standard reader opens
+    with open(out, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        assert summary.statistics.message_count == len(recs)
+        channels = {c.topic: c for c in summary.channels.values()}
+        st = channels[keys.sim_state]
+        assert st.message_encoding == "msgpack"
+        assert st.metadata["protocol_version"] == "1" and st.metadata["rig"] == rig
+        assert summary.schemas[st.schema_id].name == "SimState"
+        assert summary.schemas[st.schema_id].encoding == "jsonschema"
+        assert summary.schemas[channels[keys.leader_hand].schema_id].name == "LeaderHand"
+    suffixes = {s for s, _, _ in decode_messages(out)}
+    assert suffixes == {"sim/state", "controller/telemetry", "leader/hand"}
+
+
+def test_a_recorder_killed_with_sigkill_leaves_a_readable_file(router, session, tmp_path):
+    rig = "rec2"
+    keys = RigKeys(rig)
+    out = tmp_path / "killed.mcap"
+    proc, err = start_recorder(router, out, rig, "--flush-interval", "0.2", "--chunk-size", "64")
+    pub = session.declare_publisher(keys.sim_state, congestion_control=zenoh.CongestionControl.BLOCK)
+    prime(err, pub)
+    n = 3000
+    for k in range(1, n + 1):
+        pub.put(encode(state(k)))
+        if k % 200 == 0:
+            time.sleep(0.02)
+    wait_recorded_tick(out, n)  # the flushed part of the file holds the last tick: kill, no warning
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=10)
+    assert proc.returncode == -signal.SIGKILL
+    with pytest.raises(Exception):  # noqa: B017 - no footer, no summary: the strict reader gives up
+        with open(out, "rb") as f:
+            make_reader(f).get_summary().statistics  # noqa: B018
+    ticks = [decode(r.key, SimState, r.payload).tick for r in read_messages(out)]
+    assert ticks[-n:] == list(range(1, n + 1))
+    # and a file cut anywhere inside is still read up to its last complete chunk
+    data = out.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: len(data) * 2 // 3])
+    cut_ticks = [decode(r.key, SimState, r.payload).tick for r in read_messages(cut)]
+    assert 0 < len(cut_ticks) < len(ticks)
+    assert cut_ticks == ticks[: len(cut_ticks)]
+
+
+def test_replay_republishes_with_the_original_timing_and_refuses_a_live_sim(router, session, tmp_path):
+    rig = "rec3"
+    keys = RigKeys(rig)
+    out = tmp_path / "timed.mcap"
+    proc, err = start_recorder(router, out, rig)
+    pub = session.declare_publisher(keys.sim_state, congestion_control=zenoh.CongestionControl.BLOCK)
+    prime(err, pub)
+    n, period = 100, 0.01  # 1 s of messages every 10 ms
+    t0 = time.monotonic()
+    for k in range(1, n + 1):
+        pub.put(encode(state(k)))
+        time.sleep(max(0.0, t0 + k * period - time.monotonic()))
+    wait_recorded_tick(out, n)
+    assert stop(proc) == 0
+    recorded = [r for r in read_messages(out) if decode(r.key, SimState, r.payload).tick >= 1]
+    assert len(recorded) == n
+    offsets = replay_schedule(recorded, 1.0)
+    assert offsets[-1] == pytest.approx((n - 1) * period, abs=0.1)
+
+    # replay into another rig at twice the speed: same payloads, in order, half the span
+    target = RigKeys("rec3-replay")
+    got: list[tuple[float, bytes]] = []
+    sub = session.declare_subscriber(target.sim_state,
+                                     lambda s: got.append((time.monotonic(), s.payload.to_bytes())))
+    # the subscription is routed once a probe from another session reaches it
+    other = open_session(ZenohCfg(connect=(router,)))
+    deadline = time.monotonic() + 10.0
+    while not got and time.monotonic() < deadline:
+        other.put(target.sim_state, b"probe")
+        time.sleep(0.05)
+    other.close()
+    assert got, "the test's subscription never got routed"
+    got.clear()
+    rp = cocarry("replay", str(out), "--rig", target.rig, "--speed", "2", "--connect", router,
+                 stderr=subprocess.PIPE)
+    assert rp.wait(timeout=30) == 0, rp.stderr.read().decode()
+    sub.undeclare()
+    payloads = [p for _, p in got]
+    replayed_ticks = [decode(target.sim_state, SimState, p).tick for p in payloads]
+    assert replayed_ticks[-n:] == list(range(1, n + 1))
+    span = got[-1][0] - got[-n][0]
+    assert span == pytest.approx((n - 1) * period / 2, abs=0.15)
+
+    # a rig whose simulator is alive is refused, unless --force
+    token = session.liveliness().declare_token(target.alive("sim"))
+    try:
+        refused = cocarry("replay", str(out), "--rig", target.rig, "--connect", router, stderr=subprocess.PIPE)
+        assert refused.wait(timeout=30) == 2
+        assert "live simulator" in refused.stderr.read().decode()
+        forced = cocarry("replay", str(out), "--rig", target.rig, "--connect", router, "--force",
+                         "--speed", "10", stderr=subprocess.PIPE)
+        assert forced.wait(timeout=30) == 0
+    finally:
+        token.undeclare()
+
+
+def test_each_schema_validates_the_messages_of_its_channel():
+    for cls, msg in ((SimState, state(3)), (ControllerTelemetry, telemetry(3)),
+                     (LeaderHand, LeaderHand(t=1.0, pos=(1.0, 0.0, 0.9), grip=True))):
+        schema = json.loads(json_schema(cls))
+        assert schema["title"] == cls.__name__
+        jsonschema.validate({"v": 1, **to_map(msg)}, schema)
+        with pytest.raises(jsonschema.ValidationError):
+            jsonschema.validate({"v": 1, **{**to_map(msg), "t": "late"}}, schema)
