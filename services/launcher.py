@@ -8,7 +8,6 @@ from __future__ import annotations
 import argparse
 import os
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -18,7 +17,7 @@ from dataclasses import dataclass, field
 from protocol.client import QueryFailed, RigClient
 from protocol.keys import DEFAULT_RIG, check_name
 from protocol.session import DEFAULT_ROUTER_ENDPOINT, ZenohCfg
-from services.runtime import die_with_parent, setup_logging
+from services.runtime import die_with_parent, setup_logging, wait_port
 
 STOP_GRACE_S = 8.0  # [s] SIGINT, then SIGTERM, then SIGKILL after this much each
 
@@ -78,19 +77,6 @@ def _endpoint_host_port(endpoint: str) -> tuple[str, int]:
         raise ValueError(f"--listen: {endpoint!r} has no numeric port") from None
 
 
-def _wait_port(host: str, port: int, timeout: float, child: Child | None) -> None:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if child is not None and not child.alive():
-            raise RuntimeError(f"router {child.why()} before listening on {host}:{port}")
-        try:
-            with socket.create_connection((host, port), timeout=0.5):
-                return
-        except OSError:
-            time.sleep(0.05)
-    raise RuntimeError(f"router not listening on {host}:{port} after {timeout} s")
-
-
 def stop_children(children: list[Child], log) -> None:
     """SIGINT every child (last started first), then SIGTERM, then SIGKILL the stragglers."""
     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
@@ -134,7 +120,10 @@ def run(args: argparse.Namespace) -> int:
     try:
         if not args.no_router:
             children[0].start()
-            _wait_port(host, port, 15.0, children[0])
+            try:
+                wait_port(port, 15.0, host, alive=children[0].alive)
+            except (TimeoutError, RuntimeError) as exc:
+                raise RuntimeError(f"router {children[0].why()}: {exc}") from None
             log.info("router listening on %s", args.listen)
         for c in children:
             if c.proc is None:

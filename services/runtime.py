@@ -9,6 +9,7 @@ import collections
 import ctypes
 import logging
 import signal
+import socket
 import threading
 import time
 from collections.abc import Callable
@@ -51,6 +52,29 @@ def die_with_parent() -> None:
         libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
     except OSError:
         pass
+
+
+def free_port() -> int:
+    """A TCP port free on loopback right now (for tests and benchmarks)."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_port(port: int, timeout: float = 15.0, host: str = "127.0.0.1",
+              alive: Callable[[], bool] | None = None) -> None:
+    """Block until something accepts TCP connections on host:port; raise TimeoutError after
+    `timeout` [s], or RuntimeError as soon as `alive()` (the process expected to listen) is false."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if alive is not None and not alive():
+            raise RuntimeError(f"the process that should listen on {host}:{port} has exited")
+        try:
+            with socket.create_connection((host, port), timeout=0.5):
+                return
+        except OSError:
+            time.sleep(0.05)
+    raise TimeoutError(f"nothing listening on {host}:{port} after {timeout} s")
 
 
 class LatestSlot(Generic[T]):

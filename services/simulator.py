@@ -236,17 +236,22 @@ class SimService:
     def _done(self) -> bool:
         return self.svc.stop.is_set() or (self.cfg.max_ticks > 0 and self.sim.tick >= self.cfg.max_ticks)
 
+    def _drain_inputs(self) -> float:
+        """Answer queries, apply the newest leader target and command; returns the wall time."""
+        now = time.monotonic()
+        self._answer_queries()
+        self._apply_leader_inputs(now)
+        item = self.commands.take()
+        if item is not None:
+            self._apply_command(item, None)
+        return now
+
     def _run_realtime(self) -> None:
         dt = self.cfg.sim.dt_control
         schedule = Schedule(dt)
         last_paused_pub = 0.0
         while not self._done():
-            now = time.monotonic()
-            self._answer_queries()
-            self._apply_leader_inputs(now)
-            item = self.commands.take()
-            if item is not None:
-                self._apply_command(item, None)
+            now = self._drain_inputs()
             if not self.holding and now - self.command_last_wall > self.cfg.command_timeout:
                 self.sim.hold()
                 self.holding = True
@@ -270,12 +275,7 @@ class SimService:
         """Step as fast as the machine allows, publishing every state (the service's stepping
         rate, for `cocarry bench`); commands are applied when they come."""
         while not self._done():
-            now = time.monotonic()
-            self._answer_queries()
-            self._apply_leader_inputs(now)
-            item = self.commands.take()
-            if item is not None:
-                self._apply_command(item, None)
+            self._drain_inputs()
             self._step()
             self._publish_state()
 

@@ -196,7 +196,11 @@ class ControllerService:
             self.telemetry_pub.put(encode(telemetry_message(out.telemetry, cycle_ms)))
             self.last_tick = state.tick
             self.t_sim = state.t
+            failed = self.core.walker.n_failed_plans
             self.core.do_pending_work()
+            if self.core.walker.n_failed_plans != failed:
+                self.log.warning("walking replan refused by placo at t = %.3f s (%s); walking on", state.t,
+                                 self.core.walker.last_plan_error or "no reason given")
 
     def close(self) -> None:
         self.svc.close()

@@ -162,6 +162,7 @@ class _Request:
     p_world_com: np.ndarray | None = None
     result: object = None  # the new WPGTrajectory once computed
     compute_ms: float = 0.0
+    error: str | None = None  # why placo refused to (re)plan, if it did
 
 
 class WalkingController:
@@ -212,6 +213,8 @@ class WalkingController:
         self._t_last_replan = 0.0
         self._zero_since: float | None = None
         self._request: _Request | None = None
+        self.n_failed_plans = 0  # (re)plans placo refused (the walk went on on the last trajectory)
+        self.last_plan_error: str | None = None
         self.last_step_ms = 0.0  # wall time of the last step() [ms]
         self.last_solve_ms = 0.0  # wall time of its IK solve [ms]
         self.last_plan_ms = 0.0  # wall time of the last (re)plan [ms]
@@ -396,20 +399,27 @@ class WalkingController:
 
         Returns its wall time [ms] (0 when there was nothing to do)."""
         req = self._request
-        if req is None or req.result is not None:
+        if req is None or req.result is not None or req.error is not None:
             return 0.0
         t0 = time.perf_counter()
         t_apply = req.k_apply * self.cfg.dt
         self.planner.configure(*req.step, req.n_steps)
-        if req.kind == "plan":
-            footsteps = self.planner.plan(placo.HumanoidRobot_Side.left, req.T_world_left, req.T_world_right)
-            supports = placo.FootstepsPlanner.make_supports(
-                footsteps, t_apply, True, self.params.has_double_support(), True
-            )
-            req.result = self.walk.plan(supports, req.p_world_com, t_apply)
-        else:
-            supports = self.walk.replan_supports(self.planner, self._traj, t_apply, self._t_last_replan)
-            req.result = self.walk.replan(supports, self._traj, t_apply)
+        try:
+            if req.kind == "plan":
+                footsteps = self.planner.plan(placo.HumanoidRobot_Side.left, req.T_world_left, req.T_world_right)
+                supports = placo.FootstepsPlanner.make_supports(
+                    footsteps, t_apply, True, self.params.has_double_support(), True
+                )
+                req.result = self.walk.plan(supports, req.p_world_com, t_apply)
+            else:
+                supports = self.walk.replan_supports(self.planner, self._traj, t_apply, self._t_last_replan)
+                req.result = self.walk.replan(supports, self._traj, t_apply)
+        except RuntimeError as exc:
+            # placo refuses some replans near support boundaries ("Trying to add a point in a cubic
+            # spline before a previous one"): keep walking on the current trajectory and ask again
+            # at the next replan period. Deterministic, like the rest of the planning.
+            req.error = self.last_plan_error = str(exc)
+            self.n_failed_plans += 1
         req.compute_ms = (time.perf_counter() - t0) * 1e3
         return req.compute_ms
 
@@ -419,6 +429,10 @@ class WalkingController:
         req = self._request
         if req.result is None:
             self.do_pending_work()  # not computed in the idle time: compute it now, same result
+        if req.error is not None:
+            self._t_last_replan = req.k_apply * self.cfg.dt
+            self._request = None
+            return
         self._traj = req.result
         self._t_last_replan = req.k_apply * self.cfg.dt
         self._stopping = req.n_steps == 1 and req.step == (0.0, 0.0, 0.0)
