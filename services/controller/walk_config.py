@@ -39,6 +39,10 @@ class WalkCfg:
     # Reactive stepping
     planned_steps: int = 3  # N steps planned at each (re)plan; replan cost grows steeply with N
     replan_period: float = 0.1  # minimum time between two replans [s]
+    # Replans in the first part of a single support also move the swing foot's landing spot
+    # (fraction of the single support; 0 keeps placo's behaviour, the landing fixed at lift-off).
+    # Without it a command that changes around lift-off waits a whole step more.
+    swing_retarget_ratio: float = 0.3
     replan_delay_ticks: int = 1  # a (re)plan requested at tick k is applied at tick k + d
     stop_delay: float = 0.5  # zero command this long closes the walk with one last step [s]
     v_zero: float = 1e-3  # |v| below this is a zero command [m/s] (and [rad/s] for yaw)

@@ -412,7 +412,7 @@ class WalkingController:
                 )
                 req.result = self.walk.plan(supports, req.p_world_com, t_apply)
             else:
-                supports = self.walk.replan_supports(self.planner, self._traj, t_apply, self._t_last_replan)
+                supports = self._replan_supports(t_apply)
                 req.result = self.walk.replan(supports, self._traj, t_apply)
         except RuntimeError as exc:
             # placo refuses some replans near support boundaries ("Trying to add a point in a cubic
@@ -439,6 +439,74 @@ class WalkingController:
         self.last_plan_ms = req.compute_ms
         self.n_plans += 1
         self._request = None
+
+    def _can_replan(self, t: float) -> bool:
+        """Whether the trajectory can be replanned at `t`: placo's `can_replan_supports` (a
+        single support whose next support is not the end), or a walking double support.
+
+        placo refuses double supports, but then a command that arrives during a double support
+        (or in the last replan period before it) is only taken at the next single support, whose
+        swing foot already flies to the landing spot planned from the old command: the body then
+        goes on the old way for two steps (a reversal +0.15 -> -0.18 m/s overshot 24 cm, the CoM
+        turning back 1.8 s later, instead of 12 cm and 1.0 s). In a double support no foot is in
+        the air, so the next swing can take the new command; see `_replan_supports`.
+        """
+        traj = self._traj
+        if self.walk.can_replan_supports(traj, t):
+            return True
+        current = traj.get_support(t)
+        return bool(current.is_both() and not current.start and not current.end and not traj.get_next_support(t, 1).end)
+
+    def _replan_supports(self, t: float):
+        """The supports of a replan at `t` from the planner's configured step.
+
+        A single support goes through placo's `replan_supports` (the swing foot keeps its landing
+        spot). A double support is kept, and the foot that lifts next (the trailing one) is
+        placed from the new command: the same supports as placo's own double-support branch of
+        `replan_supports` (which `can_replan_supports` never lets run). The elapsed part of the
+        current support counts from the time its `elapsed_ratio` refers to: the current
+        trajectory's start (`t_start`) if it began inside this support, else the support's
+        start (a refused replan leaves both as they were; the controller's last replan time,
+        which placo's example passes, is later than that after a refused replan).
+        """
+        traj = self._traj
+        current = traj.get_support(t)
+        left, right = placo.HumanoidRobot_Side.left, placo.HumanoidRobot_Side.right
+        # Elapsed part of the current support, from the time its `elapsed_ratio` refers to: the
+        # start of its trajectory part (the current trajectory's start if it was (re)planned
+        # inside this support). A double support's own `t_start` is that of the single support
+        # before it (placo's make_supports), so it can't be used.
+        elapsed_ratio = current.elapsed_ratio + (t - traj.get_part_t_start(t)) / (
+            self.walk.support_default_duration(current) * current.time_ratio
+        )
+        if current.is_both():
+            # The foot that lifts next is the one the next (single) support does not stand on.
+            flying = placo.HumanoidRobot.other_side(traj.get_next_support(t, 1).side())
+            n_drop = 1  # [single(flying), double(flying, support), single(support), ...]
+            T_left, T_right = current.footstep_frame(left), current.footstep_frame(right)
+        elif elapsed_ratio < self.cfg.swing_retarget_ratio - 1e-9:
+            # Early in the swing: the swing foot's landing spot is replanned too. placo rebuilds
+            # the swing trajectory from the foot's current position and velocity at every replan
+            # (as its own update_supports does when it moves the landing), so the foot target
+            # stays continuous.
+            support = current.side()
+            flying = placo.HumanoidRobot.other_side(support)
+            n_drop = 2  # [single(flying), double(flying, support), single(support), ...]
+            T_landing = traj.get_next_support(t, 1).footstep_frame(flying)  # dropped: any frame
+            T_support = current.footstep_frame(support)
+            T_left, T_right = (T_support, T_landing) if support == left else (T_landing, T_support)
+        else:
+            return self.walk.replan_supports(self.planner, traj, t, traj.t_start)
+        footsteps = self.planner.plan(flying, T_left, T_right)
+        supports = placo.FootstepsPlanner.make_supports(
+            footsteps, current.t_start, False, self.params.has_double_support(), True
+        )
+        for _ in range(n_drop):  # supports already over: the plan starts on the current one
+            del supports[0]
+        supports[0].t_start = current.t_start
+        supports[0].elapsed_ratio = elapsed_ratio
+        supports[0].time_ratio = current.time_ratio
+        return supports
 
     def _step_of(self, cmd: WalkCommand) -> tuple[float, float, float]:
         cfg, T = self.cfg, self.step_period
@@ -472,7 +540,7 @@ class WalkingController:
             return
         if t_apply - self._t_last_replan < cfg.replan_period - 1e-9:
             return
-        if t_apply >= self._traj.t_end or not self.walk.can_replan_supports(self._traj, t_apply):
+        if t_apply >= self._traj.t_end or not self._can_replan(t_apply):
             return
         if moving:
             self._request = _Request(k_apply, "replan", self._step_of(cmd), cfg.planned_steps)
