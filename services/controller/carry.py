@@ -78,9 +78,12 @@ class CouplingCfg:
 
 
 def _default_controller() -> ControllerCfg:
-    """The paper's gains; the FSM sees v low-passed over 0.25 s (stepping shakes v by ±0.06 m/s)."""
+    """The paper's gains; the FSM sees v low-passed over 0.25 s (stepping shakes v by ±0.06 m/s)
+    and plans no faster than V_default: the hands ride on a body walking at most at
+    WalkCfg.v_max (0.18 m/s), so a faster V only winds x_d up against the reach box."""
     c = ControllerCfg()
-    return dataclasses.replace(c, follower=dataclasses.replace(c.follower, v_filter_tau=0.25))
+    follower = dataclasses.replace(c.follower, v_filter_tau=0.25, V_max=c.follower.V_default)
+    return dataclasses.replace(c, follower=follower)
 
 
 @dataclass(frozen=True)
@@ -436,9 +439,18 @@ class CarryController:
             vx = 0.0
         else:
             c = cfg.carry
-            err = tel.x - self._s_walk - (self.reach.nominal - c.walk_lead * tel.V)
+            # In T0 the plan brakes to V = 0 whatever the object does next; the body must keep
+            # the hands in reach all the same, so it follows the object's velocity (a partner
+            # who reverses already moves it the other way, and the walker lags ~1.1 s).
+            V_walk = tel.V
+            if tel.fsm == "T0":
+                V_walk = tel.v_object
+            elif tel.fsm == "0":
+                v_start = cfg.controller.follower.v_start
+                V_walk = math.copysign(max(abs(tel.v_object) - v_start, 0.0), tel.v_object)
+            err = tel.x - self._s_walk - (self.reach.nominal - c.walk_lead * V_walk)
             dz = math.copysign(max(abs(err) - c.reach_deadband, 0.0), err)
-            vx = walk_velocity(tel.V, self.reach.nominal + dz, 0.0, self.reach, cfg.walk.k_c, cfg.walk.v_max)
+            vx = walk_velocity(V_walk, self.reach.nominal + dz, 0.0, self.reach, cfg.walk.k_c, cfg.walk.v_max)
             if abs(vx) < c.v_walk_min:
                 vx = 0.0
         self._s_walk += vx * self.dt

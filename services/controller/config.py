@@ -116,6 +116,9 @@ class FollowerCfg:
 
     T: float = _num(1.0, 0.0, 60.0, lo_open=True)  # primitive duration T of the FSM [s]
     V_default: float = _num(0.2, 0.0, 2.0, lo_open=True)  # velocity planned on a start [m/s] (IV-B)
+    # Largest |V| a sample may plan [m/s]: the partner's speed the robot can match. The default is
+    # the human dyad's 0.6 m/s (IV-B); a walking robot's is its walking speed cap.
+    V_max: float = _num(0.6, 0.0, 2.0, lo_open=True)
     v_start: float = _num(0.05, 0.0, 1.0, lo_open=True)  # |v| above this in state 0 is a start [m/s]
     v_brake: float = _num(0.06, 0.0, 1.0, lo_open=True)  # absolute braking threshold on u [m/s]
     brake_fraction: float = _num(0.5, 0.0, 1.0, lo_open=True)  # relative braking threshold [-]
@@ -128,6 +131,8 @@ class FollowerCfg:
         _validate(self)
         if self.V_default <= self.v_start:
             raise ValueError(f"V_default={self.V_default!r}: must be > v_start={self.v_start!r}")
+        if self.V_max < self.V_default:
+            raise ValueError(f"V_max={self.V_max!r}: must be >= V_default={self.V_default!r}")
 
 
 @dataclass(frozen=True)

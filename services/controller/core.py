@@ -6,6 +6,9 @@ tick (zero-order hold, so x trails a ramp x_d by about dt/2):
 
 1. the admittance integrates eq. (2) over dt from the measured wrist forces;
 2. the hands are clamped to the optional reach box (anti-windup), which marks the tick saturated;
+   the planner then sees, instead of the clamped ẋ (zero outward, which says nothing about the
+   partner), the velocity the unclamped hands would take: eq. (2) without its inertia term,
+   b·v_free = F_h + k(x_0 - x), with x_0 held from the previous tick;
 3. the planner steps from the new x, ẋ; with a reach box and an axis along a world axis, x_d is
    kept inside the box too (a planner with `shift_x_d`): a plan that runs ahead of the hands'
    reach would otherwise leave a lasting k·(x_d - x) force once the motion is over;
@@ -41,6 +44,9 @@ class ControllerTelemetry:
     x_0: float  # equilibrium position [m]
     X: float  # primitives trajectory, integral of V [m]
     v: float  # hands velocity [m/s]
+    # The object velocity the planner saw [m/s]: the follower FSM's (low-passed; while saturated,
+    # that of the unclamped hands), else v
+    v_object: float
     v_d: float  # desired velocity [m/s]
     V: float  # primitive velocity [m/s]
     F: float  # eq. (1): force the robot applies on the object [N]
@@ -104,8 +110,8 @@ class AdmittanceController:
         """One tick of dt [s] from F_meas_world, the sum of the wrist forces robot-on-beam [N].
 
         `reach` is an optional (x_min_world, x_max_world) box for the hands [m] (anti-windup).
-        `hold` tells the planner that v says nothing about the partner this tick, as when the
-        hands are saturated (the follower FSM then neither starts, brakes nor samples V).
+        `hold` tells the planner that neither v nor the force says anything about the partner this
+        tick (the follower FSM then neither starts, brakes nor samples V).
         """
         a = self.axis
         adm = self.admittance
@@ -122,7 +128,12 @@ class AdmittanceController:
         if was_estimating:
             plan = self._last
         else:
-            plan = self.planner.step(PlannerObs(s, v, F_axis, saturated or hold), dt)
+            v_free = None
+            if saturated:
+                # F_h = -F_meas along the axis (its weight term is vertical); b and k along a.
+                b_axis, k_axis = float(a @ (adm.b * a)), float(a @ (adm.k * a))
+                v_free = (-F_axis + k_axis * float(a @ (self._x_0_world - x))) / b_axis
+            plan = self.planner.step(PlannerObs(s, v, F_axis, saturated, hold, v_free), dt)
             if reach is not None and hasattr(self.planner, "shift_x_d"):
                 bounds = self._axis_bounds(*reach)
                 if bounds is not None and not bounds[0] <= plan.x_d <= bounds[1]:
@@ -145,6 +156,7 @@ class AdmittanceController:
             x_0=float(a @ x_0_world),
             X=plan.X,
             v=v,
+            v_object=v if plan.v_fsm is None or was_estimating else plan.v_fsm,
             v_d=plan.v_d,
             V=plan.V,
             F=F,

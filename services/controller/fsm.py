@@ -8,17 +8,23 @@ speed along it, u = s·v, so negative motion mirrors positive motion exactly.
 Transitions (δt is the time spent in the current state):
 
 - 0 → TV when |v| > v_start: s = sign(v), V = s·V_default.
-- TV → V when δt ≥ T: V = v.
-- V: every T seconds V = v.
+- TV → V when δt ≥ T: V = v, clipped to ±V_max.
+- V: every T seconds V = v, clipped to ±V_max.
 - TV or V → T0 on braking, u < min(v_brake, brake_fraction·U), as soon as it is detected
   (regardless of T, IV-B). U is |V| in state V; in TV, V_default is not yet realised, so U is the
   peak of u since entering TV. A reversal makes u negative, so it brakes first.
 - T0 → 0 when δt ≥ T. A reversal thus goes V → T0 → 0 → TV with the other sign.
 
-While the hands are at their reach limit (`saturated`), v says nothing about the partner (the
-feasibility prototype's FSM sampled V ≈ 0 there and cycled): no start, no braking and no sampling
-of V take place; a sample or the TV → V transition that falls due meanwhile waits until the
-saturation ends. The state timers keep running.
+While the hands are at their reach limit (`saturated`), their clamped velocity says nothing about
+the partner (the feasibility prototype's FSM sampled V ≈ 0 there and cycled), and the caller
+passes as v the velocity the unclamped hands would take (`core`: eq. (2) without inertia). That
+is a partner's force F_h against the limit seen through the damper, F_h/b, so a start needs the
+same force b·v_start as from free hands: a partner who pulls the parked robot's hands against a
+limit starts it that way. In TV and V no braking and no sampling of V take place while saturated
+(the estimate holds the plan's velocity as well, and V must stay what the walker can follow); a
+sample or the TV → V transition that falls due meanwhile waits until the saturation ends. On
+`hold` steps (neither v nor the force says anything about the partner) nothing but a timeout
+happens. The state timers keep running.
 """
 
 from __future__ import annotations
@@ -79,6 +85,9 @@ class FollowerFsm:
     def _braking(self, u: float, U: float) -> bool:
         return u < min(self.cfg.v_brake, self.cfg.brake_fraction * U)
 
+    def _sampled(self, v: float) -> float:
+        return min(max(v, -self.cfg.V_max), self.cfg.V_max)
+
     def _go(self, dst: FsmState, V: float, v: float, cause: str) -> FsmEvent:
         event = FsmEvent(self.t, self.state, dst, V, v, cause)
         self.state, self.V = dst, V
@@ -86,7 +95,7 @@ class FollowerFsm:
         self._since_sample = 0.0
         return event
 
-    def step(self, v: float, dt: float, saturated: bool = False) -> FsmOutput:
+    def step(self, v: float, dt: float, saturated: bool = False, hold: bool = False) -> FsmOutput:
         """Advance by dt [s] with the object velocity v [m/s] along the transport axis."""
         cfg = self.cfg
         self.t += dt
@@ -98,22 +107,24 @@ class FollowerFsm:
         if self.state is FsmState.T0:
             if due:
                 event = self._go(FsmState.ZERO, 0.0, v, "timeout")
-        elif saturated:
+        elif hold:
             pass
         elif self.state is FsmState.ZERO:
             if abs(v) > cfg.v_start:
                 self._sign = math.copysign(1.0, v)
                 self._u_peak = abs(v)
                 event = self._go(FsmState.TV, self._sign * cfg.V_default, v, "start")
+        elif saturated:
+            pass
         elif self.state is FsmState.TV:
             self._u_peak = max(self._u_peak, u)
             if self._braking(u, self._u_peak):
                 event = self._go(FsmState.T0, 0.0, v, "brake")
             elif due:
-                event = self._go(FsmState.V, v, v, "sampled")
+                event = self._go(FsmState.V, self._sampled(v), v, "sampled")
         elif self._braking(u, abs(self.V)):
             event = self._go(FsmState.T0, 0.0, v, "brake")
         elif self._since_sample + _TIME_EPS >= cfg.T:
-            self.V = v
+            self.V = self._sampled(v)
             self._since_sample = 0.0
         return FsmOutput(self.state, self.V, () if event is None else (event,))

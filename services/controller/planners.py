@@ -32,6 +32,9 @@ class PlannerObs:
     v: float  # hands' (object) velocity [m/s]
     F: float  # force applied BY the robot ON the beam [N]
     saturated: bool = False  # hands at their reach limit along the axis
+    hold: bool = False  # neither v nor F says anything about the partner this step
+    # While saturated: the velocity the unclamped hands would take, from eq. (2) [m/s]
+    v_free: float | None = None
 
 
 @dataclass(frozen=True)
@@ -45,6 +48,7 @@ class PlanOutput:
     V: float  # current primitive velocity [m/s]
     x_0: float | None = None  # equilibrium position overriding eq. (3) when set [m]
     fsm_state: str = ""  # the follower FSM's state, "" for the other planners
+    v_fsm: float | None = None  # the object velocity the follower FSM saw [m/s], None for others
     events: tuple[FsmEvent, ...] = ()
 
 
@@ -68,9 +72,10 @@ def _plan(interp: Interpolator, **extra) -> PlanOutput:
 class FollowerPlanner:
     """Proactive follower of Section IV: FSM (IV-B) → V → interpolator (IV-A) → x_d.
 
-    Every primitive, FSM-made, lasts the FSM's T (`FollowerCfg.T`). With
-    `FollowerCfg.v_filter_tau` > 0 the FSM sees v through an exact first-order low-pass, started
-    at v_d and held while the hands are saturated (v then says nothing about the partner).
+    Every primitive, FSM-made, lasts the FSM's T (`FollowerCfg.T`). While the hands are
+    saturated the FSM sees `v_free`, the velocity they would take unclamped, instead of the clamped
+    v. With `FollowerCfg.v_filter_tau` > 0 it sees that through an exact first-order low-pass,
+    started at v_d and held on `hold` steps.
     """
 
     name = "follower"
@@ -96,14 +101,15 @@ class FollowerPlanner:
 
     def step(self, obs: PlannerObs, dt: float) -> PlanOutput:
         tau = self.fsm.cfg.v_filter_tau
+        v = obs.v if obs.v_free is None else obs.v_free
         if tau <= 0.0:
-            self.v_filtered = obs.v
-        elif not obs.saturated:
-            self.v_filtered += (obs.v - self.v_filtered) * -math.expm1(-dt / tau)
-        out = self.fsm.step(self.v_filtered, dt, obs.saturated)
+            self.v_filtered = v
+        elif not obs.hold:
+            self.v_filtered += (v - self.v_filtered) * -math.expm1(-dt / tau)
+        out = self.fsm.step(self.v_filtered, dt, obs.saturated, obs.hold)
         self.interp.set_target(out.V, self.fsm.cfg.T)
         self.interp.step(dt)
-        self._out = _plan(self.interp, fsm_state=out.state.value, events=out.events)
+        self._out = _plan(self.interp, fsm_state=out.state.value, v_fsm=self.v_filtered, events=out.events)
         return self._out
 
 

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from services.controller.carry import CarryCfg, CarryController
-from services.profiles import ProfileOpts, minjerk
+from services.profiles import ProfileOpts, minjerk, paper
 from sim import Simulator
 
 V_PEAK, DIST = 0.2, 1.0  # [m/s], [m]
@@ -25,10 +25,6 @@ PROFILE = minjerk(ProfileOpts(distance=DIST, speed=V_PEAK, hold_start=1.5, hold_
 T_MOVE = PROFILE.move_time  # [s] 1.875 D / V for a minimum-jerk move
 ONSETS = (1.5, 1.5 + T_MOVE + 5.0)  # [s] forward, then back
 T_END = PROFILE.duration  # [s]
-
-
-def leader_dx(t: float) -> float:
-    return PROFILE.offset(t)[0]
 
 
 def pitch_deg(q) -> float:
@@ -41,7 +37,7 @@ def tilt_deg(q) -> float:
     return math.degrees(math.acos(max(-1.0, min(1.0, 1 - 2 * (x * x + y * y)))))
 
 
-def closed_loop(sim: Simulator, mode: str) -> dict:
+def closed_loop(sim: Simulator, mode: str, profile=PROFILE) -> dict:
     sim.reset()
     info = sim.model_info()
     state = sim.state()
@@ -49,8 +45,8 @@ def closed_loop(sim: Simulator, mode: str) -> dict:
     cc.set_mode(mode)
     p0 = np.array(info.leader_handle_pos)
     t, F, tilt, pitch, base, events = [], [], [], [], [], []
-    for _ in range(round(T_END / info.dt_control)):
-        sim.set_leader_target(p0 + np.array([leader_dx(state.t), 0.0, 0.0]))
+    for _ in range(round(profile.duration / info.dt_control)):
+        sim.set_leader_target(p0 + np.array(profile.offset(state.t)))
         out = cc.step(state)
         sim.apply_command(out.q_target)
         cc.do_pending_work()
@@ -135,3 +131,36 @@ def test_follower_leader_force_stays_below_the_passive_damper(runs):
         f"follower over the same span {rms_same:.1f} N"
     )
     assert rms_same < rms_p
+
+
+# The paper's task (Section II-A, Fig. 2): forward then straight back, no stop between, the four
+# CVPs zero/forward/backward/zero; the leader reverses while the robot walks forward, so the walker
+# (about one step behind) has to turn around under a partner who is already pulling back.
+PAPER = paper(ProfileOpts())
+
+
+@pytest.fixture(scope="module")
+def reversal():
+    return closed_loop(Simulator(), "follower", PAPER)
+
+
+def test_follower_follows_a_direct_reversal_without_falling(reversal):
+    r = reversal
+    assert not r["fallen"], f"fell at {r['t'][-1]:.2f} s"
+    assert r["tilt"].max() < math.degrees(math.atan(0.10 / 0.85))
+    steps = [(e.src.value, e.dst.value, math.copysign(1.0, e.V) if e.dst.value == "TV" else 0.0)
+             for _, e in r["events"]]
+    assert steps == [("0", "TV", 1.0), ("TV", "V", 0.0), ("V", "T0", 0.0), ("T0", "0", 0.0),
+                     ("0", "TV", -1.0), ("TV", "V", 0.0), ("V", "T0", 0.0), ("T0", "0", 0.0)], steps
+
+
+def test_direct_reversal_leader_force_stays_a_one_arm_effort(reversal):
+    r = reversal
+    b = r["cfg"].controller.admittance.b_xy
+    V = 0.15  # [m/s] the profile's cruise speed
+    # through the turn the robot is up to a step (~1 s) behind a leader who reverses at 0.15 m/s:
+    # a passive damper would need b·V to keep up at cruise; allow twice that in RMS over the run
+    rms = float(np.sqrt(np.mean(r["F"] ** 2)))
+    print(f"\ndirect reversal: leader |F_xy| RMS {rms:.1f} N, peak {r['F'].max():.1f} N")
+    assert rms < 2 * b * V
+    assert r["F"].max() < 150.0  # never at the simulated arm's force bound

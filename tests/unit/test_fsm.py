@@ -1,5 +1,7 @@
 """The follower FSM of Section IV-B on synthetic object-velocity traces, for both signs of motion."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -18,12 +20,12 @@ def ramp(*knots):
     return lambda t: float(np.interp(t, ts, vs))
 
 
-def simulate(v_of_t, t_end, sign=1.0, saturated=lambda t: False, cfg=CFG):
+def simulate(v_of_t, t_end, sign=1.0, saturated=lambda t: False, cfg=CFG, hold=lambda t: False):
     fsm = FollowerFsm(cfg)
     states, Vs, events = [], [], []
     for i in range(round(t_end / DT)):
         t = (i + 1) * DT
-        out = fsm.step(sign * v_of_t(t), DT, saturated(t))
+        out = fsm.step(sign * v_of_t(t), DT, saturated(t), hold(t))
         states.append(out.state)
         Vs.append(out.V)
         events.extend(out.events)
@@ -151,10 +153,22 @@ def test_saturated_hands_neither_brake_nor_sample():
     assert FsmState.T0 in states
 
 
-def test_no_start_while_saturated():
-    states, _, _ = simulate(lambda t: 0.3, 1.5, saturated=lambda t: t < 1.0)
+def test_a_partner_pulling_saturated_hands_starts_the_motion():
+    # saturated, v is the unclamped hands' velocity F_h/b: a pull beyond b·v_start is a start
+    states, Vs, _ = simulate(lambda t: -0.3, 0.5, saturated=lambda t: True)
+    assert states[-1] is FsmState.TV and Vs[-1] == -CFG.V_default
+
+
+def test_no_start_on_hold_steps():
+    states, _, _ = simulate(lambda t: 0.3, 1.5, hold=lambda t: t < 1.0)
     assert states[round(1.0 / DT) - 2] is FsmState.ZERO
     assert states[-1] is FsmState.TV
+
+
+def test_sampled_V_is_capped_at_V_max():
+    cfg = dataclasses.replace(CFG, V_max=0.25)
+    _, Vs, _ = simulate(ramp(*START, (2.0, 0.4)), 6.0, cfg=cfg)
+    assert Vs.max() == 0.25
 
 
 @settings(deadline=None, max_examples=40)
