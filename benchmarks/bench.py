@@ -250,10 +250,19 @@ def bench_closed_loop() -> dict:
     return results
 
 
+def bench_ui() -> dict:
+    """Drag the handle from headless Chromium: browser drag event to `leader_target` in
+    `sim/state`, and the UI's memory (needs /usr/bin/chromium)."""
+    from web_ui.bench import measure
+
+    return measure()
+
+
 SECTIONS: dict[str, Callable[[], dict]] = {
     "protocol": bench_protocol,
     "sim": bench_sim,
     "closedloop": bench_closed_loop,
+    "ui": bench_ui,
 }
 
 GOALS: list[Goal] = [
@@ -263,6 +272,7 @@ GOALS: list[Goal] = [
     Goal("controller tick p99 <= 1 ms", lambda r: r["controller_tick_p99_ms"] <= 1.0),
     Goal("lockstep >= 10x real time", lambda r: r["lockstep_rtf"] >= 10.0),
     Goal("lockstep >= 0.6 of in-process", lambda r: r["lockstep_to_inprocess_ratio"] >= 0.6),
+    Goal("UI drag to sim p95 < 80 ms", lambda r: r["ui_drag_to_sim_ms_p95"] < 80.0),
 ]
 
 

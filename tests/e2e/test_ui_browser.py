@@ -1,0 +1,203 @@
+"""The web UI end to end: `cocarry up` (router, simulator, controller, UI) and one headless Chromium
+page driving it as a person would: drag the leader's handle, switch the mode in the panel, survive
+bad payloads, stop leading when the tab closes.
+
+Software WebGL is slow (a mouse step of a drag takes seconds on two cores), so the whole module
+shares one set of services and one page, and a drag has few steps. Tests run in file order.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import subprocess
+import threading
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import msgpack
+import pytest
+
+from protocol.client import RigClient
+from protocol.codec import ProtocolError, decode, encode
+from protocol.messages import ErrorReport, LeaderHand
+from protocol.session import ZenohCfg
+from tests.conftest import cocarry, free_port, stop, wait_port
+from web_ui.browser import CHROMIUM, drag_handle, open_page, wait_for_scene
+
+pytestmark = [pytest.mark.e2e, pytest.mark.browser]
+
+DRAG = 0.15  # [m] along +x (the transport axis): slow and short enough for the follower to keep up
+HOLD_RATE = 20.0  # [Hz] the UI must re-send a held target at least this often (sim staleness: 250 ms)
+
+
+@dataclass
+class Heard:
+    """`leader/hand` and `errors/ui` messages, as a third party on the rig sees them."""
+
+    hands: list[tuple[float, LeaderHand]] = field(default_factory=list)  # (arrival, message)
+    ui_errors: list[ErrorReport] = field(default_factory=list)
+    lock: threading.Lock = field(default_factory=threading.Lock)
+
+    def hands_between(self, t0: float, t1: float) -> list[LeaderHand]:
+        with self.lock:
+            return [m for t, m in self.hands if t0 <= t <= t1]
+
+
+@dataclass
+class Rig:
+    rig: str
+    endpoint: str
+    url: str
+    client: RigClient
+    heard: Heard
+    page: object
+    artifacts: Path
+
+
+def _wait(predicate, timeout: float, what: str, poll: float = 0.1):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(poll)
+    raise AssertionError(f"{what}: not within {timeout} s")
+
+
+@pytest.fixture(scope="module")
+def rig() -> Iterator[Rig]:
+    if not Path(CHROMIUM).exists():
+        pytest.skip(f"no Chromium at {CHROMIUM}")
+    artifacts = Path(__file__).resolve().parents[2] / "test-artifacts"
+    artifacts.mkdir(exist_ok=True)
+    name = f"ui{os.getpid()}"
+    port, ui_port = free_port(), free_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    log = open(artifacts / "test_ui_browser-services.log", "w")  # noqa: SIM115 (closed below)
+    up = cocarry("up", "--rig", name, "--listen", endpoint, "--ui-port", str(ui_port),
+                 stdout=log, stderr=subprocess.STDOUT)
+    try:
+        wait_port(port, timeout=30)
+        with RigClient(name, ZenohCfg(connect=(endpoint,))) as client:
+            client.wait_alive(["sim", "controller", "ui"], timeout=120)
+            heard = Heard()
+
+            def on_hand(sample) -> None:
+                try:
+                    msg = decode(client.keys.leader_hand, LeaderHand, sample.payload.to_bytes())
+                except ProtocolError:
+                    return
+                with heard.lock:
+                    heard.hands.append((time.monotonic(), msg))
+
+            def on_error(sample) -> None:
+                try:
+                    heard.ui_errors.append(decode(str(sample.key_expr), ErrorReport, sample.payload.to_bytes()))
+                except ProtocolError:
+                    pass
+
+            subs = [client.session.declare_subscriber(client.keys.leader_hand, on_hand),
+                    client.session.declare_subscriber(client.keys.errors("ui"), on_error)]
+            url = f"http://127.0.0.1:{ui_port}"
+            with open_page(url, width=1100, height=650) as page:
+                wait_for_scene(page)
+                yield Rig(name, endpoint, url, client, heard, page, artifacts)
+            for s in subs:
+                s.undeclare()
+    finally:
+        stop(up, timeout=30)
+        log.close()
+
+
+def test_dragging_the_handle_leads_the_simulated_leader(rig: Rig) -> None:
+    c = rig.client
+    before = c.wait_state()
+    t_press = time.monotonic()
+    drag_handle(rig.page, DRAG, axis=0, steps=3)
+    t_release = time.monotonic()
+
+    sent = rig.heard.hands_between(t_press, t_release)
+    assert sent, "no leader/hand published while the handle was dragged"
+    x_sent = max(m.pos[0] for m in sent)
+    assert x_sent - before.leader_target[0] > 0.5 * DRAG, f"targets sent reach only x = {x_sent:.3f} m"
+    assert all(m.grip for m in sent)
+
+    # the simulator's (smoothed) leader target and then the beam follow the drag's direction
+    moved = c.wait_state(timeout=10.0,
+                         predicate=lambda s: s.leader_target[0] - before.leader_target[0] > 0.5 * DRAG)
+    assert abs(moved.leader_target[1] - before.leader_target[1]) < 0.25 * DRAG  # along x, not sideways
+    beam = c.wait_state(timeout=15.0, predicate=lambda s: s.beam_pos[0] - before.beam_pos[0] > 0.2 * DRAG
+                        and not s.fallen)
+    assert beam.leader_stamp > 0.0
+
+    # held still, the target keeps being re-sent fast enough for the simulator's staleness rule
+    t0 = time.monotonic()
+    time.sleep(2.0)
+    held = rig.heard.hands_between(t0, t0 + 2.0)
+    assert len(held) / 2.0 >= HOLD_RATE, f"held target re-sent at {len(held) / 2.0:.1f} Hz"
+    assert abs(held[-1].pos[0] - x_sent) < 0.02, "the held target is the drag's last one"
+    assert c.wait_state().leader_active
+    rig.page.screenshot(path=str(rig.artifacts / "ui-after-drag.png"))
+
+
+INPUT_VALUES_JS = "() => [...document.querySelectorAll('input')].map((i) => i.value)"
+
+
+def test_mode_is_switched_from_the_panel(rig: Rig) -> None:
+    page, c = rig.page, rig.client
+    # force: skip Playwright's wait for a still element, which takes frames, and frames are slow here
+    page.get_by_label("mode", exact=True).click(force=True)
+    page.get_by_role("option", name="passive", exact=True).click(force=True)
+    tel = c.wait_telemetry(timeout=20.0, predicate=lambda t: t.mode == "passive")
+    assert tel.mode == "passive"
+    _wait(lambda: any(v.endswith("· passive") for v in page.evaluate(INPUT_VALUES_JS)), 20.0,
+          "the FSM text showing the mode", poll=0.5)
+    page.screenshot(path=str(rig.artifacts / "ui-mode.png"))
+    # changed elsewhere (here: a client), the panel's selector follows the controller
+    assert c.set_mode("follower") == "follower"
+    _wait(lambda: "follower" in page.evaluate(INPUT_VALUES_JS), 20.0, "the mode selector showing follower",
+          poll=0.5)
+
+
+def test_bad_payloads_are_refused_and_the_ui_keeps_working(rig: Rig) -> None:
+    c, page = rig.client, rig.page
+    junk = [b"\xff\x00 not msgpack", msgpack.packb({"v": 1, "t": "yesterday"}),
+            msgpack.packb([1, 2, 3]), encode(LeaderHand(t=1.0, pos=(0.0, 0.0, 0.0), grip=True))]
+    for key in (c.keys.sim_state, c.keys.controller_telemetry):
+        for payload in junk:
+            c.session.put(key, payload)
+    n_junk = 2 * len(junk)
+    _wait(lambda: any(e.key.endswith(("sim/state", "controller/telemetry")) and "refused" in e.reason
+                      for e in rig.heard.ui_errors), 10.0, "an errors/ui report of the refused payloads")
+
+    def refused_shown() -> int:
+        m = re.search(r"refused payloads (\d+)", page.inner_text("body"))
+        return int(m.group(1)) if m else 0
+    _wait(lambda: refused_shown() >= n_junk, 20.0, f"the health panel counting {n_junk} refused payloads",
+          poll=0.5)
+    assert "ui" in c.alive()
+    # still live: the page's beam follows sim/state (its local position, under viser's z-up root, is in
+    # world coordinates)
+    def beam_matches() -> bool:
+        st = c.wait_state()
+        p = page.evaluate("() => window.__viserMutable.nodeRefFromName['/beam'].position.toArray()")
+        # 2 cm, plus how far the beam moves in the 0.3 s a frame may take to reach the page here
+        tolerance = 0.02 + 0.3 * math.hypot(*st.beam_vel[:3])
+        return math.dist(p, st.beam_pos) < tolerance
+    _wait(beam_matches, 20.0, "the page's beam at the simulator's beam pose", poll=0.5)
+    page.screenshot(path=str(rig.artifacts / "ui-after-bad-payloads.png"))
+
+
+def test_closing_the_tab_stops_leading(rig: Rig) -> None:
+    assert rig.heard.hands_between(time.monotonic() - 1.0, time.monotonic()), "not leading before the close"
+    rig.page.close()
+    time.sleep(2.0)  # the websocket closes, the UI's leader loop notices
+    t0 = time.monotonic()
+    time.sleep(1.0)
+    assert not rig.heard.hands_between(t0, t0 + 1.0), "leader/hand still sent after the tab closed"
+    st = rig.client.wait_state(predicate=lambda s: not s.leader_active, timeout=5.0)
+    assert not st.leader_active  # the simulator's staleness rule: the leader's hand holds still

@@ -1,0 +1,493 @@
+"""`cocarry ui`: the browser UI (viser). A person leads the simulated Talos by dragging the beam's
+handle; the panel shows the controller's FSM, mode and parameters, service health and the paper's
+signals.
+
+Threads, and what each may touch:
+- zenoh and viser callbacks only enqueue (inboxes below) and wake a loop;
+- the *leader loop* (30 Hz, woken at once by a drag) decides who holds the handle
+  (`web_ui.leader.HandleArbiter`) and publishes `leader/hand`;
+- the *worker* runs the queries that can block (sim/model, controller/mode, controller/config,
+  sim/reset, sim/pause) and queues their answers;
+- the *view loop* (main thread, 30 Hz) drains states, telemetry, errors, tokens and answers, and
+  updates the scene (every tick), the panel (5 Hz) and the plots (10 Hz).
+"""
+
+from __future__ import annotations
+
+import argparse
+import ipaddress
+import json
+import math
+import os
+import queue
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import viser
+import zenoh
+
+from protocol.client import QueryFailed, RigClient
+from protocol.keys import DEFAULT_RIG, check_name
+from protocol.messages import ControllerTelemetry, ErrorReport, SimModel, SimState
+from protocol.session import ZenohCfg, add_zenoh_args, zenoh_cfg_from_args
+from services.runtime import Inbox, Schedule, Service, setup_logging
+from sim.robot import load_description
+from web_ui.health import Health
+from web_ui.history import FIGURES, History
+from web_ui.leader import HandleArbiter, MoveGizmo, Publish, Refuse
+from web_ui.panel import Panel, Request
+from web_ui.scene import DEFAULT_HANDLE, Scene
+
+
+@dataclass(frozen=True)
+class UiCfg:
+    """The web UI's settings."""
+
+    rig: str = DEFAULT_RIG
+    host: str = "127.0.0.1"
+    port: int = 8080
+    scene_hz: float = 30.0  # [Hz] 3D scene updates
+    plot_hz: float = 10.0  # [Hz] live plot updates
+    panel_hz: float = 5.0  # [Hz] FSM text, health, errors
+    hold_hz: float = 30.0  # [Hz] leader/hand re-send rate while a tab holds the handle (>= 20 with margin)
+    plot_window: float = 20.0  # [s]
+    plot_points: int = 400  # max samples per plotted series
+    model_retry: float = 2.0  # [s] between sim/model queries until one is answered
+    stats_file: Path | None = None  # JSON figures, rewritten every second (benchmarks read it)
+
+    def validate(self) -> None:
+        check_name("rig", self.rig)
+        if not 1 <= self.port <= 65535:
+            raise ValueError(f"--port: {self.port} is not a TCP port (1-65535)")
+        for name in ("scene_hz", "plot_hz", "panel_hz", "hold_hz"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"UiCfg.{name}: must be > 0, got {getattr(self, name)}")
+
+
+def add_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--rig", default=DEFAULT_RIG, help="rig name (keys live under cocarry/<rig>/)")
+    parser.add_argument("--port", type=int, default=8080, help="HTTP port (default 8080)")
+    parser.add_argument("--host", default="127.0.0.1",
+                        help="bind address (default 127.0.0.1; anyone who reaches the port can lead the robot)")
+    parser.add_argument("--scene-hz", type=float, default=30.0, help="3D scene update rate [Hz] (default 30)")
+    parser.add_argument("--stats-file", type=Path, metavar="FILE.json",
+                        help="rewrite the UI's figures (update rate, drag latency, RSS) to this file every second")
+    parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    add_zenoh_args(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    log = setup_logging("ui", args.verbose)
+    cfg = UiCfg(rig=args.rig, host=args.host, port=args.port, scene_hz=args.scene_hz, stats_file=args.stats_file)
+    cfg.validate()
+    zcfg = zenoh_cfg_from_args(args)
+    if not _is_loopback(cfg.host):
+        log.warning("binding %s: anyone who can reach port %d can lead the robot", cfg.host, cfg.port)
+    app = App(cfg, zcfg, log)
+    app.service.install_signal_handlers()
+    return app.run()
+
+
+def _is_loopback(host: str) -> bool:
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def rss_mb(pid: int | str = "self") -> float:
+    """Resident set size of a process [MiB] (Linux /proc)."""
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return math.nan
+
+
+@dataclass(frozen=True)
+class GizmoEvent:
+    client_id: int
+    phase: str
+    pos: tuple[float, float, float]
+    t: float  # [s] wall clock when viser delivered the event
+
+
+class App:
+    """The UI process: zenoh service shell + viser server + the three loops."""
+
+    def __init__(self, cfg: UiCfg, zcfg: ZenohCfg, log) -> None:
+        self.cfg = cfg
+        self.log = log
+        self.service = Service("ui", cfg.rig, zcfg, log)
+        self.keys = self.service.keys
+        self.client = RigClient(cfg.rig, session=self.service.session)
+        self.stop = self.service.stop
+        # filled by callbacks, drained by loops
+        self.states: Inbox[tuple[float, SimState]] = Inbox(2048)
+        self.telemetry: Inbox[ControllerTelemetry] = Inbox(2048)
+        self.errors: Inbox[ErrorReport] = Inbox(64)
+        self.tokens: Inbox[tuple[str, bool]] = Inbox(64)
+        self.requests: Inbox[Request] = Inbox(256)
+        self.gizmo_events: Inbox[GizmoEvent] = Inbox(1024)
+        self.leader_cmds: Inbox[tuple[str, Any]] = Inbox(64)
+        self.answers: Inbox[tuple[str, Any]] = Inbox(256)
+        self.sent: Inbox[tuple[float, str]] = Inbox(4096)
+        self.leader_wake = threading.Event()
+        self.clock = time.time  # leader/hand stamps (wall clock) and the arrival times compared with them
+        self._jobs: queue.Queue[tuple[str, Callable[[], Any]] | None] = queue.Queue()
+        # view state
+        self.health = Health()
+        self.history = History(window=cfg.plot_window)
+        self.arbiter = HandleArbiter(DEFAULT_HANDLE, hold_period=1.0 / cfg.hold_hz)
+        self.model: SimModel | None = None
+        self.state: SimState | None = None
+        self.tel: ControllerTelemetry | None = None
+        self._model_pending = False
+        self._last_model_try = -math.inf
+        self._mode_request_wall = -math.inf
+        self._rejected_seen = 0
+        self._unreported = 0
+        self._last_report = -math.inf
+        self._refusal_notice: dict[int, float] = {}
+        self._frames = 0
+        self._frame_times: list[float] = []
+        self.published = 0
+        self.server: viser.ViserServer | None = None
+
+    # -- set-up -------------------------------------------------------------------------------
+    def _start_server(self) -> None:
+        self.server = viser.ViserServer(host=self.cfg.host, port=self.cfg.port, label="cocarry", verbose=False)
+        bound = self.server.get_port()
+        if bound != self.cfg.port:  # viser silently moves on to the next free port
+            self.server.stop()
+            raise ValueError(f"--port {self.cfg.port}: already in use on {self.cfg.host}")
+        desc = load_description()
+        t0 = time.monotonic()
+        self.scene = Scene(self.server, desc.urdf_path)
+        self.log.info("robot loaded in %.2f s (%s)", time.monotonic() - t0, desc.urdf_path.name)
+        self.panel = Panel(self.server, self.cfg.rig, self._submit)
+
+        @self.scene.gizmo.on_update
+        async def _(event: viser.TransformControlsEvent) -> None:  # async: keeps the phase order
+            if event.client_id is not None:
+                pos = tuple(float(v) for v in event.target.position)
+                self.gizmo_events.put(GizmoEvent(event.client_id, event.phase, pos, self.clock()))
+                self.leader_wake.set()
+
+        @self.server.on_client_disconnect
+        def _(client: viser.ClientHandle) -> None:
+            self.leader_cmds.put(("disconnect", client.client_id))
+            self.leader_wake.set()
+
+    def _subscribe(self) -> None:
+        self.client.on_state(lambda m: self.states.put((self.clock(), m)))
+        self.client.on_telemetry(self.telemetry.put)
+        self.client.on_error(self.errors.put)
+
+        def on_token(sample: zenoh.Sample) -> None:
+            name = str(sample.key_expr).rsplit("/", 1)[-1]
+            self.tokens.put((name, sample.kind == zenoh.SampleKind.PUT))
+
+        self.service.declare(self.service.session.liveliness().declare_subscriber(
+            self.keys.alive("*"), on_token, history=True))
+
+    def _submit(self, req: Request) -> None:
+        self.requests.put(req)
+
+    # -- worker: blocking queries -------------------------------------------------------------
+    def _job(self, name: str, fn: Callable[[], Any]) -> None:
+        self._jobs.put((name, fn))
+
+    def _worker(self) -> None:
+        while True:
+            item = self._jobs.get()
+            if item is None:
+                return
+            name, fn = item
+            try:
+                self.answers.put((name, fn()))
+            except (QueryFailed, TimeoutError, ValueError) as exc:
+                self.answers.put((name, exc))
+            except Exception as exc:  # a query must never kill the worker
+                self.log.exception("%s failed", name)
+                self.answers.put((name, exc))
+
+    def _query_model(self) -> None:
+        if not self._model_pending:
+            self._model_pending = True
+            self._last_model_try = time.monotonic()
+            self._job("model", lambda: self.client.model(timeout=2.0))
+
+    # -- leader loop -------------------------------------------------------------------------
+    def _leader_loop(self) -> None:
+        arb = self.arbiter
+        while not self.stop.is_set():
+            # asleep until the next hold re-send is due, or a drag/grip/disconnect wakes it at once
+            self.leader_wake.wait(min(max(arb.next_due() - self.clock(), 0.0), 0.05))
+            self.leader_wake.clear()
+            actions = []
+            for ev in self.gizmo_events.drain():
+                actions += arb.drag(ev.client_id, ev.phase, ev.pos, ev.t)
+            now = self.clock()
+            for cmd, arg in self.leader_cmds.drain():
+                if cmd == "disconnect":
+                    actions += arb.disconnect(arg)
+                elif cmd == "grip":
+                    client_id, grip = arg
+                    actions += arb.set_grip(client_id, grip, now)
+                elif cmd == "home":
+                    actions += arb.home(arg)
+            st = self.client.latest_state()
+            if st is not None and self.model is not None:
+                actions += arb.follow(st.leader_target, now)
+            actions += arb.tick(now)
+            for a in actions:
+                self._act(a)
+
+    def _act(self, a) -> None:
+        if isinstance(a, Publish):
+            self.sent.put((a.t, a.kind))  # before sending: the echo may come back at once
+            try:
+                self.client.send_leader(a.pos, grip=a.grip, t=a.t)
+                self.published += 1
+            except Exception as exc:
+                self.log.warning("could not publish leader/hand: %s", exc)
+        elif isinstance(a, Refuse):
+            self.scene.gizmo.position = a.pos
+            self.panel.grip.value = self.arbiter.grip
+            now = time.monotonic()
+            if now - self._refusal_notice.get(a.client_id, -math.inf) > 3.0:
+                self._refusal_notice[a.client_id] = now
+                client = self.server.get_clients().get(a.client_id)
+                if client is not None:
+                    client.add_notification("Handle held elsewhere", a.reason, auto_close_seconds=4.0,
+                                            color="yellow")
+        elif isinstance(a, MoveGizmo):
+            self.scene.gizmo.position = a.pos
+
+    # -- view loop ---------------------------------------------------------------------------
+    def _apply_answer(self, name: str, value: Any) -> None:
+        failed = isinstance(value, Exception)
+        if name == "model":
+            self._model_pending = False
+            if failed:
+                self.health.model_ok = False
+                return
+            first = self.model is None
+            self.model = value
+            self.health.model_ok = True
+            self.scene.set_model(value)
+            self.leader_cmds.put(("home", value.leader_handle_pos))
+            self.log.info("%s model: %d joints, beam %.2f m, %.1f kg%s", value.robot, len(value.joint_names),
+                          value.beam_length, value.beam_mass, "" if first else " (simulator restarted)")
+            self._job("config", lambda: self.client.config(timeout=2.0))
+        elif name == "mode":
+            if failed:
+                self.panel.config_status.content = f"**mode refused:** {value}"
+                if self.tel is not None:
+                    self.panel.mode.value = self.tel.mode
+            else:
+                self.panel.mode.value = value
+        elif name.startswith("config"):
+            if failed:
+                if name == "config":
+                    self.panel.config_status.content = f"_controller/config: {value}_"
+                else:
+                    param = name.partition(":")[2]
+                    self.panel.config_status.content = f"**{param} refused:** {_reason(value)}"
+                    self.panel.revert_param(param)
+            else:
+                self.panel.set_params(value)
+                if name == "config":
+                    self.panel.config_status.content = "_edit a value to send it to the controller_"
+                else:
+                    param = name.partition(":")[2]
+                    self.panel.config_status.content = f"{param} = {value.get(param, float('nan')):g} accepted"
+        elif name == "reset":
+            self.panel.sim_status.content = f"reset failed: {_reason(value)}" if failed else "reset done"
+            if not failed and self.model is not None:
+                self.leader_cmds.put(("home", self.model.leader_handle_pos))
+                self.history.clear()
+        elif name == "pause":
+            if failed:
+                self.panel.sim_status.content = f"pause failed: {_reason(value)}"
+            else:
+                self.panel.set_paused(bool(value))
+
+    def _handle_request(self, req: Request) -> None:
+        c = self.client
+        if req.kind == "mode":
+            mode = str(req.value)
+            self._mode_request_wall = time.monotonic()
+            self._job("mode", lambda: c.set_mode(mode, timeout=3.0))
+        elif req.kind == "config":
+            name, value = req.name, float(req.value)
+            self._job(f"config:{name}", lambda: c.set_config(timeout=3.0, **{name: value}))
+        elif req.kind == "reset":
+            self.panel.sim_status.content = "resetting…"
+            self._job("reset", lambda: c.reset(timeout=10.0))
+        elif req.kind == "pause":
+            paused = bool(req.value)
+            self._job("pause", lambda: c.pause(paused, timeout=3.0))
+        elif req.kind == "grip":
+            self.leader_cmds.put(("grip", (req.client_id, bool(req.value))))
+            self.leader_wake.set()
+
+    def _drain(self) -> None:
+        h = self.health
+        for name, up in self.tokens.drain():
+            was = name in h.alive
+            (h.alive.add if up else h.alive.discard)(name)
+            if name == "sim" and up and not was:
+                self._query_model()
+            if name == "controller" and up and not was:
+                self._job("config", lambda: self.client.config(timeout=2.0))
+        for name, value in self.answers.drain():
+            self._apply_answer(name, value)
+        for req in self.requests.drain():
+            self._handle_request(req)
+        for t, kind in self.sent.drain():
+            h.latency.sent(t, kind)
+        for arrival, st in self.states.drain():
+            if h.ticks.add(st.tick, st.t, arrival):
+                self.log.info("simulator ticks went back (%d): re-reading sim/model", st.tick)
+                self._query_model()
+            h.latency.seen(st.leader_stamp, arrival)
+            h.last_state_wall = time.monotonic()
+            self.state = st
+        for tel in self.telemetry.drain():
+            self.history.add(tel)
+            h.cycle_ms.append(tel.cycle_ms)
+            h.last_telemetry_wall = time.monotonic()
+            self.tel = tel
+        for err in self.errors.drain():
+            h.errors.append(err)
+        if self.client.rejected != self._rejected_seen:
+            self._unreported += self.client.rejected - self._rejected_seen
+            self._rejected_seen = self.client.rejected
+            h.rejected = self.client.rejected
+            h.last_rejection = self.client.last_rejection or ""
+        now = time.monotonic()
+        if self._unreported and now - self._last_report > 1.0:  # a flood of bad payloads: one report a second
+            self._last_report = now
+            key = h.last_rejection.split(":", 1)[0]
+            self.service.report(key, f"refused {self._unreported} payload(s): {h.last_rejection}")
+            self._unreported = 0
+        if self.model is None and time.monotonic() - self._last_model_try > self.cfg.model_retry:
+            self._query_model()
+
+    def _update_panel(self) -> None:
+        p, h = self.panel, self.health
+        if self.tel is not None:
+            p.fsm.value = f"{self.tel.fsm} · {self.tel.mode}"
+            if p.mode.value != self.tel.mode and time.monotonic() - self._mode_request_wall > 2.0:
+                p.mode.value = self.tel.mode  # changed elsewhere (another tab, `cocarry` CLI)
+        if self.state is not None and self.state.paused != p.paused:
+            p.set_paused(self.state.paused)
+        p.holder.value = self.arbiter.describe()
+        h.state = self.state
+        p.health.content = h.markdown(time.monotonic())
+        p.errors.content = h.errors_markdown()
+
+    def _update_plots(self) -> None:
+        if not len(self.history):
+            return
+        for fig in FIGURES:
+            self.panel.plots[fig.key].data = self.history.chart(fig, self.cfg.plot_points)
+
+    def stats(self) -> dict[str, Any]:
+        """The UI's figures (also written to `--stats-file`)."""
+        h = self.health
+        return {
+            "t": time.time(),
+            "ui_scene_hz": h.ui_hz,
+            "ui_rss_mb": rss_mb(),
+            "drag_to_sim_ms": h.latency.stats_ms("drag"),
+            "hold_to_sim_ms": h.latency.stats_ms("hold"),
+            "leader_published": self.published,
+            "rejected": self.client.rejected,
+            "alive": sorted(h.alive),
+            "sim_tick_hz": h.ticks.rate(),
+            "clients": len(self.server.get_clients()) if self.server else 0,
+            "model": self.model is not None,
+        }
+
+    def _write_stats(self) -> None:
+        path = self.cfg.stats_file
+        if path is None:
+            return
+        tmp = path.with_suffix(path.suffix + ".tmp")
+        tmp.write_text(json.dumps(self.stats(), allow_nan=True))
+        os.replace(tmp, path)
+
+    def _view_loop(self) -> None:
+        sched = Schedule(1.0 / self.cfg.scene_hz)
+        next_plot = next_panel = next_stats = 0.0
+        rendered: SimState | None = None
+        errors_logged = 0
+        while not self.stop.is_set():
+            now = time.monotonic()
+            try:
+                self._drain()
+                if self.state is not None and self.state is not rendered:
+                    self.scene.update(self.state, self.tel)
+                    rendered = self.state
+                    self._frame_times.append(now)
+                    self._frame_times = [t for t in self._frame_times if t > now - 2.0]
+                    self.health.ui_hz = len(self._frame_times) / 2.0
+                if now >= next_plot:
+                    next_plot = now + 1.0 / self.cfg.plot_hz
+                    self._update_plots()
+                if now >= next_panel:
+                    next_panel = now + 1.0 / self.cfg.panel_hz
+                    self._update_panel()
+                if now >= next_stats:
+                    next_stats = now + 1.0
+                    self._write_stats()
+            except Exception as exc:  # a bad value must not take the UI down: report and go on
+                errors_logged += 1
+                if errors_logged <= 5 or errors_logged % 100 == 0:
+                    self.log.exception("view update failed (%d so far)", errors_logged)
+                self.service.report(self.keys.key("ui"), f"view update failed: {exc!r}")
+                self.state = rendered
+            sched.sleep(self.stop)
+
+    # -- lifetime ----------------------------------------------------------------------------
+    def run(self) -> int:
+        threads = []
+        try:
+            self._start_server()
+            self._subscribe()
+            threads = [threading.Thread(target=self._worker, name="ui-worker", daemon=True),
+                       threading.Thread(target=self._leader_loop, name="ui-leader", daemon=True)]
+            for t in threads:
+                t.start()
+            self._query_model()
+            self.service.announce()
+            self.log.info("serving http://%s:%d (rig '%s')", self.cfg.host, self.cfg.port, self.cfg.rig)
+            self._view_loop()
+        finally:
+            self.stop.set()
+            self._jobs.put(None)
+            for t in threads:
+                t.join(timeout=3.0)
+            s = self.health.latency.stats_ms("drag")
+            self.log.info("leader/hand sent %d; drag->sim latency p50 %.0f ms p95 %.0f ms (n %d)",
+                          self.published, s["p50"], s["p95"], s["n"])
+            if self.server is not None:
+                self.server.stop()
+            self.client.close()
+            self.service.close()
+        return 0
+
+
+def _reason(exc: Any) -> str:
+    return str(exc).split(": ", 1)[-1] if isinstance(exc, Exception) else str(exc)

@@ -1,0 +1,159 @@
+"""The GUI panel: FSM and mode, controller parameters, simulator reset/pause, leader grip, service
+health, last errors, the live plots. A thin viser shell: user input becomes a `Request` on an inbox
+(the app's loop acts on it); the loop pushes new values into the widgets.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import viser
+import viser.uplot as uplot
+
+from protocol.messages import FSM_STATES, MODES
+from web_ui.history import FIGURES, Figure
+
+SERIES_COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd")
+FSM_COLORS = {"0": "#7f7f7f", "TV": "#ff7f0e", "V": "#17becf", "T0": "#bcbd22"}
+PAPER_PARAMS = ("k", "b", "m", "T", "V_default")  # the paper's symbols, shown first
+
+
+@dataclass(frozen=True)
+class Request:
+    """Something a person asked for in the panel."""
+
+    kind: str  # "mode" | "config" | "reset" | "pause" | "grip"
+    client_id: int | None
+    name: str = ""
+    value: object = None
+
+
+def paper_symbol(name: str) -> str | None:
+    """The paper's symbol a parameter name stands for (`k`, `k_xy`, `follower.T`, `m_default`), or None."""
+    tail = name.rsplit(".", 1)[-1]
+    for candidate in (name, tail, tail.split("_", 1)[0]):
+        if candidate in PAPER_PARAMS:
+            return candidate
+    return None
+
+
+def param_order(name: str) -> tuple[int, str]:
+    """Sort key: the paper's k, b, m, T, V_default first (in that order), then the rest alphabetically."""
+    sym = paper_symbol(name)
+    return (PAPER_PARAMS.index(sym) if sym is not None else len(PAPER_PARAMS), name.lower())
+
+
+def param_step(value: float) -> float:
+    """A step for a number input: about a hundredth of the value's magnitude, a power of ten."""
+    mag = abs(float(value))
+    return 10.0 ** math.floor(math.log10(mag / 100.0)) if mag > 0 else 0.01
+
+
+class Panel:
+    """Owns the GUI handles."""
+
+    def __init__(self, server: viser.ViserServer, rig: str, submit: Callable[[Request], None]) -> None:
+        self.server = server
+        self._submit = submit
+        gui = server.gui
+        # a docked panel: the canvas (and the gizmo) never lie under it
+        gui.configure_theme(control_layout="fixed", control_width="medium", show_share_button=False,
+                            show_logo=False, brand_color=(200, 90, 40))
+        gui.add_markdown(f"**cocarry** · rig `{rig}`  \nDrag the orange-tipped handle at the beam's far end "
+                         "to lead; the robot follows.")
+        with gui.add_folder("Leader"):
+            self.grip = gui.add_checkbox("grip", True, hint="Hold the beam (unchecked: the leader lets go)")
+            self.holder = gui.add_text("handle", "free: drag the handle to lead", disabled=True)
+        with gui.add_folder("Controller"):
+            self.fsm = gui.add_text("FSM", "—", disabled=True, hint="Finite-state machine state (Sec. IV) · mode")
+            self.mode = gui.add_dropdown("mode", MODES, initial_value=MODES[0])
+        with gui.add_folder("Simulator"):
+            self.reset = gui.add_button("Reset", hint="sim/reset: back to the initial scene")
+            self.pause = gui.add_button("Pause", hint="sim/pause")
+            self.sim_status = gui.add_markdown("")
+        with gui.add_folder("Health"):
+            self.health = gui.add_markdown("_starting_")
+        with gui.add_folder("Errors"):
+            self.errors = gui.add_markdown("_no errors_")
+        self.plots: dict[str, viser.GuiUplotHandle] = {}
+        with gui.add_folder("Plots (last 20 s)"):
+            for fig in FIGURES:
+                self.plots[fig.key] = self._add_plot(gui, fig)
+        self.params_folder = gui.add_folder("Controller parameters")
+        with self.params_folder:
+            self.config_status = gui.add_markdown("_waiting for controller/config_")
+        self.params: dict[str, viser.GuiNumberHandle] = {}
+        self.more_folder: viser.GuiFolderHandle | None = None
+        self.param_values: dict[str, float] = {}
+        self.paused = False
+
+        def user(kind: str, handle, name: str = "") -> None:
+            @handle.on_update
+            def _(event: viser.GuiEvent) -> None:
+                if event.client_id is not None:  # not a value the program set
+                    self._submit(Request(kind, event.client_id, name, handle.value))
+
+        user("mode", self.mode)
+        user("grip", self.grip)
+
+        @self.reset.on_click
+        def _(event: viser.GuiEvent) -> None:
+            self._submit(Request("reset", event.client_id))
+
+        @self.pause.on_click
+        def _(event: viser.GuiEvent) -> None:
+            self._submit(Request("pause", event.client_id, value=not self.paused))
+
+        self._user = user
+
+    def _add_plot(self, gui, fig: Figure) -> viser.GuiUplotHandle:
+        series = [uplot.Series(label="t [s]")]
+        for label, color in zip(fig.labels, SERIES_COLORS, strict=False):
+            series.append(uplot.Series(label=label, stroke=color, width=1.5, scale="y"))
+        for state in FSM_STATES:
+            series.append(uplot.Series(label=f"→{state}", stroke=FSM_COLORS[state], width=1, dash=(4.0, 3.0),
+                                       scale="fsm"))
+        empty = tuple(np.zeros(0) for _ in series)
+        return gui.add_uplot(
+            data=empty,
+            series=tuple(series),
+            title=f"{fig.title} [{fig.unit}]",
+            scales={"x": uplot.Scale(time=False, auto=True), "y": uplot.Scale(auto=True),
+                    "fsm": uplot.Scale(auto=False, range=(-1.0, 1.0))},
+            legend=uplot.Legend(show=True, live=False),
+            aspect=2.0,
+        )
+
+    def set_params(self, params: dict[str, float]) -> None:
+        """Show the controller's parameters (created on first sight, rebuilt when the set changes):
+        the paper's symbols in the controller folder, the others in a collapsed one below them."""
+        if set(params) != set(self.params):
+            for h in self.params.values():
+                h.remove()
+            self.params.clear()
+            if self.more_folder is not None:
+                self.more_folder.remove()
+            with self.params_folder:
+                self.more_folder = self.server.gui.add_folder("more parameters", expand_by_default=False,
+                                                              order=1e6)
+            for name in sorted(params, key=param_order):
+                v = float(params[name])
+                folder = self.params_folder if paper_symbol(name) is not None else self.more_folder
+                with folder:
+                    h = self.server.gui.add_number(name, v, step=param_step(v))
+                self._user("config", h, name)
+                self.params[name] = h
+        for name, v in params.items():
+            self.params[name].value = float(v)
+        self.param_values = dict(params)
+
+    def revert_param(self, name: str) -> None:
+        if name in self.params and name in self.param_values:
+            self.params[name].value = self.param_values[name]
+
+    def set_paused(self, paused: bool) -> None:
+        self.paused = paused
+        self.pause.label = "Resume" if paused else "Pause"

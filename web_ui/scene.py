@@ -1,0 +1,200 @@
+"""The 3D scene: Talos with its meshes, the beam, the floor, footprints, force arrows, the leader's
+handle gizmo. A thin viser shell: it is handed decoded messages and only sets node properties.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import partial
+from pathlib import Path
+
+import numpy as np
+import viser
+from viser.extras import ViserUrdf
+
+from protocol.messages import ControllerTelemetry, SimModel, SimState
+from web_ui.kinematics import Kinematics, matrix_to_quat, quat_to_matrix, world_point
+
+GIZMO_NAME = "/leader/handle"
+FORCE_SCALE = 0.01  # [m/N] arrow length per newton
+MAX_ARROW = 1.5  # [m]
+MAX_SUPPORTS = 12
+SOLE = (0.20, 0.12, 0.006)  # [m] footprint box drawn on the floor (the sole's length and width)
+BEAM_SECTION = 0.04  # [m]
+JOINT_DEADBAND = 5e-4  # [rad] smaller joint changes are not sent to the browsers
+DEFAULT_HANDLE = (2.15, 0.0, 0.85)  # [m] until sim/model says where the leader's handle is
+
+WRIST_FRAMES = ("left_hand", "right_hand")
+
+
+def camera_for(leader_handle, robot_base=(0.0, 0.0, 0.0)) -> tuple[np.ndarray, np.ndarray]:
+    """A fixed view from the robot's right, a little ahead and above, framing the whole robot and
+    the leader's handle with room around the handle to drag it: (position, look_at)."""
+    a = np.asarray(robot_base, dtype=float)
+    b = np.asarray(leader_handle, dtype=float)
+    look = 0.5 * (a + b)
+    look[2] = 0.7
+    span = max(1.5, float(np.linalg.norm((b - a)[:2])))
+    return look + np.array([0.25 * span, -1.7 * span, 0.75 * span]), look
+
+
+def arrow_points(origins: np.ndarray, forces: np.ndarray) -> np.ndarray:
+    """(N, 2, 3) arrow start/end points for forces [N] drawn at origins [m]."""
+    vec = np.asarray(forces, dtype=float) * FORCE_SCALE
+    n = np.linalg.norm(vec, axis=1, keepdims=True)
+    vec = np.where(n > MAX_ARROW, vec * (MAX_ARROW / np.maximum(n, 1e-9)), vec)
+    vec = np.where(n < 1e-4, np.array([0.0, 0.0, 1e-4]), vec)  # a zero-length arrow has no direction
+    o = np.asarray(origins, dtype=float)
+    return np.stack([o, o + vec], axis=1)
+
+
+def beam_axis(model: SimModel, beam_quat) -> int:
+    """Which local axis of the beam is its length: the one closest to the direction from the robot
+    handles to the leader's handle (0 = x, 1 = y, 2 = z)."""
+    mid = 0.5 * (np.asarray(model.robot_handle_left) + np.asarray(model.robot_handle_right))
+    d = np.asarray(model.leader_handle_pos) - mid
+    if np.linalg.norm(d) < 1e-6:
+        return 0
+    local = quat_to_matrix(beam_quat).T @ (d / np.linalg.norm(d))
+    return int(np.argmax(np.abs(local)))
+
+
+class Scene:
+    """Owns the viser scene nodes; `update(state, telemetry)` moves them."""
+
+    def __init__(self, server: viser.ViserServer, urdf_path: Path) -> None:
+        import yourdfpy
+
+        self.server = server
+        sc = server.scene
+        sc.set_up_direction("+z")
+        # No shadow pass: software-rendered browsers (and the tests) draw a moving robot twice as fast.
+        sc.configure_default_lights(enabled=True, cast_shadow=False)
+        sc.add_grid("/floor", width=12.0, height=8.0, cell_size=0.25, section_size=1.0, position=(1.0, 0.0, 0.0),
+                    plane_color=(236, 238, 240), plane_opacity=0.6)
+        self.base = sc.add_frame("/robot", show_axes=False)
+        urdf = yourdfpy.URDF.load(
+            str(urdf_path), build_scene_graph=True, load_meshes=True, build_collision_scene_graph=False,
+            load_collision_meshes=False,
+            filename_handler=partial(yourdfpy.filename_handler_magic, dir=Path(urdf_path).parent),
+        )
+        self.urdf = ViserUrdf(server, urdf, root_node_name="/robot")
+        self.kin = Kinematics.from_yourdfpy(urdf)
+        # ViserUrdf keeps one frame per URDF joint, in joint_map order; only revolute ones move.
+        frame_of = {j.child: f for j, f in zip(self.urdf._joint_map_values, self.urdf._joint_frames, strict=False)}
+        self._rev_frames = [frame_of[j.child] for j in self.kin.revolute]
+        self._urdf_names = self.kin.joint_order
+        order = {n: i for i, n in enumerate(self._urdf_names)}
+        self._rev_q = np.array([order[j.name] for j in self.kin.revolute], dtype=int)
+        self._shown_q = np.full(len(self._rev_q), np.inf)  # joint angles the browsers show
+        self._q_map: np.ndarray | None = None  # URDF joint i <- sim joint _q_map[i]
+        self._beam_len = 1.8
+        self._beam_axis = 0
+        self._model: SimModel | None = None
+        self._axis_pending = False
+        self.beam = sc.add_box("/beam", color=(176, 124, 74), dimensions=(1.8, BEAM_SECTION, BEAM_SECTION),
+                               position=(1.25, 0.0, 0.85))
+        self.target_marker = sc.add_icosphere("/leader/target", radius=0.035, color=(230, 90, 40), opacity=0.8,
+                                              position=DEFAULT_HANDLE)
+        self.arrows = sc.add_arrows("/forces", points=arrow_points(np.zeros((3, 3)), np.zeros((3, 3))),
+                                    colors=np.array([[40, 110, 230], [40, 110, 230], [230, 90, 40]], dtype=np.uint8),
+                                    shaft_radius=0.008, head_radius=0.022, head_length=0.05)
+        self.supports = [
+            sc.add_box(f"/supports/{i}", color=(60, 160, 90), dimensions=SOLE, opacity=0.85 if i < 2 else 0.35,
+                       visible=False, cast_shadow=False)
+            for i in range(MAX_SUPPORTS)
+        ]
+        self._supports_key: tuple = ()
+        self.gizmo = sc.add_transform_controls(GIZMO_NAME, scale=0.35, disable_rotations=True, depth_test=False,
+                                               position=DEFAULT_HANDLE)
+        self.set_camera(DEFAULT_HANDLE)
+
+    def set_camera(self, leader_handle, robot_base=(0.0, 0.0, 0.0)) -> None:
+        pos, look = camera_for(leader_handle, robot_base)
+        cam = self.server.initial_camera
+        cam.position = tuple(pos)
+        cam.look_at = tuple(look)
+        cam.fov = math.radians(50.0)
+
+    def set_model(self, model: SimModel) -> None:
+        """A (new) simulator: map its joint order to the URDF's, resize the beam, reset the view."""
+        index = {n: i for i, n in enumerate(model.joint_names)}
+        self._q_map = np.array([index.get(n, -1) for n in self._urdf_names], dtype=int)
+        self._beam_len = float(model.beam_length)
+        self._model = model
+        self._axis_pending = True  # the beam's long axis is found from the first state's beam pose
+        self.set_camera(model.leader_handle_pos, model.standing_base_pos)
+        self.update_robot(model.standing_base_pos, model.standing_base_quat, model.standing_q)
+
+    def _set_beam_dims(self, axis: int) -> None:
+        dims = [BEAM_SECTION] * 3
+        dims[axis] = max(self._beam_len, 1e-3)
+        self.beam.dimensions = tuple(dims)
+
+    def _urdf_q(self, q) -> np.ndarray:
+        q = np.asarray(q, dtype=float)
+        out = np.zeros(len(self._urdf_names))
+        if self._q_map is None:  # no model yet: the project's joint order is the URDF's
+            m = min(len(out), len(q))
+            out[:m] = q[:m]
+            return out
+        ok = (self._q_map >= 0) & (self._q_map < len(q))
+        out[ok] = q[self._q_map[ok]]
+        return out
+
+    def update_robot(self, base_pos, base_quat, q) -> np.ndarray:
+        """Pose the robot; returns q in URDF order."""
+        self.base.position = tuple(base_pos)
+        self.base.wxyz = tuple(base_quat)
+        qq = self._urdf_q(q)
+        # Only joints that moved more than JOINT_DEADBAND: a standing robot's servo jitter would
+        # otherwise re-send every frame and make every browser re-render the scene.
+        moved = np.abs(qq[self._rev_q] - self._shown_q) > JOINT_DEADBAND
+        if moved.any():
+            quats = self.kin.revolute_quats(qq)
+            for i in np.flatnonzero(moved):
+                self._rev_frames[i].wxyz = quats[i]
+            self._shown_q[moved] = qq[self._rev_q][moved]
+        return qq
+
+    def update(self, state: SimState, tel: ControllerTelemetry | None) -> None:
+        if self._axis_pending and self._model is not None:
+            self._axis_pending = False
+            self._beam_axis = beam_axis(self._model, state.beam_quat)
+            self._set_beam_dims(self._beam_axis)
+        with self.server.atomic():
+            qq = self.update_robot(state.base_pos, state.base_quat, state.q)
+            self.beam.position = tuple(state.beam_pos)
+            self.beam.wxyz = tuple(state.beam_quat)
+            self.target_marker.position = tuple(state.leader_target)
+            wrists = [world_point(state.base_pos, state.base_quat, self.kin.link_pose(f, qq)) for f in WRIST_FRAMES]
+            origins = np.array([wrists[0], wrists[1], self._leader_grip_point(state)])
+            forces = np.array([state.wrench_left[:3], state.wrench_right[:3], state.leader_force[:3]])
+            self.arrows.points = arrow_points(origins, forces).astype(np.float32)
+            if tel is not None:
+                self._update_supports(tel)
+
+    def _leader_grip_point(self, state: SimState) -> np.ndarray:
+        """The beam end nearest the leader's hand: where the leader's force acts."""
+        R = quat_to_matrix(state.beam_quat)
+        half = np.zeros(3)
+        half[self._beam_axis] = 0.5 * self._beam_len
+        c = np.asarray(state.beam_pos)
+        ends = (c + R @ half, c - R @ half)
+        target = np.asarray(state.leader_target)
+        return min(ends, key=lambda e: float(np.linalg.norm(e - target)))
+
+    def _update_supports(self, tel: ControllerTelemetry) -> None:
+        key = tuple((round(s.x, 3), round(s.y, 3), round(s.yaw, 3), s.side) for s in tel.supports[:MAX_SUPPORTS])
+        if key == self._supports_key:
+            return
+        self._supports_key = key
+        for i, box in enumerate(self.supports):
+            if i < len(key):
+                x, y, yaw, _side = key[i]
+                box.position = (x, y, SOLE[2] / 2 + 0.001)
+                box.wxyz = tuple(matrix_to_quat(np.array([[math.cos(yaw), -math.sin(yaw), 0],
+                                                          [math.sin(yaw), math.cos(yaw), 0], [0, 0, 1]])))
+                box.visible = True
+            else:
+                box.visible = False
