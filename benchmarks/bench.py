@@ -10,7 +10,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import signal
 import subprocess
 import sys
 import threading
@@ -21,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from services.runtime import die_with_parent, free_port, wait_port
+from services.runtime import die_with_parent, free_port, interrupt, rss_mb, wait_port
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -46,26 +45,7 @@ class Router:
         wait_port(self.port)
 
     def close(self) -> None:
-        terminate(self.proc)
-
-
-def terminate(proc: subprocess.Popen, timeout: float = 10.0) -> None:
-    if proc.poll() is None:
-        os.killpg(proc.pid, signal.SIGINT)
-        try:
-            proc.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
-
-
-def rss_mb(pid: int) -> float:
-    """Resident set size of a process [MB], from /proc."""
-    with open(f"/proc/{pid}/status") as f:
-        for line in f:
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024.0
-    return float("nan")
+        interrupt(self.proc)
 
 
 def percentile_us(samples: list[float], q: float) -> float:
@@ -135,7 +115,7 @@ def bench_protocol(n: int = 2000, rounds: int = 4) -> dict:
             s.undeclare()
     finally:
         session.close()
-        terminate(echo)
+        interrupt(echo)
         router.close()
     out = {
         "protocol_rtt_p50_us": percentile_us(samples["typed"], 50),
@@ -175,7 +155,7 @@ def bench_sim(ticks: int = 3000) -> dict:
         sim_rss = rss_mb(proc.pid)
     finally:
         client.close()
-        terminate(proc)
+        interrupt(proc)
         router.close()
     (k0, t0), (k1, t1) = marks[0], marks[-1]
     service_rate = (k1 - k0) * n_sub / (t1 - t0)
@@ -224,7 +204,7 @@ def bench_lockstep(sim_seconds: float = 12.0, wall_limit: float = 120.0, service
         finally:
             client.close()
     finally:
-        terminate(up, timeout=30)
+        interrupt(up, timeout=30)
     return {"lockstep_rtf": rtf, "lockstep_fallen": bool(state.fallen), "controller_rss_mb": controller_rss}
 
 

@@ -8,8 +8,11 @@ from __future__ import annotations
 import collections
 import ctypes
 import logging
+import os
 import signal
 import socket
+import subprocess
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -52,6 +55,42 @@ def die_with_parent() -> None:
         libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
     except OSError:
         pass
+
+
+def spawn_cocarry(*args: str, quiet: bool = False, **popen_kw: Any) -> subprocess.Popen:
+    """Start `cocarry ARGS...` (this interpreter) in its own process group, dying with its parent."""
+    if quiet:
+        popen_kw.setdefault("stdout", subprocess.DEVNULL)
+        popen_kw.setdefault("stderr", subprocess.DEVNULL)
+    return subprocess.Popen([sys.executable, "-m", "services.cli", *args], start_new_session=True,
+                            preexec_fn=die_with_parent, **popen_kw)
+
+
+def interrupt(proc: subprocess.Popen, timeout: float = 15.0) -> bool:
+    """SIGINT a process group, as Ctrl-C would, and wait; SIGKILL it after `timeout` [s].
+    True if it stopped on SIGINT (or had already stopped)."""
+    if proc.poll() is not None:
+        return True
+    os.killpg(proc.pid, signal.SIGINT)
+    try:
+        proc.wait(timeout=timeout)
+        return True
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+        return False
+
+
+def rss_mb(pid: int | str = "self") -> float:
+    """Resident set size of a process [MiB] (Linux /proc)."""
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            for line in f:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return float("nan")
 
 
 def free_port() -> int:

@@ -2,16 +2,13 @@
 
 from __future__ import annotations
 
-import os
-import signal
 import subprocess
-import sys
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
-from services.runtime import die_with_parent, free_port, wait_port
+from services.runtime import free_port, interrupt, spawn_cocarry, wait_port
 
 __all__ = ["free_port", "wait_port"]  # re-exported for the tests
 
@@ -21,20 +18,13 @@ ARTIFACTS = REPO / "test-artifacts"
 
 def cocarry(*args: str, **kw) -> subprocess.Popen:
     """Start `cocarry ARGS...` as a subprocess in its own process group."""
-    return subprocess.Popen([sys.executable, "-m", "services.cli", *args], cwd=REPO,
-                            start_new_session=True, preexec_fn=die_with_parent, **kw)
+    return spawn_cocarry(*args, cwd=REPO, **kw)
 
 
 def stop(proc: subprocess.Popen, timeout: float = 15.0) -> int:
-    """SIGINT the process group, as Ctrl-C would; kill it if it does not stop."""
-    if proc.poll() is None:
-        os.killpg(proc.pid, signal.SIGINT)
-        try:
-            proc.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
-            raise AssertionError(f"{proc.args} did not stop within {timeout} s of SIGINT") from None
+    """SIGINT the process group, as Ctrl-C would; fail if it does not stop (it is then killed)."""
+    if not interrupt(proc, timeout):
+        raise AssertionError(f"{proc.args} did not stop within {timeout} s of SIGINT")
     return proc.returncode
 
 

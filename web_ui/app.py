@@ -34,7 +34,7 @@ from protocol.client import QueryFailed, RigClient
 from protocol.keys import DEFAULT_RIG, check_name
 from protocol.messages import ControllerTelemetry, ErrorReport, SimModel, SimState
 from protocol.session import ZenohCfg, add_zenoh_args, zenoh_cfg_from_args
-from services.runtime import Inbox, Schedule, Service, setup_logging
+from services.runtime import Inbox, Schedule, Service, rss_mb, setup_logging
 from sim.robot import load_description
 from web_ui.health import Health
 from web_ui.history import FIGURES, History
@@ -99,17 +99,6 @@ def _is_loopback(host: str) -> bool:
         return ipaddress.ip_address(host).is_loopback
     except ValueError:
         return False
-
-
-def rss_mb(pid: int | str = "self") -> float:
-    """Resident set size of a process [MiB] (Linux /proc)."""
-    try:
-        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024.0
-    except OSError:
-        pass
-    return math.nan
 
 
 @dataclass(frozen=True)

@@ -14,34 +14,20 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 from protocol.client import RigClient
 from protocol.session import ZenohCfg
-from services.runtime import die_with_parent, free_port, wait_port
-from web_ui.app import rss_mb
+from services.runtime import free_port, interrupt, rss_mb, spawn_cocarry, wait_port
 from web_ui.browser import drag_handle, open_page, wait_for_scene
 
 REPO = Path(__file__).resolve().parents[1]
 
 
 def _start(*args: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "services.cli", *args], cwd=REPO, start_new_session=True,
-                            preexec_fn=die_with_parent, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-
-
-def _stop(proc: subprocess.Popen, timeout: float = 20.0) -> None:
-    if proc.poll() is None:
-        os.killpg(proc.pid, signal.SIGINT)
-        try:
-            proc.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
+    return spawn_cocarry(*args, cwd=REPO, quiet=True)
 
 
 def _read(path: Path) -> dict:
@@ -83,8 +69,8 @@ def measure(drags: int = 4, steps: int = 3, distance: float = 0.08, ready_timeou
         }
     finally:
         if ui is not None:
-            _stop(ui)
-        _stop(up)
+            interrupt(ui)
+        interrupt(up)
         stats.unlink(missing_ok=True)
 
 
