@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, TypeVar
 
@@ -146,7 +145,7 @@ def _decode_value(key: str, name: str, value: Any, spec: Spec) -> Any:
     if k == "vec":
         _check_len(key, name, value, spec, MAX_VECTOR_LEN)
         # fast path: plain finite floats within range; the slow path names the bad element
-        if all(type(x) is float and math.isfinite(x) for x in value) and (
+        if all(type(x) is float for x in value) and all(map(math.isfinite, value)) and (
             (spec.lo is None or min(value, default=0.0) >= spec.lo)
             and (spec.hi is None or max(value, default=0.0) <= spec.hi)
         ):
@@ -165,7 +164,7 @@ def _decode_value(key: str, name: str, value: Any, spec: Spec) -> Any:
                 raise ProtocolError(key, f"{name}[{i}]", "expected a string")
         return tuple(value)
     if k == "floatmap":
-        if not isinstance(value, Mapping):
+        if not isinstance(value, dict):
             raise ProtocolError(key, name, f"expected a map, got {type(value).__name__}")
         if len(value) > MAX_LIST_LEN:
             raise ProtocolError(key, name, f"{len(value)} entries exceed the limit of {MAX_LIST_LEN}")
@@ -197,7 +196,7 @@ def specs_of(cls: type) -> tuple[tuple[str, Spec], ...]:
 
 
 def _decode_fields(key: str, cls: type[M], data: Any, prefix: str = "") -> M:
-    if not isinstance(data, Mapping):
+    if not isinstance(data, dict):
         raise ProtocolError(key, prefix.rstrip("."), f"expected a map, got {type(data).__name__}")
     kwargs = {}
     for name, spec in specs_of(cls):
@@ -205,7 +204,17 @@ def _decode_fields(key: str, cls: type[M], data: Any, prefix: str = "") -> M:
             if spec.optional:
                 continue
             raise ProtocolError(key, prefix + name, "missing")
-        kwargs[name] = _decode_value(key, prefix + name, data[name], spec)
+        value = data[name]
+        kind = spec.kind
+        # fast paths for the common valid scalars; anything else gets the full check and its reason
+        if kind == "float" and type(value) is float and math.isfinite(value) and (
+            (spec.lo is None or value >= spec.lo) and (spec.hi is None or value <= spec.hi)
+        ):
+            kwargs[name] = value
+        elif kind == "bool" and type(value) is bool:
+            kwargs[name] = value
+        else:
+            kwargs[name] = _decode_value(key, prefix + name, value, spec)
     return cls(**kwargs)
 
 
@@ -240,7 +249,8 @@ def to_map(msg: Any) -> dict[str, Any]:
 def encode(msg: Any) -> bytes:
     """Encode a message (its `t` field included) with the protocol version."""
     body: dict[str, Any] = {"v": PROTOCOL_VERSION}
-    body.update(to_map(msg))
+    for name, spec in specs_of(type(msg)):
+        body[name] = _encode_value(getattr(msg, name), spec)
     return msgpack.packb(body, use_bin_type=True)
 
 
