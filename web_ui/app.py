@@ -404,7 +404,7 @@ class App:
             "leader_published": self.published,
             "rejected": self.client.rejected,
             "alive": sorted(h.alive),
-            "sim_tick_hz": h.ticks.rate(),
+            "sim_tick_hz": h.ticks.rate(self.clock()),
             "clients": len(self.server.get_clients()) if self.server else 0,
             "model": self.model is not None,
         }

@@ -75,8 +75,11 @@ class TickRate:
             self._q.popleft()
         return restarted
 
-    def rate(self) -> float:
-        """[ticks/s] wall-clock tick rate (nan until two samples)."""
+    def rate(self, now: float | None = None) -> float:
+        """[ticks/s] wall-clock tick rate (nan until two samples; 0 once no tick came for a whole
+        window before `now`, e.g. the simulator stopped)."""
+        if now is not None and self._q and now - self._q[-1][0] > self.window:
+            return 0.0
         if len(self._q) < 2 or self._q[-1][0] <= self._q[0][0]:
             return math.nan
         return (self._q[-1][1] - self._q[0][1]) / (self._q[-1][0] - self._q[0][0])

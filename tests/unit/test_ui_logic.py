@@ -113,6 +113,9 @@ def test_tick_rate_and_restart_detection() -> None:
     for k in range(200):
         assert not r.add(tick=k, sim_t=0.005 * k, wall=0.005 * k)
     assert math.isclose(r.rate(), 200.0, rel_tol=1e-6)
+    last_wall = r._q[-1][0]
+    assert r.rate(now=last_wall + 0.5 * r.window) == r.rate()
+    assert r.rate(now=last_wall + 1.5 * r.window) == 0.0  # the simulator went quiet
     assert r.add(tick=0, sim_t=0.0, wall=1.5)
 
 
