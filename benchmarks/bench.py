@@ -134,6 +134,8 @@ def bench_sim(ticks: int = 3000) -> dict:
     import mujoco
 
     from protocol.client import RigClient
+    from protocol.codec import decode
+    from protocol.messages import SimState
     from protocol.session import ZenohCfg
     from sim import Simulator
 
@@ -148,16 +150,30 @@ def bench_sim(ticks: int = 3000) -> dict:
     client = RigClient(rig, ZenohCfg(connect=(router.endpoint,)))
     try:
         client.wait_alive(["sim"], timeout=60)
-        first = client.wait_state(timeout=10)
-        marks: list[tuple[int, float]] = []
-        client.on_state(lambda s: marks.append((s.tick, time.perf_counter())))
-        client.wait_state(timeout=60, predicate=lambda s: s.tick >= first.tick + ticks)
+        client.wait_state(timeout=10)
+        # count states without decoding them: the benchmark's own decoding would compete with the
+        # simulator for this machine's cores; the tick of a sample is read only at the two ends
+        marks: list[tuple[bytes, float]] = []
+        done = threading.Event()
+
+        def on_sample(sample) -> None:
+            if len(marks) < ticks:
+                marks.append((sample.payload.to_bytes() if not marks else b"", time.perf_counter()))
+            elif not done.is_set():
+                marks.append((sample.payload.to_bytes(), time.perf_counter()))
+                done.set()
+
+        sub = client.session.declare_subscriber(client.keys.sim_state, on_sample)
+        if not done.wait(120):
+            raise RuntimeError(f"the simulator published fewer than {ticks} states in 120 s")
+        sub.undeclare()
         sim_rss = rss_mb(proc.pid)
     finally:
         client.close()
         interrupt(proc)
         router.close()
-    (k0, t0), (k1, t1) = marks[0], marks[-1]
+    (b0, t0), (b1, t1) = marks[0], marks[-1]
+    k0, k1 = (decode(client.keys.sim_state, SimState, b).tick for b in (b0, b1))
     service_rate = (k1 - k0) * n_sub / (t1 - t0)
     m, d = sim.model, sim.data
     n_bare = (k1 - k0) * n_sub
