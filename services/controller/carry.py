@@ -38,7 +38,7 @@ from typing import Protocol
 
 import numpy as np
 
-from services.controller.config import ControllerCfg, _choice, _coerce, _num, _validate
+from services.controller.config import ControllerCfg, _choice, _coerce, _num, _validate, parse_number
 from services.controller.config import apply_updates as _apply_controller_updates
 from services.controller.core import AdmittanceController, ControllerTelemetry
 from services.controller.planners import FollowerPlanner, LeaderPlanner, PassivePlanner, StandalonePlanner
@@ -180,18 +180,7 @@ def _coerce_walk(name: str, value: object, default: object, startup: bool) -> ob
     lo, hi, live = _WALK_FIELDS[name]
     if not (live or startup):
         raise ValueError(f"walk.{name}: takes effect only at start-up, not while running")
-    if isinstance(value, bool):
-        raise ValueError(f"walk.{name}={value!r}: not a number")
-    try:
-        number = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        raise ValueError(f"walk.{name}={value!r}: not a number") from None
-    if not math.isfinite(number):
-        raise ValueError(f"walk.{name}={value!r}: not a finite number")
-    if isinstance(default, int):
-        if number != int(number):
-            raise ValueError(f"walk.{name}={value!r}: must be an integer")
-        number = int(number)
+    number = parse_number(f"walk.{name}", value, isinstance(default, int) and not isinstance(default, bool))
     if not lo <= number <= hi:
         raise ValueError(f"walk.{name}={value!r}: out of range, must be in [{lo}, {hi}]")
     return number

@@ -28,6 +28,25 @@ def _choice(default: str, choices: tuple[str, ...]):
     return field(default=default, metadata={"choices": choices})
 
 
+def parse_number(name: str, value: object, integer: bool = False) -> float | int:
+    """`value` (a number or its text) as a finite float, or an int when `integer`.
+
+    Raises ValueError naming `name` and the reason."""
+    if isinstance(value, bool):
+        raise ValueError(f"{name}={value!r}: not a number")
+    try:
+        number = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}={value!r}: not a number") from None
+    if not math.isfinite(number):
+        raise ValueError(f"{name}={value!r}: not a finite number")
+    if integer:
+        if number != int(number):
+            raise ValueError(f"{name}={value!r}: must be an integer")
+        return int(number)
+    return number
+
+
 def _coerce(cfg_cls: type, name: str, value: object) -> object:
     """`value` converted to the type of field `name` of `cfg_cls` and checked against its range.
 
@@ -40,18 +59,7 @@ def _coerce(cfg_cls: type, name: str, value: object) -> object:
             raise ValueError(f"{name}={value!r}: must be one of {', '.join(meta['choices'])}")
         return value
     is_int = isinstance(f.default, int) and not isinstance(f.default, bool)
-    if isinstance(value, bool):
-        raise ValueError(f"{name}={value!r}: not a number")
-    try:
-        number = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        raise ValueError(f"{name}={value!r}: not a number") from None
-    if not math.isfinite(number):
-        raise ValueError(f"{name}={value!r}: not a finite number")
-    if is_int:
-        if number != int(number):
-            raise ValueError(f"{name}={value!r}: must be an integer")
-        number = int(number)
+    number = parse_number(name, value, is_int)
     lo, hi = meta.get("lo"), meta.get("hi")
     if lo is not None and (number <= lo if meta.get("lo_open") else number < lo):
         raise ValueError(f"{name}={value!r}: out of range, must be {'>' if meta['lo_open'] else '>='} {lo}")
