@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import threading
 from dataclasses import dataclass, field
 from typing import Any, TypeVar
 
@@ -246,8 +247,188 @@ def to_map(msg: Any) -> dict[str, Any]:
     return {name: _encode_value(getattr(msg, name), spec) for name, spec in specs_of(type(msg))}
 
 
+# ------------------------------------------------------------------------------------------
+# Compiled paths. Each message class gets an encoder and a decoder generated from its specs
+# (straight-line Python, no per-field dispatch), because the codec runs on every hop of every
+# tick and, between two messages, the interpreter's caches go cold: the generic loops above cost
+# ~4x their warm microbenchmark in a real round trip. The compiled decoder only *accepts*: it
+# returns the message when every field is plainly valid (exact wire types, finite, in range,
+# right lengths) and None otherwise, and then the checking path above decodes the same map and
+# names the reason. So both paths accept exactly the same payloads (pinned by tests).
+
+_PACKERS = threading.local()  # one msgpack Packer per thread (a Packer is not thread-safe; packb
+# builds one, with its buffer, per call)
+_FLOAT_ONLY = frozenset((float,))
+_BOOL_ONLY = frozenset((bool,))
+_STR_ONLY = frozenset((str,))
+
+
+def _float_list_out(value: Any) -> list[float]:
+    """A vector as a list of Python floats (numpy float arrays convert in C)."""
+    if value.__class__ is list and _FLOAT_ONLY.issuperset(map(type, value)):
+        return value
+    if getattr(getattr(value, "dtype", None), "kind", None) == "f":
+        return value.tolist()
+    return list(map(float, value))
+
+
+def _float_list_in(x: Any, n: int | None, lo: float | None, hi: float | None) -> tuple[float, ...] | None:
+    """`x` as a tuple if it is a list of finite floats (of length n, within [lo, hi]), else None."""
+    if x.__class__ is not list or (len(x) != n if n is not None else len(x) > MAX_VECTOR_LEN):
+        return None
+    if not _FLOAT_ONLY.issuperset(map(type, x)):
+        return None
+    total = sum(x)  # nan or inf if any element is (or if finite elements overflow: slow path then)
+    if total - total != 0.0 and x:
+        return None
+    if (lo is not None and x and min(x) < lo) or (hi is not None and x and max(x) > hi):
+        return None
+    return tuple(x)
+
+
+def _float_check(spec: Spec, name: str) -> str:
+    if spec.lo is not None and spec.hi is not None:
+        return f"{spec.lo!r} <= {name} <= {spec.hi!r}"  # nan and out-of-range infinities fail
+    if spec.lo is not None:
+        return f"{spec.lo!r} <= {name} and {name} - {name} == 0.0"
+    if spec.hi is not None:
+        return f"{name} <= {spec.hi!r} and {name} - {name} == 0.0"
+    return f"{name} - {name} == 0.0"
+
+
+def _compile(cls: type) -> tuple[Any, Any, Any]:
+    """(to_map, encoder, accepting decoder) generated for message class `cls`."""
+    env: dict[str, Any] = {
+        "_cls": cls, "_new": object.__new__, "_setattr": object.__setattr__,
+        "_Packer": msgpack.Packer, "_local": _PACKERS,
+        "_vout": _float_list_out, "_vin": _float_list_in, "_FLOAT_ONLY": _FLOAT_ONLY,
+        "_BOOL_ONLY": _BOOL_ONLY, "_STR_ONLY": _STR_ONLY, "_MISSING": dataclasses.MISSING,
+        "MAX_VECTOR_LEN": MAX_VECTOR_LEN, "MAX_STRING_LEN": MAX_STRING_LEN, "MAX_LIST_LEN": MAX_LIST_LEN,
+    }
+    out_items: list[str] = []
+    dec: list[str] = ["def _decode(d):", "    get = d.get", "    out = {}"]
+    defaults = {f.name: f for f in dataclasses.fields(cls)}
+    for i, (name, spec) in enumerate(specs_of(cls)):
+        a = f"m.{name}"
+        k = spec.kind
+        if k == "float":
+            out_items.append(f"{name!r}: float({a})")
+        elif k == "int":
+            out_items.append(f"{name!r}: int({a})")
+        elif k == "bool":
+            out_items.append(f"{name!r}: bool({a})")
+        elif k == "str":
+            out_items.append(f"{name!r}: {a}")
+        elif k == "vec":
+            out_items.append(f"{name!r}: _vout({a})")
+        elif k == "bools":
+            out_items.append(f"{name!r}: [bool(x) for x in {a}]")
+        elif k == "strs":
+            out_items.append(f"{name!r}: [str(x) for x in {a}]")
+        elif k == "floatmap":
+            out_items.append(f"{name!r}: {{str(n): float(x) for n, x in {a}.items()}}")
+        elif k == "list":
+            env[f"_item_map{i}"] = compiled(spec.item)[0]
+            out_items.append(f"{name!r}: [_item_map{i}(x) for x in {a}]")
+        else:
+            raise AssertionError(f"unknown spec kind {k}")
+        # the decoder: x is the wire value; anything not plainly valid returns None
+        dec.append(f"    x = get({name!r}, _MISSING)")
+        if spec.optional:
+            f = defaults[name]
+            env[f"_default{i}"] = f.default if f.default is not dataclasses.MISSING else f.default_factory
+            call = "" if f.default is not dataclasses.MISSING else "()"
+            dec.append(f"    if x is _MISSING: out[{name!r}] = _default{i}{call}")
+            dec.append("    else:")
+            ind = "        "
+        else:
+            dec.append("    if x is _MISSING: return None")
+            ind = "    "
+        if k == "float":
+            dec.append(f"{ind}if x.__class__ is not float or not ({_float_check(spec, 'x')}): return None")
+            dec.append(f"{ind}out[{name!r}] = x")
+        elif k == "int":
+            cond = "x.__class__ is not int"
+            if spec.lo is not None:
+                cond += f" or x < {spec.lo!r}"
+            if spec.hi is not None:
+                cond += f" or x > {spec.hi!r}"
+            dec.append(f"{ind}if {cond}: return None")
+            dec.append(f"{ind}out[{name!r}] = x")
+        elif k == "bool":
+            dec.append(f"{ind}if x.__class__ is not bool: return None")
+            dec.append(f"{ind}out[{name!r}] = x")
+        elif k == "str":
+            cond = "x.__class__ is not str or len(x) > MAX_STRING_LEN"
+            if spec.choices is not None:
+                env[f"_choices{i}"] = frozenset(spec.choices)
+                cond += f" or x not in _choices{i}"
+            dec.append(f"{ind}if {cond}: return None")
+            dec.append(f"{ind}out[{name!r}] = x")
+        elif k == "vec":
+            dec.append(f"{ind}x = _vin(x, {spec.length!r}, {spec.lo!r}, {spec.hi!r})")
+            dec.append(f"{ind}if x is None: return None")
+            dec.append(f"{ind}out[{name!r}] = x")
+        elif k in ("bools", "strs"):
+            only = "_BOOL_ONLY" if k == "bools" else "_STR_ONLY"
+            length = f"len(x) != {spec.length}" if spec.length is not None else "len(x) > MAX_VECTOR_LEN"
+            cond = f"x.__class__ is not list or {length} or not {only}.issuperset(map(type, x))"
+            if k == "strs":
+                cond += " or max(map(len, x), default=0) > MAX_STRING_LEN"
+            dec.append(f"{ind}if {cond}: return None")
+            dec.append(f"{ind}out[{name!r}] = tuple(x)")
+        elif k == "floatmap":
+            dec.append(f"{ind}if x.__class__ is not dict or len(x) > MAX_LIST_LEN: return None")
+            dec.append(f"{ind}if not _STR_ONLY.issuperset(map(type, x)): return None")
+            dec.append(f"{ind}if not _FLOAT_ONLY.issuperset(map(type, x.values())): return None")
+            dec.append(f"{ind}s = sum(x.values())")
+            dec.append(f"{ind}if s - s != 0.0: return None")
+            dec.append(f"{ind}out[{name!r}] = dict(x)")
+        elif k == "list":
+            env[f"_item_dec{i}"] = compiled(spec.item)[2]
+            dec.append(f"{ind}if x.__class__ is not list or len(x) > MAX_LIST_LEN: return None")
+            dec.append(f"{ind}x = tuple(_item_dec{i}(e) if e.__class__ is dict else None for e in x)")
+            dec.append(f"{ind}if None in x: return None")
+            dec.append(f"{ind}out[{name!r}] = x")
+    # a frozen dataclass's __init__ sets each field through object.__setattr__; with no
+    # __post_init__ in any message, filling __dict__ at once builds the same object
+    dec.append("    msg = _new(_cls)")
+    dec.append("    _setattr(msg, '__dict__', out)")
+    dec.append("    return msg")
+    body = ", ".join(out_items)
+    src = "\n".join([
+        f"def _to_map(m): return {{{body}}}",
+        "def _encode(m):",
+        "    try: pack = _local.pack",
+        "    except AttributeError: pack = _local.pack = _Packer(use_bin_type=True).pack",
+        f"    return pack({{'v': {PROTOCOL_VERSION}, {body}}})",
+        *dec,
+    ])
+    exec(compile(src, f"<protocol.codec compiled {cls.__name__}>", "exec"), env)
+    return env["_to_map"], env["_encode"], env["_decode"]
+
+
+_COMPILED: dict[type, tuple[Any, Any, Any]] = {}
+
+
+def compiled(cls: type) -> tuple[Any, Any, Any]:
+    """(to_map, encode, accepting decode) of `cls`, generated once."""
+    c = _COMPILED.get(cls)
+    if c is None:
+        if getattr(cls, "__post_init__", None) is not None:
+            raise TypeError(f"{cls.__name__}: compiled decoders bypass __init__; no __post_init__ allowed")
+        c = _COMPILED[cls] = _compile(cls)
+    return c
+
+
 def encode(msg: Any) -> bytes:
     """Encode a message (its `t` field included) with the protocol version."""
+    c = _COMPILED.get(msg.__class__) or compiled(msg.__class__)
+    return c[1](msg)
+
+
+def encode_checked(msg: Any) -> bytes:
+    """`encode` through the generic path (the reference the compiled one is tested against)."""
     body: dict[str, Any] = {"v": PROTOCOL_VERSION}
     for name, spec in specs_of(type(msg)):
         body[name] = _encode_value(getattr(msg, name), spec)
@@ -260,9 +441,20 @@ def decode(key: str, cls: type[M], payload: bytes | bytearray | memoryview) -> M
     if size > MAX_PAYLOAD_BYTES:
         raise ProtocolError(key, "", f"payload of {size} bytes exceeds the limit of {MAX_PAYLOAD_BYTES}")
     try:
-        data = msgpack.unpackb(bytes(payload), raw=False, strict_map_key=True, use_list=True)
+        data = msgpack.unpackb(payload)  # defaults: str keys and values, lists, str-only map keys
     except Exception as exc:  # msgpack raises several unrelated types
         raise ProtocolError(key, "", f"not a valid msgpack payload ({exc.__class__.__name__}: {exc})") from None
+    if data.__class__ is dict and data.get("v", None).__class__ is int and data["v"] in SUPPORTED_VERSIONS:
+        c = _COMPILED.get(cls) or compiled(cls)
+        msg = c[2](data)
+        if msg is not None:
+            return msg
+    return decode_checked(key, cls, data)
+
+
+def decode_checked(key: str, cls: type[M], data: Any) -> M:
+    """The checking path of `decode` on an unpacked payload: a message, or the ProtocolError
+    that names the field and the reason."""
     if not isinstance(data, dict):
         raise ProtocolError(key, "", f"expected a msgpack map, got {type(data).__name__}")
     if "v" not in data:

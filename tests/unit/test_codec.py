@@ -6,12 +6,24 @@ import dataclasses
 import math
 
 import msgpack
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from protocol import messages as m
-from protocol.codec import MAX_PAYLOAD_BYTES, PROTOCOL_VERSION, ProtocolError, Spec, decode, encode, to_map
+from protocol.codec import (
+    MAX_PAYLOAD_BYTES,
+    MAX_STRING_LEN,
+    PROTOCOL_VERSION,
+    ProtocolError,
+    Spec,
+    decode,
+    decode_checked,
+    encode,
+    encode_checked,
+    to_map,
+)
 from protocol.keys import RigKeys, check_name
 
 ALL_MESSAGES = [
@@ -172,3 +184,80 @@ def test_rig_names_are_validated() -> None:
 def test_no_message_field_shadows_the_version_key() -> None:
     for cls in ALL_MESSAGES:
         assert "v" not in {f.name for f in dataclasses.fields(cls)}, cls.__name__
+
+
+# The compiled codec (generated per class) must accept exactly what the checking path accepts,
+# build equal messages and write identical bytes: the checking path is the specification.
+
+ODD_VALUES = [
+    None, True, False, 0, 1, -1, 2**63 - 1, 0.5, -0.5, 1e300, -1e300, math.nan, math.inf, -math.inf,
+    "", "follower", "left", "x" * (MAX_STRING_LEN + 1), [], [1.0], [1.0, 2.0, 3.0], [1, 2, 3],
+    [0.0, math.nan, 0.0], [500.0, 0.0, 0.0], [0.0, -1.5, 0.0, 0.0], [True, False], ["a", "b"],
+    [1e308, 1e308, 1e308], [0.0] * 4, [0.1] * 32,
+    [0.0] * 600, {}, {"a": 1.0}, {"a": 1}, {"a": math.inf}, {1: 2.0},
+    [{"x": 0.0, "y": 0.0, "yaw": 0.0, "side": "left"}], [{"kind": "stay", "V": 0.1, "T": 1.0}],
+    [{"kind": "stay", "V": 9.0, "T": 1.0}], [[1.0]],
+]
+
+
+def _outcome(fn, *args):
+    try:
+        return ("ok", fn(*args))
+    except ProtocolError as exc:
+        return ("refused", str(exc))
+
+
+@pytest.mark.parametrize("cls", ALL_MESSAGES, ids=lambda c: c.__name__)
+def test_compiled_decoder_accepts_exactly_what_the_checking_path_accepts(cls: type) -> None:
+    names = [f.name for f in dataclasses.fields(cls)] + ["v"]
+
+    @settings(max_examples=8, deadline=None)
+    @given(strategy_for(cls))
+    def check(msg) -> None:  # every field of a random valid message, replaced by every odd value
+        for name in names:
+            for value in [*ODD_VALUES, DELETE]:
+                body = {"v": PROTOCOL_VERSION, **to_map(msg)}
+                if value is DELETE:
+                    body.pop(name)
+                else:
+                    body[name] = value
+                _same_outcome(cls, msgpack.packb(body))
+
+    check()
+
+
+DELETE = object()
+
+
+def _same_outcome(cls: type, payload: bytes) -> None:
+    compiled = _outcome(decode, "k", cls, payload)
+    try:
+        data = msgpack.unpackb(payload)
+    except ValueError:  # e.g. a non-string map key: refused before any field is looked at
+        assert compiled[0] == "refused" and "not a valid msgpack payload" in compiled[1]
+        return
+    checked = _outcome(decode_checked, "k", cls, data)
+    assert compiled == checked, payload
+    if compiled[0] == "ok":  # same fields with the same types, not only equal values
+        assert {k: type(v) for k, v in vars(compiled[1]).items()} == {
+            k: type(v) for k, v in vars(checked[1]).items()}
+
+
+@pytest.mark.parametrize("cls", ALL_MESSAGES, ids=lambda c: c.__name__)
+def test_compiled_encoder_writes_the_checking_encoders_bytes(cls: type) -> None:
+    @settings(max_examples=60, deadline=None)
+    @given(strategy_for(cls), st.booleans())
+    def check(msg, as_numpy: bool) -> None:
+        if as_numpy:  # the simulator fills vectors with numpy arrays
+            msg = dataclasses.replace(msg, **{
+                f.name: np.asarray(getattr(msg, f.name), dtype=float) for f in dataclasses.fields(cls)
+                if f.metadata["spec"].kind == "vec"})
+        assert encode(msg) == encode_checked(msg)
+
+    check()
+
+
+def test_compiled_encoder_converts_numbers_to_the_wire_types() -> None:
+    msg = m.RobotCommand(t=np.float64(1.0), tick=np.int64(3), q=[1, 2.5, np.float32(0.5)])  # type: ignore[arg-type]
+    assert msgpack.unpackb(encode(msg)) == {"v": 1, "t": 1.0, "tick": 3, "q": [1.0, 2.5, 0.5]}
+    assert [type(x) for x in msgpack.unpackb(encode(msg))["q"]] == [float] * 3
