@@ -150,9 +150,10 @@ def bench_sim(ticks: int = 3000) -> dict:
     client = RigClient(rig, ZenohCfg(connect=(router.endpoint,)))
     try:
         client.wait_alive(["sim"], timeout=60)
-        client.wait_state(timeout=10)
-        # count states without decoding them: the benchmark's own decoding would compete with the
-        # simulator for this machine's cores; the tick of a sample is read only at the two ends
+        # count states without decoding them (no client.wait_state(), whose stream would decode
+        # every state from then on): the benchmark's own work competes with the simulator for
+        # this machine's two cores, which share more than a socket (a Python loop on one slows
+        # mj_step on the other by ~12%); the tick of a sample is read only at the two ends
         marks: list[tuple[bytes, float]] = []
         done = threading.Event()
 

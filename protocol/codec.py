@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from typing import Any, TypeVar
 
 import msgpack
+import numpy as np
 
 PROTOCOL_VERSION = 1
 SUPPORTED_VERSIONS = (1,)
@@ -264,11 +265,12 @@ _STR_ONLY = frozenset((str,))
 
 
 def _float_list_out(value: Any) -> list[float]:
-    """A vector as a list of Python floats (numpy float arrays convert in C)."""
-    if value.__class__ is list and _FLOAT_ONLY.issuperset(map(type, value)):
+    """A vector as a list of Python floats (numpy arrays convert in C)."""
+    c = value.__class__
+    if c is np.ndarray:
+        return (value if value.dtype.kind == "f" else value.astype(float)).tolist()
+    if c is list and _FLOAT_ONLY.issuperset(map(type, value)):
         return value
-    if getattr(getattr(value, "dtype", None), "kind", None) == "f":
-        return value.tolist()
     return list(map(float, value))
 
 
@@ -301,7 +303,7 @@ def _compile(cls: type) -> tuple[Any, Any, Any]:
     env: dict[str, Any] = {
         "_cls": cls, "_new": object.__new__, "_setattr": object.__setattr__,
         "_Packer": msgpack.Packer, "_local": _PACKERS,
-        "_vout": _float_list_out, "_vin": _float_list_in, "_FLOAT_ONLY": _FLOAT_ONLY,
+        "_vout": _float_list_out, "_ndarray": np.ndarray, "_vin": _float_list_in, "_FLOAT_ONLY": _FLOAT_ONLY,
         "_BOOL_ONLY": _BOOL_ONLY, "_STR_ONLY": _STR_ONLY, "_MISSING": dataclasses.MISSING,
         "MAX_VECTOR_LEN": MAX_VECTOR_LEN, "MAX_STRING_LEN": MAX_STRING_LEN, "MAX_LIST_LEN": MAX_LIST_LEN,
     }
@@ -319,8 +321,9 @@ def _compile(cls: type) -> tuple[Any, Any, Any]:
             out_items.append(f"{name!r}: bool({a})")
         elif k == "str":
             out_items.append(f"{name!r}: {a}")
-        elif k == "vec":
-            out_items.append(f"{name!r}: _vout({a})")
+        elif k == "vec":  # float numpy arrays (the simulator's state) inline, the rest via _vout
+            out_items.append(f"{name!r}: {a}.tolist() if {a}.__class__ is _ndarray and {a}.dtype.kind == 'f' "
+                             f"else _vout({a})")
         elif k == "bools":
             out_items.append(f"{name!r}: [bool(x) for x in {a}]")
         elif k == "strs":
@@ -419,6 +422,16 @@ def compiled(cls: type) -> tuple[Any, Any, Any]:
             raise TypeError(f"{cls.__name__}: compiled decoders bypass __init__; no __post_init__ allowed")
         c = _COMPILED[cls] = _compile(cls)
     return c
+
+
+def new(cls: type[M], fields: dict[str, Any]) -> M:
+    """A message of class `cls` holding exactly `fields` (every field, nothing else), built
+    without the dataclass __init__: a frozen dataclass sets each field through
+    object.__setattr__, which costs ~15 µs for the 20 fields of a state on every tick. No check
+    is made: for messages a service builds itself (what it receives goes through `decode`)."""
+    msg = object.__new__(cls)
+    object.__setattr__(msg, "__dict__", fields)
+    return msg
 
 
 def encode(msg: Any) -> bytes:

@@ -134,6 +134,8 @@ class LatestSlot(Generic[T]):
 
     def take(self) -> T | None:
         """The newest value if it was not taken yet, else None."""
+        if not self._fresh:  # a plain read (atomic under the GIL): no lock on the idle path
+            return None
         with self._cond:
             if not self._fresh:
                 return None
@@ -172,6 +174,8 @@ class Inbox(Generic[T]):
             self._dq.append(item)
 
     def drain(self) -> list[T]:
+        if not self._dq:  # a plain read (atomic under the GIL): no lock on the idle path
+            return []
         with self._lock:
             items = list(self._dq)
             self._dq.clear()

@@ -16,17 +16,20 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import queue
+import threading
 import time
 from dataclasses import dataclass, field
 
 import zenoh
 
-from protocol.codec import ProtocolError, decode, encode
+from protocol.codec import ProtocolError, decode, encode, new
 from protocol.keys import DEFAULT_RIG
 from protocol.messages import LeaderHand, PauseReply, ResetReply, RobotCommand, SimModel, SimState
 from protocol.session import ZenohCfg, add_zenoh_args, zenoh_cfg_from_args
 from services.runtime import Inbox, LatestSlot, Received, Schedule, Service, reply, reply_error, setup_logging
 from sim import BeamCfg, LeaderArmCfg, SimCfg, Simulator, SimulatorState
+from sim.simulator import RawState
 
 
 @dataclass(frozen=True)
@@ -85,14 +88,60 @@ def cfg_from_args(args: argparse.Namespace) -> SimServiceCfg:
 
 def state_message(s: SimulatorState, leader_stamp: float, paused: bool, lockstep: bool) -> SimState:
     """The wire message of a simulator state (its vectors stay numpy arrays: encoded in C)."""
-    return SimState(
-        t=s.t, tick=s.tick, base_pos=s.base_pos, base_quat=s.base_quat,
-        q=s.q, dq=s.dq, beam_pos=s.beam_pos, beam_quat=s.beam_quat,
-        beam_vel=s.beam_vel, wrench_left=s.wrench_left, wrench_right=s.wrench_right,
-        leader_force=s.leader_force, leader_target=s.leader_target,
-        leader_active=s.leader_active, feet_contact=tuple(s.feet_contact), fallen=s.fallen,
-        leader_stamp=leader_stamp, peak_torque_ratio=s.peak_torque_ratio, paused=paused, lockstep=lockstep,
-    )
+    return new(SimState, {
+        "t": s.t, "tick": s.tick, "base_pos": s.base_pos, "base_quat": s.base_quat,
+        "q": s.q, "dq": s.dq, "beam_pos": s.beam_pos, "beam_quat": s.beam_quat,
+        "beam_vel": s.beam_vel, "wrench_left": s.wrench_left, "wrench_right": s.wrench_right,
+        "leader_force": s.leader_force, "leader_target": s.leader_target,
+        "leader_active": s.leader_active, "feet_contact": s.feet_contact, "fallen": s.fallen,
+        "leader_stamp": leader_stamp, "peak_torque_ratio": s.peak_torque_ratio, "paused": paused,
+        "lockstep": lockstep,
+    })
+
+
+class StatePublisher:
+    """Turns snapshots into `sim/state` messages and publishes them, in order.
+
+    Threaded (real time, free run): the physics thread only takes the snapshot (a few C copies)
+    and hands it over; this thread derives the state, encodes and publishes it while the next
+    mj_step runs (MuJoCo releases the GIL while it steps), so publishing does not slow the
+    physics. At most `max_pending` states wait; beyond that the physics thread waits too (every
+    state is published). Inline (lockstep): the controller waits for this very state, so it is
+    published at once on the caller's thread, with no hand-over.
+    """
+
+    def __init__(self, sim: Simulator, put, log, threaded: bool, max_pending: int = 8) -> None:
+        self._sim, self._put, self._log = sim, put, log
+        self._max_pending = max_pending
+        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self._thread: threading.Thread | None = None
+        if threaded:
+            self._thread = threading.Thread(target=self._run, name="sim-state-publisher", daemon=True)
+            self._thread.start()
+
+    def submit(self, raw: RawState, leader_stamp: float, paused: bool, lockstep: bool) -> None:
+        if self._thread is None:
+            self._publish(raw, leader_stamp, paused, lockstep)
+            return
+        while self._queue.qsize() >= self._max_pending and self._thread.is_alive():
+            time.sleep(0.0005)  # the publisher is behind (an overloaded machine): wait for it
+        self._queue.put((raw, leader_stamp, paused, lockstep))
+
+    def _publish(self, raw: RawState, leader_stamp: float, paused: bool, lockstep: bool) -> None:
+        self._put(encode(state_message(self._sim.state_of(raw), leader_stamp, paused, lockstep)))
+
+    def _run(self) -> None:
+        while (item := self._queue.get()) is not None:
+            try:
+                self._publish(*item)
+            except Exception:  # a zenoh error must not silence the simulator: say it, go on
+                self._log.exception("publishing sim/state failed")
+
+    def close(self) -> None:
+        """Publish what is pending, then stop the thread."""
+        if self._thread is not None:
+            self._queue.put(None)
+            self._thread.join(timeout=5.0)
 
 
 class SimService:
@@ -117,6 +166,7 @@ class SimService:
         for key in (keys.sim_model, keys.sim_reset, keys.sim_pause):
             self.svc.queryable(key, self.queries)
         self.state_pub = self.svc.publisher(keys.sim_state)
+        self.publisher = StatePublisher(self.sim, self.state_pub.put, log, threaded=not cfg.lockstep)
         self.model_msg = SimModel(
             t=0.0, robot=info.robot, joint_names=info.joint_names, joint_lower=info.joint_lower,
             joint_upper=info.joint_upper, dt_physics=info.dt_physics, dt_control=info.dt_control,
@@ -212,8 +262,7 @@ class SimService:
 
     # -- loop -------------------------------------------------------------------------------
     def _publish_state(self) -> None:
-        msg = state_message(self.sim.state(), self.leader_stamp, self.paused, self.cfg.lockstep)
-        self.state_pub.put(encode(msg))
+        self.publisher.submit(self.sim.snapshot(), self.leader_stamp, self.paused, self.cfg.lockstep)
 
     def _step(self) -> None:
         t0 = time.perf_counter()
@@ -312,6 +361,7 @@ class SimService:
                 waiting_since = now
 
     def close(self) -> None:
+        self.publisher.close()
         self.svc.close()
 
 

@@ -111,10 +111,11 @@ class SensorNoiseCfg:
 class SimCfg:
     """The whole simulated scene: robot, beam, leader, floor, and the stepping rates."""
 
-    # 0.0025 rather than the trials' 0.002: the physics step must divide the 5 ms control tick
-    # (0.002 would need 2.5 substeps, i.e. 4/6 ms ticks); 2 substeps of 2.5 ms kept the servos
-    # stable (kp 10000 on ~0.2 kg·m² gives omega·dt ~ 0.6).
-    dt_physics: float = 0.0025  # [s]
+    # 1 ms: the issue's 1-2 ms range and one of the feasibility trials' two working steps (0.002
+    # does not divide the 5 ms control tick: it would need 2.5 substeps). 5 substeps per tick also
+    # spread the service's per-tick cost (state readout, encoding, publishing) over more physics.
+    # 2.5 ms (2 substeps) walked as well, ~20% faster in closed loop: `SimCfg(dt_physics=0.0025)`.
+    dt_physics: float = 0.001  # [s]
     dt_control: float = 0.005  # [s] one step_control() tick (200 Hz)
     gravity: float = 9.81  # [m/s²]
     solver_iterations: int = 50  # [-] MuJoCo constraint solver iterations

@@ -74,20 +74,32 @@ class LeaderArm:
             self.active = True
 
     def step(self, dt: float) -> None:
-        """Advance the hand filter by `dt` [s] (semi-implicit Euler; w·dt = 0.05 at 200 Hz)."""
+        """Advance the hand filter by `dt` [s] (semi-implicit Euler; w·dt = 0.05 at 200 Hz).
+
+        The hand's lists are replaced, never changed in place: a snapshot may hold them."""
         w = self._w
-        p, v, r = self.p_hand, self.v_hand, self.p_ref
-        for i in range(3):
-            v[i] += (w * w * (r[i] - p[i]) - 2.0 * w * v[i]) * dt
-            p[i] += v[i] * dt
+        kp, kd = w * w * dt, 2.0 * w * dt
+        (px, py, pz), (vx, vy, vz), (rx, ry, rz) = self.p_hand, self.v_hand, self.p_ref
+        vx += kp * (rx - px) - kd * vx
+        vy += kp * (ry - py) - kd * vy
+        vz += kp * (rz - pz) - kd * vz
+        self.v_hand = [vx, vy, vz]
+        self.p_hand = [px + vx * dt, py + vy * dt, pz + vz * dt]
 
     def compute_force(self, p_handle: Sequence[float], v_handle: Sequence[float]) -> Vec3:
         """The force on the handle [N, world] (also kept in `force`); zero when not gripping."""
         if not self.grip:
             self.force = [0.0, 0.0, 0.0]
             return self.force
-        K, D, ff, p, v = self._K, self._D, self._f_ff, self.p_hand, self.v_hand
-        f = [K[i] * (p[i] - p_handle[i]) + D[i] * (v[i] - v_handle[i]) + ff[i] for i in range(3)]
+        (kx, ky, kz), (dx, dy, dz), (_, _, fz) = self._K, self._D, self._f_ff
+        (px, py, pz), (vx, vy, vz) = self.p_hand, self.v_hand
+        hx, hy, hz = p_handle
+        ux, uy, uz = v_handle
+        f = [
+            kx * (px - hx) + dx * (vx - ux),
+            ky * (py - hy) + dy * (vy - uy),
+            kz * (pz - hz) + dz * (vz - uz) + fz,
+        ]
         norm = math.sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2])
         if norm > self.cfg.max_force:
             s = self.cfg.max_force / norm

@@ -42,6 +42,10 @@ class SceneIndex:
     ft_bodies: tuple[int, int]  # the bodies carrying them (their subtree is "the hand")
     ft_force_adr: tuple[int, int]  # sensordata addresses of the force sensors
     ft_torque_adr: tuple[int, int]
+    ft_pos_adr: tuple[int, int]  # ... of the wrist sites' positions (3), orientations (4, w x y z)
+    ft_quat_adr: tuple[int, int]
+    hand_com_adr: tuple[int, int]  # ... of the sensors' outboard subtrees' centres of mass (3)
+    sole_touch_adr: tuple[int, int]  # ... of the soles' normal loads (1) [N]
     sole_geoms: tuple[int, int]
     effort: np.ndarray  # [32] URDF effort limits [N·m]
 
@@ -117,6 +121,22 @@ def _robot_spec(description: RobotDescription, cfg: SimCfg, joints: tuple[UrdfJo
             objtype=mujoco.mjtObj.mjOBJ_SITE,
             objname=ft.name,
         )
+        # What turns the two readings into the wrench on the beam (world frame, weight of the
+        # sensor's outboard subtree added back): the site's pose and the subtree's centre of
+        # mass. As sensors, the whole readout is one copy of sensordata.
+        spec.add_sensor(name=f"{side}_wrist_pos", type=mujoco.mjtSensor.mjSENS_FRAMEPOS,
+                        objtype=mujoco.mjtObj.mjOBJ_SITE, objname=ft.name)
+        spec.add_sensor(name=f"{side}_wrist_quat", type=mujoco.mjtSensor.mjSENS_FRAMEQUAT,
+                        objtype=mujoco.mjtObj.mjOBJ_SITE, objname=ft.name)
+        spec.add_sensor(name=f"{side}_hand_com", type=mujoco.mjtSensor.mjSENS_SUBTREECOM,
+                        objtype=mujoco.mjtObj.mjOBJ_BODY, objname=f"wrist_{side}_ft_link")
+        # Sole load: the normal contact forces inside a box just around the sole (a foot
+        # force sensor); > 0 is `feet_contact`.
+        sole_site = spec.body(f"{side}_sole_link").add_site(
+            name=f"{side}_sole", type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=[sx / 2 + 0.005, sy / 2 + 0.005, sz / 2 + 0.01], pos=[0.0, 0.0, sz / 2], group=4)
+        spec.add_sensor(name=f"{side}_sole_touch", type=mujoco.mjtSensor.mjSENS_TOUCH,
+                        objtype=mujoco.mjtObj.mjOBJ_SITE, objname=sole_site.name)
         spec.body(f"{side}_hand").add_site(name=f"{side}_hand")
     return spec
 
@@ -276,6 +296,10 @@ def _index(
         ft_bodies=tuple(int(model.site_bodyid[s]) for s in ft_sites),
         ft_force_adr=tuple(sensor_adr(f"{s}_wrist_force") for s in SIDES),
         ft_torque_adr=tuple(sensor_adr(f"{s}_wrist_torque") for s in SIDES),
+        ft_pos_adr=tuple(sensor_adr(f"{s}_wrist_pos") for s in SIDES),
+        ft_quat_adr=tuple(sensor_adr(f"{s}_wrist_quat") for s in SIDES),
+        hand_com_adr=tuple(sensor_adr(f"{s}_hand_com") for s in SIDES),
+        sole_touch_adr=tuple(sensor_adr(f"{s}_sole_touch") for s in SIDES),
         sole_geoms=tuple(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{s}_sole") for s in SIDES),
         effort=np.array([j.effort for j in joints]),
     )

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -45,6 +46,28 @@ class SimulatorState:
     feet_contact: tuple[bool, bool]  # (left, right) sole touches the floor
     fallen: bool
     peak_torque_ratio: float  # max over joints and ticks since reset of |actuator force| / URDF effort
+
+
+@dataclass(slots=True)
+class RawState:
+    """What `Simulator.snapshot()` copies out of MjData (and the leader) between two steps.
+
+    Arrays are fresh copies owned by the snapshot; `Simulator.state_of()` turns it into a
+    `SimulatorState`. Gathered layouts: `qpos` = base (7), joints (n), beam (7); `qvel` =
+    joints (n), beam (6).
+    """
+
+    t: float  # [s]
+    tick: int
+    qpos: np.ndarray
+    qvel: np.ndarray
+    sensordata: np.ndarray  # all sensors (wrist force, torque, pose, subtree CoM; sole loads)
+    leader_force: list[float]  # [N]
+    leader_p_hand: list[float]  # [m]
+    leader_active: bool
+    leader_grip: bool
+    peak_tau: np.ndarray  # [N·m] per joint since reset
+    noise: np.ndarray | None  # (2, 6) standard normal draws for the sensor noise, if configured
 
 
 @dataclass(frozen=True)
@@ -122,6 +145,19 @@ class Simulator:
         self._noise_std = np.repeat([noise.force_std, noise.torque_std], 3)
         self._noisy = bool(self._bias.any() or self._noise_std.any())
         self._cos_fallen_tilt = float(np.cos(cfg.fallen_tilt))
+        # Gather indices for state(): a few takes from MjData instead of many small slices.
+        ba, bda = idx.base_qpos_adr, idx.beam_qpos_adr
+        self._qpos_take = np.r_[ba : ba + 7, idx.qpos_adr, bda : bda + 7]  # base, joints, beam
+        self._qvel_take = np.r_[idx.dof_adr, idx.beam_dof_adr : idx.beam_dof_adr + 6]  # joints, beam
+        n = len(idx.joints)
+        self._n_joints = n
+        self._ft_weight = [m * cfg.gravity for m in self._ft_mass]  # [N] weight of each sensor's subtree
+        # sensordata addresses, per side: force, torque, site position, site quaternion, subtree
+        # centre of mass, sole load (state_of() reads them out of one copy of sensordata)
+        self._sensor_adr = [
+            (idx.ft_force_adr[i], idx.ft_torque_adr[i], idx.ft_pos_adr[i], idx.ft_quat_adr[i],
+             idx.hand_com_adr[i], idx.sole_touch_adr[i]) for i in (0, 1)
+        ]
 
         d.qpos[:] = qpos_init
         d.ctrl[:] = self._q_standing
@@ -223,96 +259,106 @@ class Simulator:
         np.maximum(self._peak_tau, self._tau_abs, out=self._peak_tau)
 
     def _leader_handle(self) -> tuple[list[float], list[float], list[float]]:
-        """The far handle's position, velocity and offset from the beam centre, world [m, m/s].
-
-        From the current qpos/qvel (free joint: linear velocity world, angular in the beam frame).
-        Written out in floats: this runs every tick, numpy is slower on 3-vectors.
-        """
-        px, py, pz, w, x, y, z = self._beam_q.tolist()
-        vx, vy, vz, wx, wy, wz = self._beam_v.tolist()
-        # Rotation matrix of the unit quaternion, then r = R r_local and v = v_c + R (w_local x r_local).
-        xx, yy, zz, xy, xz, yz, wx_, wy_, wz_ = x * x, y * y, z * z, x * y, x * z, y * z, w * x, w * y, w * z
-        R = (
-            1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz_), 2.0 * (xz + wy_),
-            2.0 * (xy + wz_), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx_),
-            2.0 * (xz - wy_), 2.0 * (yz + wx_), 1.0 - 2.0 * (xx + yy),
-        )  # fmt: skip
-        a, b, c = self._r_leader
-        r = [R[0] * a + R[1] * b + R[2] * c, R[3] * a + R[4] * b + R[5] * c, R[6] * a + R[7] * b + R[8] * c]
-        ux, uy, uz = wy * c - wz * b, wz * a - wx * c, wx * b - wy * a
-        v = [
-            vx + R[0] * ux + R[1] * uy + R[2] * uz,
-            vy + R[3] * ux + R[4] * uy + R[5] * uz,
-            vz + R[6] * ux + R[7] * uy + R[8] * uz,
-        ]
-        return [px + r[0], py + r[1], pz + r[2]], v, r
+        """The far handle's position, velocity and offset from the beam centre, world [m, m/s]."""
+        return _handle_of(self._beam_q.tolist(), self._beam_v.tolist(), self._r_leader)
 
     # ------------------------------------------------------------------------------ reading
 
-    def _wrench(self, side: int) -> list[float]:
-        """Force and torque (about the wrist site) by hand `side` on the beam, world [N, N·m].
-
-        MuJoCo's force/torque sensors give what the arm exerts on the sensor's outboard subtree
-        (sensor, gripper, grasp frame); the only other load on that subtree is its weight, so
-        adding the weight back (a tared, gravity-compensated sensor) leaves exactly the wrench
-        the hand passes on to the beam in statics. When the hand accelerates, the subtree's
-        inertia (m ~ 1 kg) adds m·a to the reading, as on a real wrist sensor.
-        """
-        d, idx = self.data, self.index
-        site, body = idx.ft_sites[side], idx.ft_bodies[side]
-        R = d.site_xmat[site].tolist()
-        fa, ta = idx.ft_force_adr[side], idx.ft_torque_adr[side]
-        f_arm = _matvec(R, d.sensordata[fa : fa + 3].tolist())
-        t_arm = _matvec(R, d.sensordata[ta : ta + 3].tolist())
-        weight = [0.0, 0.0, -self._ft_mass[side] * self.cfg.gravity]
-        c, p = d.subtree_com[body].tolist(), d.site_xpos[site].tolist()
-        t_weight = _cross([c[0] - p[0], c[1] - p[1], c[2] - p[2]], weight)
-        return [f_arm[i] + weight[i] for i in range(3)] + [t_arm[i] + t_weight[i] for i in range(3)]
+    def snapshot(self) -> RawState:
+        """Copies of everything `state()` reads from MjData and the leader, taken between two
+        steps: four C copies (~5 µs). `state_of(raw)` makes the state from them later, on any
+        thread (the service encodes and publishes while the next step runs: mj_step releases
+        the GIL)."""
+        d, leader = self.data, self.leader
+        return RawState(
+            d.time, self.tick, d.qpos.take(self._qpos_take), d.qvel.take(self._qvel_take),
+            d.sensordata.copy(), leader.force, leader.p_hand, leader.active, leader.grip,
+            self._peak_tau.copy(), self._rng.standard_normal((2, 6)) if self._noisy else None,
+        )
 
     def state(self) -> SimulatorState:
         """The current state (copies). Positions and velocities are those after the last substep;
         sensor, contact and actuator readings come from that substep's dynamics (<= dt_physics old).
         """
-        d, idx = self.data, self.index
-        wrenches = np.array([self._wrench(0), self._wrench(1)])
-        if self._noisy:
-            wrenches += self._bias + self._noise_std * self._rng.standard_normal((2, 6))
-        qpos = d.qpos
-        ba = idx.base_qpos_adr
-        base_pos = qpos[ba : ba + 3].copy()
-        base_quat = qpos[ba + 3 : ba + 7].copy()
-        beam = self._beam_q.tolist()
-        beam_v = self._beam_v.tolist()
-        contact_geoms = d.contact.geom[: d.ncon]
-        feet = (bool((contact_geoms == idx.sole_geoms[0]).any()), bool((contact_geoms == idx.sole_geoms[1]).any()))
-        _, x, y, _ = base_quat.tolist()
+        return self.state_of(self.snapshot())
+
+    def state_of(self, raw: RawState) -> SimulatorState:
+        """The state of a `snapshot()` (pure: reads only `raw` and this model's constants).
+
+        Wrist wrenches: MuJoCo's force/torque sensors give what the arm exerts on the sensor's
+        outboard subtree (sensor, gripper, grasp frame), in the site frame; the only other load on
+        that subtree is its weight, so adding the weight back (a tared, gravity-compensated
+        sensor) leaves exactly the wrench the hand passes on to the beam in statics. When the hand
+        accelerates, the subtree's inertia (m ~ 1 kg) adds m·a to the reading, as on a real wrist
+        sensor. Plain float arithmetic: numpy costs ~1 µs per operation on arrays this small.
+        """
+        sd = raw.sensordata.tolist()
+        w: list[float] = []
+        ft_pos: list[list[float]] = []
+        touch: list[float] = []
+        for side in (0, 1):
+            fa, ta, pa, qa, ca, sa = self._sensor_adr[side]
+            fx, fy, fz = sd[fa : fa + 3]
+            tx, ty, tz = sd[ta : ta + 3]
+            qw, qx, qy, qz = sd[qa : qa + 4]
+            px, py, pz = sd[pa : pa + 3]
+            cx, cy, _ = sd[ca : ca + 3]
+            ft_pos.append([px, py, pz])
+            touch.append(sd[sa])
+            # rotation matrix of the site's unit quaternion (site frame -> world)
+            xx, yy, zz, xy, xz, yz = qx * qx, qy * qy, qz * qz, qx * qy, qx * qz, qy * qz
+            wx, wy, wz = qw * qx, qw * qy, qw * qz
+            r0, r1, r2 = 1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy)
+            r3, r4, r5 = 2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx)
+            r6, r7, r8 = 2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy)
+            mg = self._ft_weight[side]
+            # (c - p) x (0, 0, -m g) = (-m g (c_y - p_y), m g (c_x - p_x), 0)
+            w += (
+                r0 * fx + r1 * fy + r2 * fz,
+                r3 * fx + r4 * fy + r5 * fz,
+                r6 * fx + r7 * fy + r8 * fz - mg,
+                r0 * tx + r1 * ty + r2 * tz - mg * (cy - py),
+                r3 * tx + r4 * ty + r5 * tz + mg * (cx - px),
+                r6 * tx + r7 * ty + r8 * tz,
+            )
+        wrenches = np.array(w).reshape(2, 6)
+        if raw.noise is not None:
+            wrenches += self._bias + self._noise_std * raw.noise
+        qpos, qvel, n = raw.qpos, raw.qvel, self._n_joints
+        beam_q, beam_v = qpos[n + 7 : n + 14].tolist(), qvel[n : n + 6].tolist()
+        p_handle = _handle_of(beam_q, beam_v, self._r_leader)[0]
+        # the beam's angular velocity, beam frame -> world: v + 2w (u x v) + 2 u x (u x v)
+        _, _, _, qw, ux, uy, uz = beam_q
+        _, _, _, vx, vy, vz = beam_v
+        tx, ty, tz = 2.0 * (uy * vz - uz * vy), 2.0 * (uz * vx - ux * vz), 2.0 * (ux * vy - uy * vx)
+        beam_vel = qvel[n : n + 6]
+        beam_vel[3:6] = (vx + qw * tx + uy * tz - uz * ty, vy + qw * ty + uz * tx - ux * tz,
+                         vz + qw * tz + ux * ty - uy * tx)
+        z, _, x, y = qpos[2:6].tolist()
         cos_tilt = 1.0 - 2.0 * (x * x + y * y)  # world z . base z (unit quaternion)
-        fallen = base_pos[2] < self._fallen_height or cos_tilt < self._cos_fallen_tilt
-        p_handle, _, _ = self._leader_handle()
-        leader = self.leader
-        return SimulatorState(
-            t=float(d.time),
-            tick=self.tick,
-            base_pos=base_pos,
-            base_quat=base_quat,
-            q=qpos[idx.qpos_adr],
-            dq=d.qvel[idx.dof_adr],
-            beam_pos=np.array(beam[0:3]),
-            beam_quat=np.array(beam[3:7]),
-            beam_vel=np.array(beam_v[0:3] + _rotate(beam[3:7], beam_v[3:6])),
-            wrench_left=wrenches[0],
-            wrench_right=wrenches[1],
-            ft_pos_left=d.site_xpos[idx.ft_sites[0]].copy(),
-            ft_pos_right=d.site_xpos[idx.ft_sites[1]].copy(),
-            leader_force=np.array(leader.force),
-            leader_target=np.array(leader.p_hand),
-            leader_active=leader.active,
-            leader_grip=leader.grip,
-            leader_handle_pos=np.array(p_handle),
-            feet_contact=feet,
-            fallen=bool(fallen),
-            peak_torque_ratio=float((self._peak_tau * self._inv_effort).max()),
-        )
+        return _frozen(SimulatorState, {
+            "t": raw.t,
+            "tick": raw.tick,
+            "base_pos": qpos[0:3],
+            "base_quat": qpos[3:7],
+            "q": qpos[7 : 7 + n],
+            "dq": qvel[0:n],
+            "beam_pos": qpos[n + 7 : n + 10],
+            "beam_quat": qpos[n + 10 : n + 14],
+            "beam_vel": beam_vel,
+            "wrench_left": wrenches[0],
+            "wrench_right": wrenches[1],
+            "ft_pos_left": np.array(ft_pos[0]),
+            "ft_pos_right": np.array(ft_pos[1]),
+            "leader_force": np.array(raw.leader_force),
+            "leader_target": np.array(raw.leader_p_hand),
+            "leader_active": raw.leader_active,
+            "leader_grip": raw.leader_grip,
+            "leader_handle_pos": np.array(p_handle),
+            "feet_contact": (touch[0] > 0.0, touch[1] > 0.0),
+            "fallen": z < self._fallen_height or cos_tilt < self._cos_fallen_tilt,
+            "peak_torque_ratio": float((raw.peak_tau * self._inv_effort).max()),
+        })
 
     def standing_posture(self) -> StandingPosture:
         """The initial posture (joint order of `joint_names`, base pose): the controller's start."""
@@ -353,23 +399,45 @@ class Simulator:
         )
 
 
+def _handle_of(
+    beam_q: list[float], beam_v: list[float], r_local: list[float]
+) -> tuple[list[float], list[float], list[float]]:
+    """The far handle's position, velocity and offset from the beam centre, world [m, m/s].
+
+    From the beam's free joint (qpos: position, quaternion; qvel: linear velocity world,
+    angular in the beam frame) and the handle's offset in the beam frame. Written out in
+    floats: this runs every tick, numpy is slower on 3-vectors.
+    """
+    px, py, pz, w, x, y, z = beam_q
+    vx, vy, vz, wx, wy, wz = beam_v
+    # Rotation matrix of the unit quaternion, then r = R r_local and v = v_c + R (w_local x r_local).
+    xx, yy, zz, xy, xz, yz, wx_, wy_, wz_ = x * x, y * y, z * z, x * y, x * z, y * z, w * x, w * y, w * z
+    R = (
+        1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz_), 2.0 * (xz + wy_),
+        2.0 * (xy + wz_), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx_),
+        2.0 * (xz - wy_), 2.0 * (yz + wx_), 1.0 - 2.0 * (xx + yy),
+    )  # fmt: skip
+    a, b, c = r_local
+    r = [R[0] * a + R[1] * b + R[2] * c, R[3] * a + R[4] * b + R[5] * c, R[6] * a + R[7] * b + R[8] * c]
+    ux, uy, uz = wy * c - wz * b, wz * a - wx * c, wx * b - wy * a
+    v = [
+        vx + R[0] * ux + R[1] * uy + R[2] * uz,
+        vy + R[3] * ux + R[4] * uy + R[5] * uz,
+        vz + R[6] * ux + R[7] * uy + R[8] * uz,
+    ]
+    return [px + r[0], py + r[1], pz + r[2]], v, r
+
+
+def _frozen(cls: type, fields: dict) -> Any:
+    """An instance of the frozen dataclass `cls` with exactly `fields` (no __post_init__ runs).
+
+    A frozen dataclass's __init__ sets each field through object.__setattr__ (~0.5 µs each);
+    the state has 21 fields and is built on every tick.
+    """
+    obj = object.__new__(cls)
+    object.__setattr__(obj, "__dict__", fields)
+    return obj
+
+
 def _cross(a: list[float], b: list[float]) -> list[float]:
     return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-
-
-def _matvec(R: list[float], v: list[float]) -> list[float]:
-    """R (row-major 9-list) times v."""
-    return [
-        R[0] * v[0] + R[1] * v[1] + R[2] * v[2],
-        R[3] * v[0] + R[4] * v[1] + R[5] * v[2],
-        R[6] * v[0] + R[7] * v[1] + R[8] * v[2],
-    ]
-
-
-def _rotate(quat: list[float], v: list[float]) -> list[float]:
-    """v rotated by the unit quaternion (w, x, y, z): v + 2w (u x v) + 2 u x (u x v)."""
-    w, u = quat[0], quat[1:4]
-    t = _cross(u, v)
-    t = [2.0 * t[0], 2.0 * t[1], 2.0 * t[2]]
-    ut = _cross(u, t)
-    return [v[i] + w * t[i] + ut[i] for i in range(3)]

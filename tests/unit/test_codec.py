@@ -261,3 +261,13 @@ def test_compiled_encoder_converts_numbers_to_the_wire_types() -> None:
     msg = m.RobotCommand(t=np.float64(1.0), tick=np.int64(3), q=[1, 2.5, np.float32(0.5)])  # type: ignore[arg-type]
     assert msgpack.unpackb(encode(msg)) == {"v": 1, "t": 1.0, "tick": 3, "q": [1.0, 2.5, 0.5]}
     assert [type(x) for x in msgpack.unpackb(encode(msg))["q"]] == [float] * 3
+
+
+def test_new_builds_the_same_message_as_the_constructor() -> None:
+    from protocol.codec import new
+
+    msg = m.LeaderHand(t=1.5, pos=(1.0, 0.0, 0.9), grip=True)
+    built = new(m.LeaderHand, {"t": 1.5, "pos": (1.0, 0.0, 0.9), "grip": True})
+    assert built == msg and hash(built) == hash(msg) and encode(built) == encode(msg)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        built.t = 2.0  # type: ignore[misc]
