@@ -371,6 +371,35 @@ def test_state_holds_copies(fresh: Simulator):
         s.tick = 3  # type: ignore[misc]
 
 
+def test_a_snapshot_is_the_state_of_its_tick_whenever_it_is_read(fresh: Simulator):
+    """The service reads snapshots on its publishing thread while the next steps run."""
+    fresh.set_leader_target(np.array(fresh.model_info().leader_handle_pos) + [0.2, 0, 0], grip=True)
+    run(fresh, 0.3)
+    raw, expected = fresh.snapshot(), fresh.state()
+    run(fresh, 0.2)
+    late = fresh.state_of(raw)
+    assert late.tick == expected.tick and fresh.tick > expected.tick
+    for f in dataclasses.fields(expected):
+        a, b = getattr(late, f.name), getattr(expected, f.name)
+        assert np.array_equal(a, b), f.name
+
+
+def test_feet_contact_is_the_sole_load(fresh: Simulator):
+    """Standing: both soles loaded, about the robot's and half the beam's weight; lifted: none."""
+    run(fresh, 0.2)
+    s = fresh.state()
+    assert s.feet_contact == (True, True)
+    sd = fresh.data.sensordata
+    load = sum(float(sd[fresh.index.sole_touch_adr[i]]) for i in (0, 1))
+    robot_weight = float(fresh.model.body_subtreemass[1]) * fresh.cfg.gravity  # world body's first child
+    assert load > 0.8 * robot_weight
+    d = fresh.data
+    d.qpos[fresh.index.base_qpos_adr + 2] += 0.05  # the whole robot 5 cm up: the soles leave the floor
+    mujoco.mj_forward(fresh.model, d)
+    fresh.step_control()
+    assert fresh.state().feet_contact == (False, False)
+
+
 def test_sensor_noise_and_bias_are_seeded():
     noise = SensorNoiseCfg(force_std=0.5, torque_std=0.05, force_bias=(1.0, 0.0, -2.0), seed=7)
     clean = Simulator()
