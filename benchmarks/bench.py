@@ -190,10 +190,20 @@ def bench_sim(ticks: int = 3000) -> dict:
     }
 
 
-def bench_lockstep(sim_seconds: float = 12.0, wall_limit: float = 120.0, service_mode: str = "client") -> dict:
+LEADER_EVERY = 2  # the benchmark's leader sends a target every 2nd tick: 100 Hz of simulated time,
+# `cocarry lead`'s default rate (the browser sends 20 Hz)
+
+
+def bench_lockstep(sim_seconds: float = 12.0, wall_limit: float = 120.0, service_mode: str = "peer") -> dict:
     """Simulated seconds per wall second of router + simulator + controller in lockstep over zenoh
-    (200 Hz control), with a leader walking the beam forward so that the walker replans."""
+    (200 Hz control), with a leader walking the beam forward so that the walker replans.
+
+    The leader decodes only the states it answers (every `LEADER_EVERY`-th) and answers from
+    the subscriber's callback: the benchmark should cost the two cores as little as a real
+    scripted leader would."""
     from protocol.client import RigClient
+    from protocol.codec import decode
+    from protocol.messages import SimState
     from protocol.session import ZenohCfg
 
     port = free_port()
@@ -209,20 +219,42 @@ def bench_lockstep(sim_seconds: float = 12.0, wall_limit: float = 120.0, service
         try:
             client.wait_alive(["sim", "controller"], timeout=120)
             x0, y0, z0 = client.model().leader_handle_pos
-            state = client.wait_state(timeout=30, predicate=lambda s: s.tick > 0)
             controller_pid = _pid_of(f"services.cli controller --rig {rig}")
-            t_sim0, t_wall0 = state.t, time.perf_counter()
-            while state.t - t_sim0 < sim_seconds and time.perf_counter() - t_wall0 < wall_limit:
+            key = client.keys.sim_state
+            first: list[tuple[float, float]] = []  # (sim time, wall time) of the first answered state
+            last: list[tuple[float, float, bool]] = []
+            done = threading.Event()
+            seen = [0]
+
+            def on_sample(sample) -> None:
+                seen[0] += 1
+                if seen[0] % LEADER_EVERY or done.is_set():
+                    return
+                state = decode(key, SimState, sample.payload.to_bytes())
+                now = time.perf_counter()
+                if state.tick == 0:
+                    return  # the initial state, published before the controller answered
+                if not first:
+                    first.append((state.t, now))
+                t_sim0, t_wall0 = first[0]
                 dx = min(1.0, 0.15 * max(0.0, state.t - t_sim0 - 1.0))  # a leader walking forward
                 client.send_leader((x0 + dx, y0, z0), grip=True)
-                state = client.wait_state(timeout=10)
-            rtf = (state.t - t_sim0) / (time.perf_counter() - t_wall0)
+                last[:] = [(state.t, now, state.fallen)]
+                if state.t - t_sim0 >= sim_seconds or now - t_wall0 >= wall_limit:
+                    done.set()
+
+            sub = client.session.declare_subscriber(key, on_sample)
+            if not done.wait(wall_limit + 60):
+                raise RuntimeError(f"lockstep did not reach {sim_seconds} s of simulated time")
+            sub.undeclare()
+            (t_sim0, t_wall0), (t_sim1, t_wall1, fallen) = first[0], last[0]
+            rtf = (t_sim1 - t_sim0) / (t_wall1 - t_wall0)
             controller_rss = rss_mb(controller_pid) if controller_pid else float("nan")
         finally:
             client.close()
     finally:
         interrupt(up, timeout=30)
-    return {"lockstep_rtf": rtf, "lockstep_fallen": bool(state.fallen), "controller_rss_mb": controller_rss}
+    return {"lockstep_rtf": rtf, "lockstep_fallen": bool(fallen), "controller_rss_mb": controller_rss}
 
 
 def _pid_of(fragment: str) -> int | None:
@@ -242,7 +274,8 @@ def bench_closed_loop() -> dict:
     from benchmarks.inprocess import bench_inprocess
 
     results = {k: v for k, v in bench_inprocess(10.0).items() if k not in ("sim_seconds", "fallen")}
-    results.update(bench_lockstep())
+    results.update(bench_lockstep())  # services as zenoh peers (the default of `cocarry up`)
+    results["lockstep_rtf_client_mode"] = bench_lockstep(service_mode="client")["lockstep_rtf"]
     results["lockstep_to_inprocess_ratio"] = results["lockstep_rtf"] / results["inprocess_rtf"]
     return results
 

@@ -14,6 +14,7 @@ import zenoh
 
 DEFAULT_ROUTER_ENDPOINT = "tcp/127.0.0.1:7447"
 MODES = ("client", "peer", "router")
+PEER_LOOPBACK_ENDPOINT = "tcp/127.0.0.1:0"
 _ENDPOINT_RE = re.compile(r"^(tcp|udp|tls|quic|ws|unixsock-stream)/\S+$")
 
 
@@ -52,6 +53,10 @@ class ZenohCfg:
             conf.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
         if self.listen:
             conf.insert_json5("listen/endpoints", json.dumps(list(self.listen)))
+        elif self.mode != "client" and self.config_file is None:
+            # zenoh's default for a peer or router is every interface (tcp/[::]:...): loopback
+            # unless told otherwise (a peer takes any free port; others learn it by gossip)
+            conf.insert_json5("listen/endpoints", json.dumps([PEER_LOOPBACK_ENDPOINT]))
         conf.insert_json5("scouting/multicast/enabled", json.dumps(self.multicast_scouting))
         return conf
 

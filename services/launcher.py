@@ -31,9 +31,10 @@ def add_args(parser: argparse.ArgumentParser) -> None:
                         help=f"the router's endpoint (default {DEFAULT_ROUTER_ENDPOINT})")
     parser.add_argument("--ui-port", type=int, default=8080, help="web UI port (default 8080)")
     parser.add_argument("--ui-host", default="127.0.0.1", help="web UI bind address (default 127.0.0.1)")
-    parser.add_argument("--service-mode", choices=("client", "peer"), default="client",
-                        help="zenoh mode of the services: clients of the router, or peers that also "
-                             "connect to each other directly (one hop less)")
+    parser.add_argument("--service-mode", choices=("client", "peer"), default="peer",
+                        help="zenoh mode of the services: peers (default) find each other through the "
+                             "router and then talk directly, on loopback (one hop less: lockstep runs "
+                             "~20%% faster); clients send everything through the router")
     parser.add_argument("--no-router", action="store_true",
                         help="connect to a router already listening on --listen instead of starting one")
     parser.add_argument("--ready-timeout", type=float, default=90.0,

@@ -9,6 +9,7 @@ import collections
 import ctypes
 import logging
 import os
+import queue
 import signal
 import socket
 import subprocess
@@ -117,46 +118,58 @@ def wait_port(port: int, timeout: float = 15.0, host: str = "127.0.0.1",
 
 
 class LatestSlot(Generic[T]):
-    """Holds only the newest value; `wait` blocks until one newer than the last `take` arrives."""
+    """Holds only the newest value; `wait` blocks until one newer than the last `take` arrives.
 
-    def __init__(self) -> None:
-        self._cond = threading.Condition()
+    Built on `queue.SimpleQueue` (C, no Python-level Condition): a put from a zenoh callback and
+    the wake-up of a waiting loop cost about a microsecond each, which matters on the lockstep
+    path where every tick crosses two of these. Values not taken yet stay queued (at most
+    `backlog`); take and wait return the newest and drop the rest.
+    """
+
+    def __init__(self, backlog: int = 8) -> None:
+        self._queue: queue.SimpleQueue[T] = queue.SimpleQueue()
+        self._backlog = backlog
         self._value: T | None = None
-        self._fresh = False
         self.count = 0
 
     def put(self, value: T) -> None:
-        with self._cond:
-            self._value = value
-            self._fresh = True
-            self.count += 1
-            self._cond.notify_all()
+        self._value = value
+        self.count += 1
+        q = self._queue
+        q.put(value)
+        if q.qsize() > self._backlog:  # nobody is taking: keep only the newest few
+            try:
+                q.get_nowait()
+            except queue.Empty:
+                pass
+
+    def _newest(self, first: T) -> T:
+        value, q = first, self._queue
+        while True:
+            try:
+                value = q.get_nowait()
+            except queue.Empty:
+                return value
 
     def take(self) -> T | None:
         """The newest value if it was not taken yet, else None."""
-        if not self._fresh:  # a plain read (atomic under the GIL): no lock on the idle path
+        try:
+            first = self._queue.get_nowait()
+        except queue.Empty:
             return None
-        with self._cond:
-            if not self._fresh:
-                return None
-            self._fresh = False
-            return self._value
+        return self._newest(first)
 
     def peek(self) -> T | None:
-        with self._cond:
-            return self._value
+        """The newest value put, taken or not (None before the first)."""
+        return self._value
 
     def wait(self, timeout: float) -> T | None:
         """Wait up to `timeout` [s] for a value not yet taken; take and return it (None on timeout)."""
-        deadline = time.monotonic() + timeout
-        with self._cond:
-            while not self._fresh:
-                remaining = deadline - time.monotonic()
-                if remaining <= 0 or not self._cond.wait(remaining):
-                    if not self._fresh:
-                        return None
-            self._fresh = False
-            return self._value
+        try:
+            first = self._queue.get(timeout=timeout)
+        except queue.Empty:
+            return None
+        return self._newest(first)
 
 
 class Inbox(Generic[T]):

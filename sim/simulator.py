@@ -125,6 +125,8 @@ class Simulator:
         self.joint_names = tuple(j.name for j in idx.joints)
         self._lower = np.array([j.lower for j in idx.joints])
         self._upper = np.array([j.upper for j in idx.joints])
+        self._lo_tol = self._lower - cfg.joint_limit_tolerance  # [rad] commands beyond are refused
+        self._hi_tol = self._upper + cfg.joint_limit_tolerance
         self._inv_effort = 1.0 / idx.effort
         self._n_substeps = cfg.n_substeps
         self._q_standing = self.posture.q_in(self.joint_names)
@@ -207,11 +209,12 @@ class Simulator:
         beyond its joint's limits. Targets within the tolerance are clipped onto the limit. A
         refused command changes nothing: the last good targets stay.
         """
-        q = _vec(q_target, len(self.joint_names), "q_target")
-        tol = self.cfg.joint_limit_tolerance
-        out = (q < self._lower - tol) | (q > self._upper + tol)
-        if out.any():
-            i = int(np.flatnonzero(out)[0])
+        q = np.array(q_target, dtype=float)  # a copy: the caller may reuse their buffer
+        if q.shape != self._lower.shape or not np.isfinite(q.sum()):
+            q = _vec(q_target, len(self.joint_names), "q_target")  # raises, naming the problem
+        if ((q < self._lo_tol) | (q > self._hi_tol)).any():
+            tol = self.cfg.joint_limit_tolerance
+            i = int(np.flatnonzero((q < self._lo_tol) | (q > self._hi_tol))[0])
             raise ValueError(
                 f"q_target[{i}] ({self.joint_names[i]}): {q[i]:.6g} rad is beyond the joint limits "
                 f"[{self._lower[i]:.6g}, {self._upper[i]:.6g}] (tolerance {tol:g} rad)"

@@ -192,7 +192,8 @@ class ControllerService:
             t0 = time.perf_counter()
             out = self.core.step(state)
             cycle_ms = 1e3 * (time.perf_counter() - t0)
-            self.command_pub.put(encode(RobotCommand(t=state.t, tick=state.tick, q=tuple(out.q_target))))
+            # the numpy array as it is: the encoder converts float arrays in C
+            self.command_pub.put(encode(RobotCommand(t=state.t, tick=state.tick, q=out.q_target)))
             self.telemetry_pub.put(encode(telemetry_message(out.telemetry, cycle_ms)))
             self.last_tick = state.tick
             self.t_sim = state.t
