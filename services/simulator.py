@@ -29,6 +29,7 @@ from protocol.messages import LeaderHand, PauseReply, ResetReply, RobotCommand, 
 from protocol.session import ZenohCfg, add_zenoh_args, zenoh_cfg_from_args
 from services.runtime import Inbox, LatestSlot, Received, Schedule, Service, reply, reply_error, setup_logging
 from sim import BeamCfg, LeaderArmCfg, SimCfg, Simulator, SimulatorState
+from sim.config import SensorNoiseCfg
 from sim.simulator import RawState
 
 
@@ -59,6 +60,14 @@ def add_args(parser: argparse.ArgumentParser) -> None:
                         help="human-arm damping [N·s/m], all three axes")
     parser.add_argument("--command-timeout", type=float, default=SimServiceCfg.command_timeout,
                         help="[s] real time without commands before holding")
+    noise = parser.add_argument_group("wrist force-torque sensor imperfections (off by default)")
+    noise.add_argument("--force-noise", type=float, default=0.0, metavar="STD",
+                       help="[N] white noise per axis on the wrist forces")
+    noise.add_argument("--torque-noise", type=float, default=0.0, metavar="STD",
+                       help="[N·m] white noise per axis on the wrist torques")
+    noise.add_argument("--force-bias", default="0,0,0", metavar="X,Y,Z", help="[N] constant offset, world frame")
+    noise.add_argument("--torque-bias", default="0,0,0", metavar="X,Y,Z", help="[N·m] constant offset")
+    noise.add_argument("--noise-seed", type=int, default=0, help="seed of the noise (re-applied by sim/reset)")
     parser.add_argument("--max-ticks", type=int, default=0, help=argparse.SUPPRESS)
     parser.add_argument("--free-run", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("-v", "--verbose", action="store_true")
@@ -78,11 +87,33 @@ def cfg_from_args(args: argparse.Namespace) -> SimServiceCfg:
     leader = dataclasses.replace(LeaderArmCfg(), stiffness=(k, k, k), damping=(b, b, b))
     if args.max_ticks < 0:
         raise ValueError(f"--max-ticks: {args.max_ticks} is negative")
+
+    def std(name: str, value: float, hi: float) -> float:
+        if not 0.0 <= value <= hi:  # nan fails too
+            raise ValueError(f"--{name}: {value} is out of range [0, {hi}]")
+        return value
+
+    def bias(name: str, text: str, hi: float) -> tuple[float, float, float]:
+        try:
+            values = tuple(float(v) for v in text.split(","))
+        except ValueError:
+            raise ValueError(f"--{name}: {text!r} is not three numbers X,Y,Z") from None
+        if len(values) != 3 or not all(-hi <= v <= hi for v in values):
+            raise ValueError(f"--{name}: {text!r} must be three numbers X,Y,Z within [-{hi}, {hi}]")
+        return values  # type: ignore[return-value]
+
+    noise = SensorNoiseCfg(
+        force_std=std("force-noise", args.force_noise, 100.0),
+        torque_std=std("torque-noise", args.torque_noise, 20.0),
+        force_bias=bias("force-bias", args.force_bias, 200.0),
+        torque_bias=bias("torque-bias", args.torque_bias, 50.0),
+        seed=args.noise_seed,
+    )
     return SimServiceCfg(
         rig=args.rig, lockstep=args.lockstep,
         command_timeout=positive("command-timeout", args.command_timeout, 10.0),
         max_ticks=args.max_ticks, free_run=args.free_run,
-        sim=dataclasses.replace(SimCfg(), beam=beam, leader=leader),
+        sim=dataclasses.replace(SimCfg(), beam=beam, leader=leader, noise=noise),
     )
 
 
@@ -114,6 +145,8 @@ class StatePublisher:
         self._sim, self._put, self._log = sim, put, log
         self._max_pending = max_pending
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self.submitted = 0  # states handed to the thread (written by the submitting thread only)
+        self.done = 0  # states it has finished with, published or failed (its own counter)
         self._thread: threading.Thread | None = None
         if threaded:
             self._thread = threading.Thread(target=self._run, name="sim-state-publisher", daemon=True)
@@ -123,9 +156,21 @@ class StatePublisher:
         if self._thread is None:
             self._publish(raw, leader_stamp, paused, lockstep)
             return
-        while self._queue.qsize() >= self._max_pending and self._thread.is_alive():
+        while self.submitted - self.done >= self._max_pending and self._thread.is_alive():
             time.sleep(0.0005)  # the publisher is behind (an overloaded machine): wait for it
+        self.submitted += 1
         self._queue.put((raw, leader_stamp, paused, lockstep))
+
+    def flush(self, timeout: float = 2.0) -> None:
+        """Return once every state submitted so far is out (e.g. before answering a reset, so
+        that no state from before it follows the reply)."""
+        deadline = time.monotonic() + timeout
+        while self.done < self.submitted and self._thread is not None and self._thread.is_alive():
+            if time.monotonic() > deadline:
+                self._log.warning("state publisher: %d states still pending after %.1f s",
+                                  self.submitted - self.done, timeout)
+                return
+            time.sleep(0.0002)
 
     def _publish(self, raw: RawState, leader_stamp: float, paused: bool, lockstep: bool) -> None:
         self._put(encode(state_message(self._sim.state_of(raw), leader_stamp, paused, lockstep)))
@@ -136,6 +181,8 @@ class StatePublisher:
                 self._publish(*item)
             except Exception:  # a zenoh error must not silence the simulator: say it, go on
                 self._log.exception("publishing sim/state failed")
+            finally:
+                self.done += 1  # only this thread writes it
 
     def close(self) -> None:
         """Publish what is pending, then stop the thread."""
@@ -239,6 +286,7 @@ class SimService:
                 if suffix == "sim/model":
                     reply(query, dataclasses.replace(self.model_msg, t=t))
                 elif suffix == "sim/reset":
+                    self.publisher.flush()  # every state from before the reset is out before the reply
                     self.sim.reset()
                     self.leader_stamp = 0.0
                     self.leader_last_wall = None

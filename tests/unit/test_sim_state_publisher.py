@@ -55,3 +55,23 @@ def test_a_failing_put_is_logged_and_publishing_goes_on(sim: Simulator, caplog) 
         publisher.close()
     assert [decode("k", SimState, b).tick for b in sent] == [1, 3, 4, 5]
     assert "publishing sim/state failed" in caplog.text
+
+
+def test_flush_returns_once_every_submitted_state_is_out(sim: Simulator) -> None:
+    sim.reset()
+    sent: list[bytes] = []
+    gate = threading.Event()
+
+    def slow_put(payload: bytes) -> None:
+        gate.wait(5.0)
+        sent.append(payload)
+
+    publisher = StatePublisher(sim, slow_put, logging.getLogger("test"), threaded=True)
+    for _ in range(3):
+        sim.step_control()
+        publisher.submit(sim.snapshot(), 0.0, False, False)
+    assert len(sent) == 0
+    threading.Timer(0.05, gate.set).start()
+    publisher.flush()
+    assert len(sent) == 3
+    publisher.close()
