@@ -115,8 +115,19 @@ def test_follower_leader_force_stays_moderate(follower_run: Run) -> None:
     assert max(forces) < 60.0
 
 
-def test_passive_follower_runs_for_comparison() -> None:
+def rms_leader_force(run: Run) -> float:
+    forces = [math.hypot(s.leader_force[0], s.leader_force[1]) for s in run.states]
+    return math.sqrt(sum(f * f for f in forces) / len(forces))
+
+
+def test_passive_follower_is_a_pure_damper_that_makes_the_leader_work_harder(follower_run: Run) -> None:
+    """Section III-C / Fig. 7: in passive mode x_0 follows the hands, so F = -b v exactly, and the
+    leader pays for every motion; the proactive follower halves that (Fig. 8)."""
     run = lead("passive")
     assert run.states and run.telemetry
     assert {m.mode for m in run.telemetry} == {"passive"}
-    assert {m.fsm for m in run.telemetry} == {"0"}
+    assert {m.fsm for m in run.telemetry} == {"0"}  # no FSM: the planner's x_0 is the hands' x
+    moving = [m for m in run.telemetry if abs(m.xdot) > 0.02]
+    assert len(moving) > 200, "the passive follower never moved"
+    assert all(abs(m.x_0 - m.x) < 1e-9 and abs(m.F - m.F_passive) < 1e-6 for m in moving)
+    assert rms_leader_force(run) > 1.5 * rms_leader_force(follower_run)

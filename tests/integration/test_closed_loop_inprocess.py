@@ -163,4 +163,5 @@ def test_direct_reversal_leader_force_stays_a_one_arm_effort(reversal):
     rms = float(np.sqrt(np.mean(r["F"] ** 2)))
     print(f"\ndirect reversal: leader |F_xy| RMS {rms:.1f} N, peak {r['F'].max():.1f} N")
     assert rms < 2 * b * V
-    assert r["F"].max() < 150.0  # never at the simulated arm's force bound
+    # the peak: a brief one-arm push or pull (~8 kg), well clear of the simulated arm's 150 N bound
+    assert r["F"].max() < 80.0
