@@ -95,6 +95,7 @@ class RigClient:
         for r in replies:
             if r.ok is not None:
                 return decode(key, cls, r.ok.payload.to_bytes())
+            assert r.err is not None  # a reply is either ok or err
             err = r.err.payload.to_bytes()
             try:
                 reason = decode(key, ErrorReport, err).reason
@@ -161,7 +162,7 @@ class RigClient:
 
         def on_sample(sample: zenoh.Sample) -> None:
             try:
-                msg = decode(key, cls, sample.payload.to_bytes())
+                msg: Any = decode(key, cls, sample.payload.to_bytes())
             except ProtocolError as exc:
                 self.rejected += 1
                 self.last_rejection = str(exc)

@@ -331,6 +331,7 @@ def _compile(cls: type) -> tuple[Any, Any, Any]:
         elif k == "floatmap":
             out_items.append(f"{name!r}: {{str(n): float(x) for n, x in {a}.items()}}")
         elif k == "list":
+            assert spec.item is not None  # items() always names the nested class
             env[f"_item_map{i}"] = compiled(spec.item)[0]
             out_items.append(f"{name!r}: [_item_map{i}(x) for x in {a}]")
         else:
@@ -388,6 +389,7 @@ def _compile(cls: type) -> tuple[Any, Any, Any]:
             dec.append(f"{ind}if s - s != 0.0: return None")
             dec.append(f"{ind}out[{name!r}] = dict(x)")
         elif k == "list":
+            assert spec.item is not None
             env[f"_item_dec{i}"] = compiled(spec.item)[2]
             dec.append(f"{ind}if x.__class__ is not list or len(x) > MAX_LIST_LEN: return None")
             dec.append(f"{ind}x = tuple(_item_dec{i}(e) if e.__class__ is dict else None for e in x)")

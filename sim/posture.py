@@ -106,11 +106,11 @@ def solve_standing_posture(description: RobotDescription, cfg: PostureCfg) -> St
     return StandingPosture(
         joint_names=names,
         q=tuple(float(robot.get_joint(n)) for n in names),
-        base_pos=tuple(float(v) for v in q_fb[:3]),
+        base_pos=_xyz(q_fb[:3]),
         base_quat=(float(q_fb[6]), float(q_fb[3]), float(q_fb[4]), float(q_fb[5])),
-        com=tuple(float(v) for v in robot.com_world()),
-        left_hand=tuple(float(v) for v in robot.get_T_world_frame("left_hand")[:3, 3]),
-        right_hand=tuple(float(v) for v in robot.get_T_world_frame("right_hand")[:3, 3]),
+        com=_xyz(robot.com_world()),
+        left_hand=_xyz(robot.get_T_world_frame("left_hand")[:3, 3]),
+        right_hand=_xyz(robot.get_T_world_frame("right_hand")[:3, 3]),
     )
 
 
@@ -146,3 +146,8 @@ def standing_posture(description: RobotDescription, cfg: PostureCfg, cache_dir: 
     tmp.write_text(json.dumps(dataclasses.asdict(posture)))
     tmp.replace(path)  # atomic: several processes may start at once
     return posture
+
+
+def _xyz(v) -> tuple[float, float, float]:
+    x, y, z = (float(c) for c in v)
+    return (x, y, z)

@@ -257,6 +257,12 @@ def _set_welds(model: mujoco.MjModel, index: SceneIndex, qpos: np.ndarray) -> No
         model.eq_data[eq, 10] = 1.0  # torquescale
 
 
+def _pair(values) -> tuple[int, int]:
+    """A (left, right) pair of ints."""
+    left, right = values
+    return (int(left), int(right))
+
+
 def _index(
     model: mujoco.MjModel,
     joints: tuple[UrdfJoint, ...],
@@ -277,7 +283,7 @@ def _index(
             raise ValueError(f"URDF joint {j.name!r} missing from the MuJoCo model")
     base = jid("base_free")
     beam_free = jid("beam_free")
-    ft_sites = tuple(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, f"{s}_wrist_ft") for s in SIDES)
+    ft_sites = _pair(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, f"{s}_wrist_ft") for s in SIDES)
     zero = np.zeros(3)
     return SceneIndex(
         joints=joints,
@@ -290,16 +296,16 @@ def _index(
         beam_dof_adr=int(model.jnt_dofadr[beam_free]) if beam_free >= 0 else -1,
         beam_handle_leader=beam[0] if beam else zero,
         beam_handles_robot=beam[1] if beam else (zero, zero),
-        hand_bodies=tuple(body(f"{s}_hand") for s in SIDES),
-        welds=tuple(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_EQUALITY, f"{s}_grasp") for s in SIDES),
+        hand_bodies=_pair(body(f"{s}_hand") for s in SIDES),
+        welds=_pair(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_EQUALITY, f"{s}_grasp") for s in SIDES),
         ft_sites=ft_sites,
-        ft_bodies=tuple(int(model.site_bodyid[s]) for s in ft_sites),
-        ft_force_adr=tuple(sensor_adr(f"{s}_wrist_force") for s in SIDES),
-        ft_torque_adr=tuple(sensor_adr(f"{s}_wrist_torque") for s in SIDES),
-        ft_pos_adr=tuple(sensor_adr(f"{s}_wrist_pos") for s in SIDES),
-        ft_quat_adr=tuple(sensor_adr(f"{s}_wrist_quat") for s in SIDES),
-        hand_com_adr=tuple(sensor_adr(f"{s}_hand_com") for s in SIDES),
-        sole_touch_adr=tuple(sensor_adr(f"{s}_sole_touch") for s in SIDES),
-        sole_geoms=tuple(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{s}_sole") for s in SIDES),
+        ft_bodies=_pair(int(model.site_bodyid[s]) for s in ft_sites),
+        ft_force_adr=_pair(sensor_adr(f"{s}_wrist_force") for s in SIDES),
+        ft_torque_adr=_pair(sensor_adr(f"{s}_wrist_torque") for s in SIDES),
+        ft_pos_adr=_pair(sensor_adr(f"{s}_wrist_pos") for s in SIDES),
+        ft_quat_adr=_pair(sensor_adr(f"{s}_wrist_quat") for s in SIDES),
+        hand_com_adr=_pair(sensor_adr(f"{s}_hand_com") for s in SIDES),
+        sole_touch_adr=_pair(sensor_adr(f"{s}_sole_touch") for s in SIDES),
+        sole_geoms=_pair(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{s}_sole") for s in SIDES),
         effort=np.array([j.effort for j in joints]),
     )

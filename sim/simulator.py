@@ -237,7 +237,7 @@ class Simulator:
 
         `grip` False lets go of the beam (zero force); True takes (or keeps) hold of it.
         """
-        target = None if pos is None else _vec(pos, 3, "leader target pos")
+        target = None if pos is None else _vec(pos, 3, "leader target pos").tolist()
         p_handle, v_handle, _ = self._leader_handle()
         self.leader.set_target(target, bool(grip), p_handle, v_handle)
 
@@ -374,7 +374,7 @@ class Simulator:
     def _model_info(self) -> ModelInfo:
         cfg, posture, d = self.cfg, self.posture, self.data
 
-        def t3(v: np.ndarray) -> tuple[float, float, float]:
+        def t3(v: np.ndarray | list[float]) -> tuple[float, float, float]:
             return (float(v[0]), float(v[1]), float(v[2]))
 
         hands = [d.site_xpos[self.model.site(f"{s}_hand").id] for s in ("left", "right")]
@@ -437,7 +437,7 @@ def _frozen(cls: type, fields: dict) -> Any:
     A frozen dataclass's __init__ sets each field through object.__setattr__ (~0.5 µs each);
     the state has 21 fields and is built on every tick.
     """
-    obj = object.__new__(cls)
+    obj: Any = object.__new__(cls)
     object.__setattr__(obj, "__dict__", fields)
     return obj
 

@@ -34,7 +34,7 @@ import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -205,11 +205,12 @@ def apply_updates(cfg: CarryCfg, updates: Mapping[str, object], *, startup: bool
     controller = _apply_controller_updates(cfg.controller, ctrl_updates) if ctrl_updates else cfg.controller
     walk = cfg.walk
     if "walk" in per_section:
-        changes = {n: _coerce_walk(n, v, getattr(cfg.walk, n), startup) for n, v in per_section["walk"].items()}
-        walk = dataclasses.replace(cfg.walk, **changes)
+        changes_walk: dict[str, Any] = {
+            n: _coerce_walk(n, v, getattr(cfg.walk, n), startup) for n, v in per_section["walk"].items()}
+        walk = dataclasses.replace(cfg.walk, **changes_walk)
     carry = cfg.carry
     if "carry" in per_section:
-        changes = {}
+        changes: dict[str, Any] = {}
         for n, v in per_section["carry"].items():
             try:
                 changes[n] = _coerce(CouplingCfg, n, v)

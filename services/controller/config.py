@@ -15,6 +15,7 @@ import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 INTERPOLATORS = ("critically_damped", "min_jerk")
 
@@ -172,7 +173,7 @@ class ControllerCfg:
     # The walking settings (`WalkCfg`, services/controller/walk_config.py) join here as `walk`.
 
 
-def _sections(cfg: ControllerCfg) -> dict[str, object]:
+def _sections(cfg: ControllerCfg) -> dict[str, Any]:
     return {f.name: getattr(cfg, f.name) for f in dataclasses.fields(cfg)}
 
 

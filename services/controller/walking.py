@@ -30,6 +30,7 @@ import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import placo
@@ -121,7 +122,7 @@ def clamp_reach(x_hand: float, x_trunk: float, reach: ReachLimits) -> tuple[floa
 def urdf_joint_names(urdf_path: str | Path) -> list[str]:
     """The actuated (revolute/continuous) joints of a URDF, in file order."""
     root = ET.parse(urdf_path).getroot()
-    return [j.get("name") for j in root.findall("joint") if j.get("type") in ("revolute", "continuous")]
+    return [j.get("name", "") for j in root.findall("joint") if j.get("type") in ("revolute", "continuous")]
 
 
 def _quat_wxyz_to_R(quat: np.ndarray) -> np.ndarray:
@@ -208,7 +209,7 @@ class WalkingController:
         self.reach = ReachLimits(nominal, nominal - cfg.reach_backward, nominal + cfg.reach_forward)
         self._p_world_hands = self._p_hands0.copy()
 
-        self._traj = None  # the WPGTrajectory being followed, None when standing
+        self._traj: Any = None  # the placo WPGTrajectory being followed, None when standing
         self._stopping = False
         self._t_last_replan = 0.0
         self._zero_since: float | None = None
@@ -427,6 +428,7 @@ class WalkingController:
 
     def _apply_request(self) -> None:
         req = self._request
+        assert req is not None  # called when a request is due
         if req.result is None:
             self.do_pending_work()  # not computed in the idle time: compute it now, same result
         if req.error is not None:
@@ -545,7 +547,7 @@ class WalkingController:
         if moving:
             self._request = _Request(k_apply, "replan", self._step_of(cmd), cfg.planned_steps)
         elif not self._stopping:
-            if self.t - self._zero_since >= cfg.stop_delay - 1e-9:
+            if self._zero_since is not None and self.t - self._zero_since >= cfg.stop_delay - 1e-9:
                 self._request = _Request(k_apply, "replan", (0.0, 0.0, 0.0), 1)
             else:
                 self._request = _Request(k_apply, "replan", (0.0, 0.0, 0.0), cfg.planned_steps)
