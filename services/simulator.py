@@ -10,6 +10,9 @@ targets, answers `sim/model`, `sim/reset` and `sim/pause`. Two clocks:
   keeps waiting, so a restarted controller picks up where it was).
 
 Every callback only enqueues; the loop drains, validates (refusals go to `errors/sim`), steps.
+In real time the loop only snapshots the state after each step; a publishing thread turns the
+snapshot into `sim/state` while the next step runs (`StatePublisher`). In lockstep the controller
+waits for that very state, so it is published on the loop's thread at once.
 """
 
 from __future__ import annotations
