@@ -298,6 +298,20 @@ def _float_check(spec: Spec, name: str) -> str:
     return f"{name} - {name} == 0.0"
 
 
+# the compiled encoder's expression for a field `a` of each kind (wire types forced)
+_ENCODE_TEMPLATES = {
+    "float": "float({a})",
+    "int": "int({a})",
+    "bool": "bool({a})",
+    "str": "{a}",
+    # float numpy arrays (the simulator's state) inline, any other sequence via _vout
+    "vec": "{a}.tolist() if {a}.__class__ is _ndarray and {a}.dtype.kind == 'f' else _vout({a})",
+    "bools": "[bool(x) for x in {a}]",
+    "strs": "[str(x) for x in {a}]",
+    "floatmap": "{{str(n): float(x) for n, x in {a}.items()}}",
+}
+
+
 def _compile(cls: type) -> tuple[Any, Any, Any]:
     """(to_map, encoder, accepting decoder) generated for message class `cls`."""
     env: dict[str, Any] = {
@@ -313,23 +327,8 @@ def _compile(cls: type) -> tuple[Any, Any, Any]:
     for i, (name, spec) in enumerate(specs_of(cls)):
         a = f"m.{name}"
         k = spec.kind
-        if k == "float":
-            out_items.append(f"{name!r}: float({a})")
-        elif k == "int":
-            out_items.append(f"{name!r}: int({a})")
-        elif k == "bool":
-            out_items.append(f"{name!r}: bool({a})")
-        elif k == "str":
-            out_items.append(f"{name!r}: {a}")
-        elif k == "vec":  # float numpy arrays (the simulator's state) inline, the rest via _vout
-            out_items.append(f"{name!r}: {a}.tolist() if {a}.__class__ is _ndarray and {a}.dtype.kind == 'f' "
-                             f"else _vout({a})")
-        elif k == "bools":
-            out_items.append(f"{name!r}: [bool(x) for x in {a}]")
-        elif k == "strs":
-            out_items.append(f"{name!r}: [str(x) for x in {a}]")
-        elif k == "floatmap":
-            out_items.append(f"{name!r}: {{str(n): float(x) for n, x in {a}.items()}}")
+        if k in _ENCODE_TEMPLATES:
+            out_items.append(f"{name!r}: " + _ENCODE_TEMPLATES[k].format(a=a))
         elif k == "list":
             assert spec.item is not None  # items() always names the nested class
             env[f"_item_map{i}"] = compiled(spec.item)[0]
@@ -348,53 +347,54 @@ def _compile(cls: type) -> tuple[Any, Any, Any]:
         else:
             dec.append("    if x is _MISSING: return None")
             ind = "    "
+        # each kind: lines that refuse (return None) or transform x, then the accepted value
+        checks: list[str]
+        value = "x"
         if k == "float":
-            dec.append(f"{ind}if x.__class__ is not float or not ({_float_check(spec, 'x')}): return None")
-            dec.append(f"{ind}out[{name!r}] = x")
+            checks = [f"if x.__class__ is not float or not ({_float_check(spec, 'x')}): return None"]
         elif k == "int":
             cond = "x.__class__ is not int"
             if spec.lo is not None:
                 cond += f" or x < {spec.lo!r}"
             if spec.hi is not None:
                 cond += f" or x > {spec.hi!r}"
-            dec.append(f"{ind}if {cond}: return None")
-            dec.append(f"{ind}out[{name!r}] = x")
+            checks = [f"if {cond}: return None"]
         elif k == "bool":
-            dec.append(f"{ind}if x.__class__ is not bool: return None")
-            dec.append(f"{ind}out[{name!r}] = x")
+            checks = ["if x.__class__ is not bool: return None"]
         elif k == "str":
             cond = "x.__class__ is not str or len(x) > MAX_STRING_LEN"
             if spec.choices is not None:
                 env[f"_choices{i}"] = frozenset(spec.choices)
                 cond += f" or x not in _choices{i}"
-            dec.append(f"{ind}if {cond}: return None")
-            dec.append(f"{ind}out[{name!r}] = x")
+            checks = [f"if {cond}: return None"]
         elif k == "vec":
-            dec.append(f"{ind}x = _vin(x, {spec.length!r}, {spec.lo!r}, {spec.hi!r})")
-            dec.append(f"{ind}if x is None: return None")
-            dec.append(f"{ind}out[{name!r}] = x")
+            checks = [f"x = _vin(x, {spec.length!r}, {spec.lo!r}, {spec.hi!r})", "if x is None: return None"]
         elif k in ("bools", "strs"):
             only = "_BOOL_ONLY" if k == "bools" else "_STR_ONLY"
             length = f"len(x) != {spec.length}" if spec.length is not None else "len(x) > MAX_VECTOR_LEN"
             cond = f"x.__class__ is not list or {length} or not {only}.issuperset(map(type, x))"
             if k == "strs":
                 cond += " or max(map(len, x), default=0) > MAX_STRING_LEN"
-            dec.append(f"{ind}if {cond}: return None")
-            dec.append(f"{ind}out[{name!r}] = tuple(x)")
+            checks, value = [f"if {cond}: return None"], "tuple(x)"
         elif k == "floatmap":
-            dec.append(f"{ind}if x.__class__ is not dict or len(x) > MAX_LIST_LEN: return None")
-            dec.append(f"{ind}if not _STR_ONLY.issuperset(map(type, x)): return None")
-            dec.append(f"{ind}if not _FLOAT_ONLY.issuperset(map(type, x.values())): return None")
-            dec.append(f"{ind}s = sum(x.values())")
-            dec.append(f"{ind}if s - s != 0.0: return None")
-            dec.append(f"{ind}out[{name!r}] = dict(x)")
-        elif k == "list":
+            checks = [
+                "if x.__class__ is not dict or len(x) > MAX_LIST_LEN: return None",
+                "if not _STR_ONLY.issuperset(map(type, x)): return None",
+                "if not _FLOAT_ONLY.issuperset(map(type, x.values())): return None",
+                "s = sum(x.values())",
+                "if s - s != 0.0: return None",
+            ]
+            value = "dict(x)"
+        else:  # "list"
             assert spec.item is not None
             env[f"_item_dec{i}"] = compiled(spec.item)[2]
-            dec.append(f"{ind}if x.__class__ is not list or len(x) > MAX_LIST_LEN: return None")
-            dec.append(f"{ind}x = tuple(_item_dec{i}(e) if e.__class__ is dict else None for e in x)")
-            dec.append(f"{ind}if None in x: return None")
-            dec.append(f"{ind}out[{name!r}] = x")
+            checks = [
+                "if x.__class__ is not list or len(x) > MAX_LIST_LEN: return None",
+                f"x = tuple(_item_dec{i}(e) if e.__class__ is dict else None for e in x)",
+                "if None in x: return None",
+            ]
+        dec.extend(ind + line for line in checks)
+        dec.append(f"{ind}out[{name!r}] = {value}")
     # a frozen dataclass's __init__ sets each field through object.__setattr__; with no
     # __post_init__ in any message, filling __dict__ at once builds the same object
     dec.append("    msg = _new(_cls)")
