@@ -286,7 +286,43 @@ class Simulator:
         return self.state_of(self.snapshot())
 
     def state_of(self, raw: RawState) -> SimulatorState:
-        """The state of a `snapshot()` (pure: reads only `raw` and this model's constants).
+        """The state of a `snapshot()` (pure: reads only `raw` and this model's constants)."""
+        wrench, ft_pos, w_beam, feet, fallen, peak = self.readings(raw)
+        qpos, qvel, n = raw.qpos, raw.qvel, self._n_joints
+        beam_vel = qvel[n : n + 6]
+        beam_vel[3:6] = w_beam
+        wrenches = np.array(wrench).reshape(2, 6)
+        p_handle = _handle_of(qpos[n + 7 : n + 14].tolist(), raw.qvel[n : n + 6].tolist(), self._r_leader)[0]
+        return _frozen(SimulatorState, {
+            "t": raw.t,
+            "tick": raw.tick,
+            "base_pos": qpos[0:3],
+            "base_quat": qpos[3:7],
+            "q": qpos[7 : 7 + n],
+            "dq": qvel[0:n],
+            "beam_pos": qpos[n + 7 : n + 10],
+            "beam_quat": qpos[n + 10 : n + 14],
+            "beam_vel": beam_vel,
+            "wrench_left": wrenches[0],
+            "wrench_right": wrenches[1],
+            "ft_pos_left": np.array(ft_pos[0]),
+            "ft_pos_right": np.array(ft_pos[1]),
+            "leader_force": np.array(raw.leader_force),
+            "leader_target": np.array(raw.leader_p_hand),
+            "leader_active": raw.leader_active,
+            "leader_grip": raw.leader_grip,
+            "leader_handle_pos": np.array(p_handle),
+            "feet_contact": feet,
+            "fallen": fallen,
+            "peak_torque_ratio": peak,
+        })
+
+    def readings(
+        self, raw: RawState
+    ) -> tuple[list[float], list[list[float]], tuple[float, float, float], tuple[bool, bool], bool, float]:
+        """What `state_of` derives from a snapshot, as plain floats and bools: (the two
+        wrenches, 12 floats, left then right, noise included; the wrist sites' positions; the
+        beam's angular velocity, world; feet_contact; fallen; peak torque ratio).
 
         Wrist wrenches: MuJoCo's force/torque sensors give what the arm exerts on the sensor's
         outboard subtree (sensor, gripper, grasp frame), in the site frame; the only other load on
@@ -324,44 +360,20 @@ class Simulator:
                 r3 * tx + r4 * ty + r5 * tz + mg * (cx - px),
                 r6 * tx + r7 * ty + r8 * tz,
             )
-        wrenches = np.array(w).reshape(2, 6)
         if raw.noise is not None:
-            wrenches += self._bias + self._noise_std * raw.noise
-        qpos, qvel, n = raw.qpos, raw.qvel, self._n_joints
-        beam_q, beam_v = qpos[n + 7 : n + 14].tolist(), qvel[n : n + 6].tolist()
-        p_handle = _handle_of(beam_q, beam_v, self._r_leader)[0]
+            w = (np.array(w) + (self._bias + self._noise_std * raw.noise).ravel()).tolist()
+        n = self._n_joints
         # the beam's angular velocity, beam frame -> world: v + 2w (u x v) + 2 u x (u x v)
-        _, _, _, qw, ux, uy, uz = beam_q
-        _, _, _, vx, vy, vz = beam_v
+        z, _, x, y = raw.qpos[2:6].tolist()
+        qw, ux, uy, uz = raw.qpos[n + 10 : n + 14].tolist()
+        vx, vy, vz = raw.qvel[n + 3 : n + 6].tolist()
         tx, ty, tz = 2.0 * (uy * vz - uz * vy), 2.0 * (uz * vx - ux * vz), 2.0 * (ux * vy - uy * vx)
-        beam_vel = qvel[n : n + 6]
-        beam_vel[3:6] = (vx + qw * tx + uy * tz - uz * ty, vy + qw * ty + uz * tx - ux * tz,
-                         vz + qw * tz + ux * ty - uy * tx)
-        z, _, x, y = qpos[2:6].tolist()
+        w_beam = (vx + qw * tx + uy * tz - uz * ty, vy + qw * ty + uz * tx - ux * tz,
+                  vz + qw * tz + ux * ty - uy * tx)
         cos_tilt = 1.0 - 2.0 * (x * x + y * y)  # world z . base z (unit quaternion)
-        return _frozen(SimulatorState, {
-            "t": raw.t,
-            "tick": raw.tick,
-            "base_pos": qpos[0:3],
-            "base_quat": qpos[3:7],
-            "q": qpos[7 : 7 + n],
-            "dq": qvel[0:n],
-            "beam_pos": qpos[n + 7 : n + 10],
-            "beam_quat": qpos[n + 10 : n + 14],
-            "beam_vel": beam_vel,
-            "wrench_left": wrenches[0],
-            "wrench_right": wrenches[1],
-            "ft_pos_left": np.array(ft_pos[0]),
-            "ft_pos_right": np.array(ft_pos[1]),
-            "leader_force": np.array(raw.leader_force),
-            "leader_target": np.array(raw.leader_p_hand),
-            "leader_active": raw.leader_active,
-            "leader_grip": raw.leader_grip,
-            "leader_handle_pos": np.array(p_handle),
-            "feet_contact": (touch[0] > 0.0, touch[1] > 0.0),
-            "fallen": z < self._fallen_height or cos_tilt < self._cos_fallen_tilt,
-            "peak_torque_ratio": float((raw.peak_tau * self._inv_effort).max()),
-        })
+        fallen = z < self._fallen_height or cos_tilt < self._cos_fallen_tilt
+        peak = float((raw.peak_tau * self._inv_effort).max())
+        return w, ft_pos, w_beam, (touch[0] > 0.0, touch[1] > 0.0), fallen, peak
 
     def standing_posture(self) -> StandingPosture:
         """The initial posture (joint order of `joint_names`, base pose): the controller's start."""
