@@ -150,31 +150,36 @@ def bench_sim(ticks: int = 3000) -> dict:
     client = RigClient(rig, ZenohCfg(connect=(router.endpoint,)))
     try:
         client.wait_alive(["sim"], timeout=60)
-        # count states without decoding them (no client.wait_state(), whose stream would decode
-        # every state from then on): the benchmark's own work competes with the simulator for
-        # this machine's two cores, which share more than a socket (a Python loop on one slows
-        # mj_step on the other by ~12%); the tick of a sample is read only at the two ends
-        marks: list[tuple[bytes, float]] = []
-        done = threading.Event()
+        # The benchmark watches as lightly as it can: the machine's two cores share more than a
+        # socket (a Python loop on one slows mj_step on the other by ~12%), so a Python callback
+        # per state, or a decoding stream (client.wait_state()), would slow the simulator it
+        # measures. A one-slot ring channel receives every state in zenoh's threads; the state
+        # and its arrival time are read in Python only at the two ends of the window.
+        import zenoh
 
-        def on_sample(sample) -> None:
-            if len(marks) < ticks:
-                marks.append((sample.payload.to_bytes() if not marks else b"", time.perf_counter()))
-            elif not done.is_set():
-                marks.append((sample.payload.to_bytes(), time.perf_counter()))
-                done.set()
+        sub = client.session.declare_subscriber(client.keys.sim_state, zenoh.handlers.RingChannel(1))
 
-        sub = client.session.declare_subscriber(client.keys.sim_state, on_sample)
-        if not done.wait(120):
-            raise RuntimeError(f"the simulator published fewer than {ticks} states in 120 s")
+        def fresh(timeout: float = 60.0) -> tuple[int, float]:
+            while sub.try_recv() is not None:  # drop what waited in the slot
+                pass
+            deadline = time.monotonic() + timeout
+            while (sample := sub.try_recv()) is None:  # the next state, as it arrives
+                if time.monotonic() > deadline:
+                    raise RuntimeError(f"no sim/state from the simulator within {timeout} s")
+                time.sleep(0.0002)
+            return decode(client.keys.sim_state, SimState, sample.payload.to_bytes()).tick, time.perf_counter()
+
+        k0, t0 = fresh()
+        time.sleep(ticks * sim.cfg.dt_control / 2.0)  # ~ticks states at the service's usual pace
+        k1, t1 = fresh()
         sub.undeclare()
         sim_rss = rss_mb(proc.pid)
     finally:
         client.close()
         interrupt(proc)
         router.close()
-    (b0, t0), (b1, t1) = marks[0], marks[-1]
-    k0, k1 = (decode(client.keys.sim_state, SimState, b).tick for b in (b0, b1))
+    if k1 - k0 < ticks // 4:
+        raise RuntimeError(f"the simulator published only {k1 - k0} states in {t1 - t0:.1f} s")
     service_rate = (k1 - k0) * n_sub / (t1 - t0)
     m, d = sim.model, sim.data
     n_bare = (k1 - k0) * n_sub
