@@ -153,6 +153,8 @@ class LatestSlot(Generic[T]):
 
     def take(self) -> T | None:
         """The newest value if it was not taken yet, else None."""
+        if not self._queue.qsize():  # the idle path without raising queue.Empty
+            return None
         try:
             first = self._queue.get_nowait()
         except queue.Empty:
