@@ -187,10 +187,23 @@ def bench_sim(ticks: int = 3000) -> dict:
     for _ in range(n_bare):
         mujoco.mj_step(m, d)
     bare_rate = n_bare / (time.perf_counter() - t_start)
+    # the machine's own penalty, for reading the ratio: bare mj_step again while a pure-Python
+    # loop runs in another process (on a machine whose cores share a physical core, < 1)
+    spinner = subprocess.Popen([sys.executable, "-c", "while True: pass"], preexec_fn=die_with_parent)
+    try:
+        time.sleep(0.3)
+        t_start = time.perf_counter()
+        for _ in range(n_bare):
+            mujoco.mj_step(m, d)
+        busy_rate = n_bare / (time.perf_counter() - t_start)
+    finally:
+        spinner.kill()
+        spinner.wait()
     return {
         "physics_steps_per_s": service_rate,
         "bare_mujoco_steps_per_s": bare_rate,
         "sim_service_to_bare_ratio": service_rate / bare_rate,
+        "bare_mujoco_with_a_busy_core_ratio": busy_rate / bare_rate,
         "sim_rss_mb": sim_rss,
     }
 
