@@ -327,13 +327,41 @@ GOALS: list[Goal] = [
 def add_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--only", action="append", choices=sorted(SECTIONS), help="run only these sections")
+    parser.add_argument("--repeat", type=int, default=1, metavar="N",
+                        help="run each section N times (1-20); figures are the medians, and every "
+                             "ratio also gets its <name>_min and <name>_max")
+
+
+def combine(runs: list[dict]) -> dict:
+    """One result from repeated runs of a section: the median of every number (booleans: true if
+    any run was), with the min and max of each ratio, so that the spread is on record."""
+    out: dict = {}
+    for key in runs[0]:
+        values = [r[key] for r in runs if key in r]
+        if isinstance(values[0], bool):
+            out[key] = any(values)
+        elif isinstance(values[0], (int, float)):
+            out[key] = float(np.median(values)) if isinstance(values[0], float) else int(np.median(values))
+            if "ratio" in key and len(values) > 1:
+                out[f"{key}_min"], out[f"{key}_max"] = float(min(values)), float(max(values))
+        else:
+            out[key] = values[0]
+    if len(runs) > 1:
+        out["repeats"] = len(runs)
+    return out
 
 
 def run(args: argparse.Namespace) -> int:
+    if not 1 <= args.repeat <= 20:
+        print(f"cocarry bench: error: --repeat: {args.repeat} is out of range [1, 20]", file=sys.stderr)
+        return 2
     results: dict[str, float | int | str] = {}
     for name in args.only or list(SECTIONS):
-        print(f"bench: {name} ...", file=sys.stderr, flush=True)
-        results.update(SECTIONS[name]())
+        runs = []
+        for i in range(args.repeat):
+            print(f"bench: {name} ({i + 1}/{args.repeat}) ...", file=sys.stderr, flush=True)
+            runs.append(SECTIONS[name]())
+        results.update(combine(runs))
     if args.json:
         print(json.dumps(results, sort_keys=True))
         return 0
@@ -347,4 +375,6 @@ def run(args: argparse.Namespace) -> int:
         except KeyError:
             continue
         print(f"goal: {goal.text}: {verdict}")
+    if args.repeat > 1:
+        print(f"(medians of {args.repeat} runs per section; the goals are checked on the medians)")
     return 0
