@@ -307,7 +307,10 @@ def figures(run: Run, m: dict[str, Any], out: Path) -> list[Path]:
         pad = 0.15 * max(hi - lo, 1e-3)
         ax.set_ylim(lo - pad, hi + pad)
 
-    def save(fig, name: str) -> None:
+    def save(fig, ax, name: str) -> None:
+        """Legend and grid on `ax`, then the figure into `out/name`."""
+        ax.legend(loc="best", fontsize=8)
+        ax.grid(alpha=0.3)
         p = out / name
         fig.tight_layout()
         fig.savefig(p, dpi=120)
@@ -326,9 +329,7 @@ def figures(run: Run, m: dict[str, Any], out: Path) -> list[Path]:
     switches(ax)
     limits(ax, run.x[c_ok], run.x_d[c_ok], run.x_0[c_ok], run.X[c_ok])
     ax.set(xlabel="time [s]", ylabel="position along x [m]", title=f"Trajectories (Fig. 5) - {title}")
-    ax.legend(loc="best", fontsize=8)
-    ax.grid(alpha=0.3)
-    save(fig, "fig5_trajectories.png")
+    save(fig, ax, "fig5_trajectories.png")
 
     # Fig. 6: velocities, with the beam's and its four-CVP fit
     fig, ax = plt.subplots(figsize=(9, 4.5))
@@ -343,9 +344,7 @@ def figures(run: Run, m: dict[str, Any], out: Path) -> list[Path]:
     switches(ax)
     limits(ax, run.beam_vel[s_ok, 0], run.xdot[c_ok], run.v_d[c_ok], run.V[c_ok])
     ax.set(xlabel="time [s]", ylabel="velocity along x [m/s]", title=f"Velocities (Fig. 6) - {title}")
-    ax.legend(loc="best", fontsize=8)
-    ax.grid(alpha=0.3)
-    save(fig, "fig6_velocities.png")
+    save(fig, ax, "fig6_velocities.png")
 
     # Fig. 7: forces
     fig, ax = plt.subplots(figsize=(9, 4.5))
@@ -356,9 +355,7 @@ def figures(run: Run, m: dict[str, Any], out: Path) -> list[Path]:
     limits(ax, run.leader_force[s_ok, 0], run.F[c_ok], run.F_passive[c_ok])
     ax.axhline(0.0, color="0.8", linewidth=0.8)
     ax.set(xlabel="time [s]", ylabel="force along x [N]", title=f"Forces (Fig. 7) - {title}")
-    ax.legend(loc="best", fontsize=8)
-    ax.grid(alpha=0.3)
-    save(fig, "fig7_forces.png")
+    save(fig, ax, "fig7_forces.png")
 
     # paths seen from above
     fig, ax = plt.subplots(figsize=(7, 4.5))
@@ -368,9 +365,7 @@ def figures(run: Run, m: dict[str, Any], out: Path) -> list[Path]:
         ax.plot(xy[-1, 0], xy[-1, 1], "s", color=color, markersize=5)
     ax.set(xlabel="x [m]", ylabel="y [m]", title=f"Paths from above (o start, ■ end) - {title}")
     ax.set_aspect("equal", adjustable="datalim")
-    ax.legend(loc="best", fontsize=8)
-    ax.grid(alpha=0.3)
-    save(fig, "paths_top.png")
+    save(fig, ax, "paths_top.png")
     return paths
 
 
