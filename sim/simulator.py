@@ -289,10 +289,10 @@ class Simulator:
         """The state of a `snapshot()` (pure: reads only `raw` and this model's constants)."""
         wrench, ft_pos, w_beam, feet, fallen, peak = self.readings(raw)
         qpos, qvel, n = raw.qpos, raw.qvel, self._n_joints
-        beam_vel = qvel[n : n + 6]
+        beam_vel = qvel[n : n + 6].copy()  # the snapshot keeps the beam-frame angular velocity
         beam_vel[3:6] = w_beam
         wrenches = np.array(wrench).reshape(2, 6)
-        p_handle = _handle_of(qpos[n + 7 : n + 14].tolist(), raw.qvel[n : n + 6].tolist(), self._r_leader)[0]
+        p_handle = _handle_of(qpos[n + 7 : n + 14].tolist(), qvel[n : n + 6].tolist(), self._r_leader)[0]
         return _frozen(SimulatorState, {
             "t": raw.t,
             "tick": raw.tick,

@@ -378,10 +378,11 @@ def test_a_snapshot_is_the_state_of_its_tick_whenever_it_is_read(fresh: Simulato
     raw, expected = fresh.snapshot(), fresh.state()
     run(fresh, 0.2)
     late = fresh.state_of(raw)
+    again = fresh.state_of(raw)  # reading a snapshot leaves it as it was
     assert late.tick == expected.tick and fresh.tick > expected.tick
     for f in dataclasses.fields(expected):
-        a, b = getattr(late, f.name), getattr(expected, f.name)
-        assert np.array_equal(a, b), f.name
+        a, b, c = getattr(late, f.name), getattr(expected, f.name), getattr(again, f.name)
+        assert np.array_equal(a, b) and np.array_equal(c, b), f.name
 
 
 def test_feet_contact_is_the_sole_load(fresh: Simulator):
