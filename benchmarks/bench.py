@@ -170,7 +170,7 @@ def bench_sim(ticks: int = 3000) -> dict:
             return decode(client.keys.sim_state, SimState, sample.payload.to_bytes()).tick, time.perf_counter()
 
         k0, t0 = fresh()
-        time.sleep(ticks * sim.cfg.dt_control / 2.0)  # ~ticks states at the service's usual pace
+        time.sleep(ticks * sim.cfg.dt_control / 2.0)  # about `ticks` states at ~2x real time
         k1, t1 = fresh()
         sub.undeclare()
         sim_rss = rss_mb(proc.pid)

@@ -121,9 +121,9 @@ class LatestSlot(Generic[T]):
     """Holds only the newest value; `wait` blocks until one newer than the last `take` arrives.
 
     Built on `queue.SimpleQueue` (C, no Python-level Condition): a put from a zenoh callback and
-    the wake-up of a waiting loop cost about a microsecond each, which matters on the lockstep
-    path where every tick crosses two of these. Values not taken yet stay queued (at most
-    `backlog`); take and wait return the newest and drop the rest.
+    the wake-up of the waiting loop stay in C, which matters on the lockstep path where every
+    tick crosses two of these. Values not taken yet stay queued (at most `backlog`); take and
+    wait return the newest and drop the rest.
     """
 
     def __init__(self, backlog: int = 8) -> None:
@@ -145,21 +145,21 @@ class LatestSlot(Generic[T]):
 
     def _newest(self, first: T) -> T:
         value, q = first, self._queue
-        while True:
+        while q.qsize():
             try:
                 value = q.get_nowait()
-            except queue.Empty:
-                return value
+            except queue.Empty:  # trimmed by put() meanwhile (only ever past `backlog` values)
+                break
+        return value
 
     def take(self) -> T | None:
         """The newest value if it was not taken yet, else None."""
         if not self._queue.qsize():  # the idle path without raising queue.Empty
             return None
         try:
-            first = self._queue.get_nowait()
+            return self._newest(self._queue.get_nowait())
         except queue.Empty:
             return None
-        return self._newest(first)
 
     def peek(self) -> T | None:
         """The newest value put, taken or not (None before the first)."""
