@@ -35,7 +35,7 @@ from protocol.messages import (
     SimModel,
     SimState,
 )
-from protocol.session import ZenohCfg, open_session
+from protocol.session import ZenohCfg, close_session, open_session
 
 M = TypeVar("M")
 
@@ -77,7 +77,7 @@ class RigClient:
                 pass
         self._declared.clear()
         if self._own_session:
-            self.session.close()
+            close_session(self.session)
 
     def __enter__(self) -> RigClient:
         return self

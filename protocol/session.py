@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import json
 import re
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -105,4 +106,38 @@ def zenoh_cli_args(cfg: ZenohCfg) -> list[str]:
 
 def open_session(cfg: ZenohCfg) -> zenoh.Session:
     return zenoh.open(cfg.to_zenoh())
+
+
+CLOSE_TIMEOUT_S = 5.0
+_stuck_closes: list[str] = []
+
+
+def close_session(session: zenoh.Session, timeout_s: float = CLOSE_TIMEOUT_S) -> bool:
+    """Close a zenoh session, waiting at most `timeout_s` [s]; True if it closed in time.
+
+    zenoh's `Session.close()` can block on a link being torn down (eclipse-zenoh/zenoh#1267,
+    #2675); once in a full test run a router's close never returned after SIGINT. The close runs
+    in a daemon thread so that a stop is never held hostage by it; when it does not return,
+    `close_stuck()` tells the process to exit without waiting for zenoh's threads
+    (`services.cli.main` then does so, after the logs are flushed)."""
+    done = threading.Event()
+
+    def close() -> None:
+        try:
+            session.close()
+        except Exception:  # already closed, or closing failed: either way it is over
+            pass
+        finally:
+            done.set()
+
+    threading.Thread(target=close, name="zenoh-close", daemon=True).start()
+    if done.wait(timeout_s):
+        return True
+    _stuck_closes.append(f"a zenoh session did not close within {timeout_s:g} s")
+    return False
+
+
+def close_stuck() -> list[str]:
+    """What `close_session` gave up on in this process (empty when every close returned)."""
+    return list(_stuck_closes)
 

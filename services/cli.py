@@ -3,7 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import faulthandler
 import importlib
+import logging
+import os
+import signal
 import sys
 
 # sub-command -> (module, one-line help); each module has `add_args(parser)` and `run(args) -> int`
@@ -36,6 +40,26 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.Argument
 
 
 def main(argv: list[str] | None = None) -> int:
+    # SIGUSR1 prints every thread's Python stack to stderr: what `interrupt` sends before it
+    # SIGKILLs a process that did not stop, so a hang says where it was
+    try:
+        faulthandler.register(signal.SIGUSR1, all_threads=True)
+    except (OSError, ValueError, AttributeError):  # stderr without a file descriptor (in-process)
+        pass
+    rc = run_command(argv)
+    session_module = sys.modules.get("protocol.session")  # not imported: no session was opened
+    if session_module is not None and (stuck := session_module.close_stuck()):
+        # a zenoh close that never returned leaves threads that would hold the exit: say so, flush
+        # what was written, and leave now with the command's own status
+        print(f"cocarry: {'; '.join(stuck)}; exiting without waiting for it", file=sys.stderr)
+        logging.shutdown()
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(rc)
+    return rc
+
+
+def run_command(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     parser, subparsers = build_parser()
     if not argv or argv[0] not in COMMANDS:

@@ -38,7 +38,7 @@ from protocol.client import QueryFailed, RigClient
 from protocol.codec import PROTOCOL_VERSION, ProtocolError, Spec, decode
 from protocol.keys import ALIVE, DEFAULT_RIG, ROOT, RigKeys
 from protocol.messages import message_class_for
-from protocol.session import add_zenoh_args, open_session, zenoh_cfg_from_args
+from protocol.session import add_zenoh_args, close_session, open_session, zenoh_cfg_from_args
 from services.runtime import Inbox
 
 try:  # the error zstandard raises on a chunk cut short
@@ -326,7 +326,7 @@ def run_record(args: argparse.Namespace) -> int:
             for key, payload, log_ns in inbox.drain():
                 sink.write(key, payload, log_ns)
             sink.close()
-            session.close()
+            close_session(session)
         status.done()
     dropped = f", {inbox.dropped} DROPPED (queue full)" if inbox.dropped else ""
     print(f"record: wrote {sink.count} messages on {len(sink.per_key)} channels to {args.out}{dropped}",
@@ -415,4 +415,4 @@ def run_replay(args: argparse.Namespace) -> int:
         print(f"replay: published {sent} messages on {len(pubs)} keys", file=sys.stderr, flush=True)
         return 0
     finally:
-        session.close()
+        close_session(session)

@@ -25,7 +25,7 @@ import zenoh
 from protocol.codec import ProtocolError, decode, encode
 from protocol.keys import RigKeys, check_name
 from protocol.messages import ErrorReport
-from protocol.session import ZenohCfg, open_session
+from protocol.session import CLOSE_TIMEOUT_S, ZenohCfg, close_session, open_session
 
 T = TypeVar("T")
 
@@ -68,8 +68,8 @@ def spawn_cocarry(*args: str, quiet: bool = False, **popen_kw: Any) -> subproces
 
 
 def interrupt(proc: subprocess.Popen, timeout: float = 15.0) -> bool:
-    """SIGINT a process group, as Ctrl-C would, and wait; SIGKILL it after `timeout` [s].
-    True if it stopped on SIGINT (or had already stopped)."""
+    """SIGINT a process group, as Ctrl-C would, and wait; after `timeout` [s] ask it for its
+    stacks (SIGUSR1) and SIGKILL it. True if it stopped on SIGINT (or had already stopped)."""
     if proc.poll() is not None:
         return True
     os.killpg(proc.pid, signal.SIGINT)
@@ -77,6 +77,9 @@ def interrupt(proc: subprocess.Popen, timeout: float = 15.0) -> bool:
         proc.wait(timeout=timeout)
         return True
     except subprocess.TimeoutExpired:
+        # `cocarry` dumps its threads' stacks on SIGUSR1 (services.cli): say where it hung
+        os.killpg(proc.pid, signal.SIGUSR1)
+        time.sleep(0.5)
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()
         return False
@@ -334,10 +337,8 @@ class Service:
             except Exception:
                 pass
         self._declared.clear()
-        try:
-            self.session.close()
-        except Exception:
-            pass
+        if not close_session(self.session):
+            self.log.warning("the zenoh session did not close within %g s; exiting anyway", CLOSE_TIMEOUT_S)
         self.log.info("stopped")
 
 

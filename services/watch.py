@@ -14,7 +14,7 @@ from typing import Any
 from protocol.codec import ProtocolError, decode, to_map
 from protocol.keys import ROOT, RigKeys
 from protocol.messages import message_class_for
-from protocol.session import add_zenoh_args, open_session, zenoh_cfg_from_args
+from protocol.session import add_zenoh_args, close_session, open_session, zenoh_cfg_from_args
 from services.runtime import Inbox, Received
 
 
@@ -94,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
             break
         stop.wait(0.02)
     sub.undeclare()
-    session.close()
+    close_session(session)
     total = sum(counts.values())
     print(f"received {total} messages on {len(counts)} keys", file=sys.stderr)
     return 0
