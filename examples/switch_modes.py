@@ -13,6 +13,7 @@ import argparse
 import time
 
 from protocol.client import RigClient
+from protocol.messages import ControllerTelemetry
 from protocol.session import ZenohCfg
 
 
@@ -29,7 +30,10 @@ def main() -> int:
         print(f"mode: {original}")
         for mode in [m.strip() for m in args.modes.split(",") if m.strip()]:
             reply = client.set_mode(mode)
-            tel = client.wait_telemetry(timeout=10.0, predicate=lambda t, m=mode: t.mode == m)
+            def reports(t: ControllerTelemetry, m: str = mode) -> bool:
+                return t.mode == m
+
+            tel = client.wait_telemetry(timeout=10.0, predicate=reports)
             print(f"set {mode}: reply {reply}, telemetry reports {tel.mode} at t = {tel.t:.2f} s (fsm {tel.fsm})")
             end = time.monotonic() + args.duration
             n = 0

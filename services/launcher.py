@@ -52,8 +52,9 @@ class Child:
     proc: subprocess.Popen | None = None
     reported: bool = field(default=False)
 
-    def start(self) -> None:
+    def start(self) -> subprocess.Popen:
         self.proc = subprocess.Popen(self.argv, preexec_fn=die_with_parent, start_new_session=True)
+        return self.proc
 
     def alive(self) -> bool:
         return self.proc is not None and self.proc.poll() is None
@@ -84,15 +85,16 @@ def stop_children(children: list[Child], log) -> None:
         running = [c for c in reversed(children) if c.alive()]
         if not running:
             return
-        for c in running:
+        procs = [(c, c.proc) for c in running if c.proc is not None]
+        for _, proc in procs:
             try:
-                os.killpg(c.proc.pid, sig)
+                os.killpg(proc.pid, sig)
             except ProcessLookupError:
                 pass
         deadline = time.monotonic() + STOP_GRACE_S
-        for c in running:
+        for c, proc in procs:
             try:
-                c.proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+                proc.wait(timeout=max(0.0, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
                 log.warning("%s did not stop on %s", c.name, sig.name)
 
@@ -128,8 +130,7 @@ def run(args: argparse.Namespace) -> int:
             log.info("router listening on %s", args.listen)
         for c in children:
             if c.proc is None:
-                c.start()
-                log.info("started %s (pid %d)", c.name, c.proc.pid)
+                log.info("started %s (pid %d)", c.name, c.start().pid)
         client = RigClient(args.rig, ZenohCfg(mode="client", connect=(args.listen,)))
         services = [c.name for c in children if c.name != "router"]
         deadline = time.monotonic() + args.ready_timeout

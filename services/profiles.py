@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import csv
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -338,7 +339,8 @@ def build_profile(spec: str, opts: ProfileOpts = ProfileOpts()) -> Profile:
     """The profile named `spec` (one of BUILTIN, or `csv:FILE`)."""
     if spec.startswith("csv:"):
         return load_csv(spec[4:])
-    makers = {"paper": paper, "trapezoid": trapezoid, "minjerk": minjerk, "hit": hit}
+    makers: dict[str, Callable[[ProfileOpts], Profile]] = {
+        "paper": paper, "trapezoid": trapezoid, "minjerk": minjerk, "hit": hit}
     if spec not in makers:
         raise ValueError(f"unknown profile {spec!r}: choose one of {', '.join(BUILTIN)} or csv:FILE")
     return makers[spec](opts)

@@ -41,17 +41,19 @@ from protocol.messages import message_class_for
 from protocol.session import add_zenoh_args, close_session, open_session, zenoh_cfg_from_args
 from services.runtime import Inbox
 
-try:  # the error zstandard raises on a chunk cut short
-    from zstandard import ZstdError
-except ImportError:  # pragma: no cover - mcap then cannot read zstd chunks at all
-    ZstdError = McapError
-
 MESSAGE_ENCODING = "msgpack"
 SCHEMA_ENCODING = "jsonschema"
 PROFILE = "cocarry"
 DEFAULT_CHUNK_KIB = 128  # [KiB] uncompressed chunk size
 DEFAULT_FLUSH_S = 0.5  # [s] at most this much is lost when the recorder is killed
-_TRUNCATION_ERRORS = (McapError, EOFError, struct.error, ZstdError, ValueError, MemoryError)
+# what reading a recording cut short raises (a recorder killed mid-chunk)
+_TRUNCATION_ERRORS: tuple[type[Exception], ...] = (McapError, EOFError, struct.error, ValueError, MemoryError)
+try:  # the error zstandard raises on a chunk cut short
+    from zstandard import ZstdError
+
+    _TRUNCATION_ERRORS += (ZstdError,)
+except ImportError:  # pragma: no cover - mcap then cannot read zstd chunks at all
+    pass
 
 
 # -- schemas --------------------------------------------------------------------------------------

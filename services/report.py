@@ -80,7 +80,8 @@ def load_run(path: str | Path) -> Run:
     states: list[SimState] = []
     tels: list[ControllerTelemetry] = []
     counts: Counter[str] = Counter()
-    wanted = {"sim/state": (SimState, states), "controller/telemetry": (ControllerTelemetry, tels)}
+    wanted: dict[str, tuple[type, list[Any]]] = {"sim/state": (SimState, states),
+                                                 "controller/telemetry": (ControllerTelemetry, tels)}
     for rec in read_messages(path):
         parts = rec.key.split("/", 2)
         if len(parts) != 3 or parts[0] != ROOT:

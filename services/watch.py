@@ -50,7 +50,7 @@ def format_sample(key: str, payload: bytes, width: int = 8) -> str:
     if cls is None:
         return f"{key}: <{len(payload)} bytes, no protocol message for this key>"
     try:
-        msg = decode(key, cls, payload)
+        msg: Any = decode(key, cls, payload)
     except ProtocolError as exc:
         return f"{key}: REFUSED {exc}"
     fields = to_map(msg)

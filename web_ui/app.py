@@ -39,7 +39,7 @@ from sim.robot import load_description
 from web_ui.health import Health
 from web_ui.history import FIGURES, History
 from web_ui.leader import HandleArbiter, MoveGizmo, Publish, Refuse
-from web_ui.panel import Panel, Request
+from web_ui.panel import Panel, Request, set_value
 from web_ui.scene import DEFAULT_HANDLE, Scene
 
 
@@ -167,7 +167,8 @@ class App:
         @self.scene.gizmo.on_update
         async def _(event: viser.TransformControlsEvent) -> None:  # async: keeps the phase order
             if event.client_id is not None:
-                pos = tuple(float(v) for v in event.target.position)
+                x, y, z = (float(v) for v in event.target.position)
+                pos = (x, y, z)
                 self.gizmo_events.put(GizmoEvent(event.client_id, event.phase, pos, self.clock()))
                 self.leader_wake.set()
 
@@ -251,11 +252,11 @@ class App:
                 self.log.warning("could not publish leader/hand: %s", exc)
         elif isinstance(a, Refuse):
             self.scene.gizmo.position = a.pos
-            self.panel.grip.value = self.arbiter.grip
+            set_value(self.panel.grip, self.arbiter.grip)
             now = time.monotonic()
             if now - self._refusal_notice.get(a.client_id, -math.inf) > 3.0:
                 self._refusal_notice[a.client_id] = now
-                client = self.server.get_clients().get(a.client_id)
+                client = self.server.get_clients().get(a.client_id) if self.server else None
                 if client is not None:
                     client.add_notification("Handle held elsewhere", a.reason, auto_close_seconds=4.0,
                                             color="yellow")
@@ -282,9 +283,9 @@ class App:
             if failed:
                 self.panel.config_status.content = f"**mode refused:** {value}"
                 if self.tel is not None:
-                    self.panel.mode.value = self.tel.mode
+                    set_value(self.panel.mode, self.tel.mode)
             else:
-                self.panel.mode.value = value
+                set_value(self.panel.mode, value)
         elif name.startswith("config"):
             if failed:
                 if name == "config":
@@ -376,12 +377,12 @@ class App:
     def _update_panel(self) -> None:
         p, h = self.panel, self.health
         if self.tel is not None:
-            p.fsm.value = f"{self.tel.fsm} · {self.tel.mode}"
+            set_value(p.fsm, f"{self.tel.fsm} · {self.tel.mode}")
             if p.mode.value != self.tel.mode and time.monotonic() - self._mode_request_wall > 2.0:
-                p.mode.value = self.tel.mode  # changed elsewhere (another tab, `cocarry` CLI)
+                set_value(p.mode, self.tel.mode)  # changed elsewhere (another tab, `cocarry` CLI)
         if self.state is not None and self.state.paused != p.paused:
             p.set_paused(self.state.paused)
-        p.holder.value = self.arbiter.describe()
+        set_value(p.holder, self.arbiter.describe())
         h.state = self.state
         p.health.content = h.markdown(time.monotonic())
         p.errors.content = h.errors_markdown()

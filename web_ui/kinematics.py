@@ -42,17 +42,17 @@ def matrix_to_quat(R: np.ndarray) -> np.ndarray:
     tr = m[0, 0] + m[1, 1] + m[2, 2]
     if tr > 0:
         s = 2.0 * np.sqrt(tr + 1.0)
-        q = [0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s]
+        wxyz = [0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s]
     elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
         s = 2.0 * np.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
-        q = [(m[2, 1] - m[1, 2]) / s, 0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s]
+        wxyz = [(m[2, 1] - m[1, 2]) / s, 0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s]
     elif m[1, 1] > m[2, 2]:
         s = 2.0 * np.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
-        q = [(m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s]
+        wxyz = [(m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s]
     else:
         s = 2.0 * np.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
-        q = [(m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s]
-    q = np.asarray(q)
+        wxyz = [(m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s]
+    q = np.asarray(wxyz)
     return q / np.linalg.norm(q)
 
 
@@ -112,7 +112,7 @@ class Kinematics:
             joints.append(Joint(j.name, j.type, j.parent, j.child, origin, axis))
         return cls(joints, tuple(urdf.actuated_joint_names))
 
-    def revolute_quats(self, q: Sequence[float]) -> np.ndarray:
+    def revolute_quats(self, q: Sequence[float] | np.ndarray) -> np.ndarray:
         """(N, 4) local orientations (w, x, y, z) of `self.revolute` at joint positions `q`
         (given in `joint_order`; a joint missing from `q` stays at 0)."""
         qv = np.zeros(len(self.joint_order) + 1)  # the extra last slot is 0 for joints not in the order
@@ -122,7 +122,7 @@ class Kinematics:
         q_axis = np.concatenate([np.cos(half)[:, None], self._rev_axis * np.sin(half)[:, None]], axis=1)
         return quat_mul(self._rev_origin_quat, q_axis)
 
-    def link_pose(self, link: str, q: Sequence[float]) -> np.ndarray:
+    def link_pose(self, link: str, q: Sequence[float] | np.ndarray) -> np.ndarray:
         """T_root_link (4, 4) at joint positions `q` (`joint_order`)."""
         chain = []
         name = link

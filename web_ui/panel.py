@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import viser
@@ -28,7 +29,13 @@ class Request:
     kind: str  # "mode" | "config" | "reset" | "pause" | "grip"
     client_id: int | None
     name: str = ""
-    value: object = None
+    value: Any = None  # what the widget held: a number, a string or a bool
+
+
+def set_value(handle: Any, value: object) -> None:
+    """`handle.value = value` for a viser input: viser 1.1.1 declares the setter apart from the
+    getter, so type checkers read `value` as read-only."""
+    handle.value = value
 
 
 def paper_symbol(name: str) -> str | None:
@@ -147,12 +154,12 @@ class Panel:
                 self._user("config", h, name)
                 self.params[name] = h
         for name, v in params.items():
-            self.params[name].value = float(v)
+            set_value(self.params[name], float(v))
         self.param_values = dict(params)
 
     def revert_param(self, name: str) -> None:
         if name in self.params and name in self.param_values:
-            self.params[name].value = self.param_values[name]
+            set_value(self.params[name], self.param_values[name])
 
     def set_paused(self, paused: bool) -> None:
         self.paused = paused

@@ -5,6 +5,7 @@ handle gizmo. A thin viser shell: it is handed decoded messages and only sets no
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from functools import partial
 from pathlib import Path
 
@@ -129,7 +130,7 @@ class Scene:
     def _set_beam_dims(self, axis: int) -> None:
         dims = [BEAM_SECTION] * 3
         dims[axis] = max(self._beam_len, 1e-3)
-        self.beam.dimensions = tuple(dims)
+        self.beam.dimensions = (dims[0], dims[1], dims[2])
 
     def _urdf_q(self, q) -> np.ndarray:
         q = np.asarray(q, dtype=float)
@@ -144,8 +145,8 @@ class Scene:
 
     def update_robot(self, base_pos, base_quat, q) -> np.ndarray:
         """Pose the robot; returns q in URDF order."""
-        self.base.position = tuple(base_pos)
-        self.base.wxyz = tuple(base_quat)
+        self.base.position = _t3(base_pos)
+        self.base.wxyz = _t4(base_quat)
         qq = self._urdf_q(q)
         # Only joints that moved more than JOINT_DEADBAND: a standing robot's servo jitter would
         # otherwise re-send every frame and make every browser re-render the scene.
@@ -164,9 +165,9 @@ class Scene:
             self._set_beam_dims(self._beam_axis)
         with self.server.atomic():
             qq = self.update_robot(state.base_pos, state.base_quat, state.q)
-            self.beam.position = tuple(state.beam_pos)
-            self.beam.wxyz = tuple(state.beam_quat)
-            self.target_marker.position = tuple(state.leader_target)
+            self.beam.position = _t3(state.beam_pos)
+            self.beam.wxyz = _t4(state.beam_quat)
+            self.target_marker.position = _t3(state.leader_target)
             wrists = [world_point(state.base_pos, state.base_quat, self.kin.link_pose(f, qq)) for f in WRIST_FRAMES]
             origins = np.array([wrists[0], wrists[1], self._leader_grip_point(state)])
             forces = np.array([state.wrench_left[:3], state.wrench_right[:3], state.leader_force[:3]])
@@ -198,3 +199,11 @@ class Scene:
                 box.visible = True
             else:
                 box.visible = False
+
+
+def _t3(v: Sequence[float]) -> tuple[float, float, float]:
+    return float(v[0]), float(v[1]), float(v[2])
+
+
+def _t4(v: Sequence[float]) -> tuple[float, float, float, float]:
+    return float(v[0]), float(v[1]), float(v[2]), float(v[3])

@@ -245,27 +245,45 @@ def params(cfg: CarryCfg) -> dict[str, float]:
 
 
 class ModelLike(Protocol):
-    """What the controller needs of the simulated model (`sim.ModelInfo`, `protocol` SimModel)."""
+    """What the controller needs of the simulated model (`sim.ModelInfo`, `protocol` SimModel).
+    Read-only properties: frozen dataclasses satisfy them."""
 
-    joint_names: Sequence[str]
-    dt_control: float  # [s]
-    beam_mass: float  # [kg]
+    @property
+    def joint_names(self) -> Sequence[str]: ...
+    @property
+    def dt_control(self) -> float: ...  # [s]
+    @property
+    def beam_mass(self) -> float: ...  # [kg]
+
+
+FloatVec = Sequence[float] | np.ndarray  # a wire tuple or the simulator's numpy array
 
 
 class ObsLike(Protocol):
     """The measured state of one tick (`sim.SimulatorState`, `protocol.messages.SimState`)."""
 
-    t: float
-    tick: int
-    base_pos: Sequence[float]
-    base_quat: Sequence[float]
-    q: Sequence[float]
-    dq: Sequence[float]
-    beam_pos: Sequence[float]
-    beam_quat: Sequence[float]
-    beam_vel: Sequence[float]
-    wrench_left: Sequence[float]
-    wrench_right: Sequence[float]
+    @property
+    def t(self) -> float: ...
+    @property
+    def tick(self) -> int: ...
+    @property
+    def base_pos(self) -> FloatVec: ...
+    @property
+    def base_quat(self) -> FloatVec: ...
+    @property
+    def q(self) -> FloatVec: ...
+    @property
+    def dq(self) -> FloatVec: ...
+    @property
+    def beam_pos(self) -> FloatVec: ...
+    @property
+    def beam_quat(self) -> FloatVec: ...
+    @property
+    def beam_vel(self) -> FloatVec: ...
+    @property
+    def wrench_left(self) -> FloatVec: ...
+    @property
+    def wrench_right(self) -> FloatVec: ...
 
 
 @dataclass(frozen=True)

@@ -144,7 +144,8 @@ class ControllerService:
         reply(query, ModeReply(t=t, mode=self.mode))
 
     def _config_query(self, query: zenoh.Query, t: float) -> None:
-        updates = {k: v for k, v in query.parameters if not k.startswith("_")}
+        # zenoh 1.10's stub types Parameters.__iter__ as returning a list (it yields pairs)
+        updates = {k: v for k, v in query.parameters if not k.startswith("_")}  # type: ignore[attr-defined]
         if updates:
             cfg = apply_updates(self.cfg, updates)  # raises ValueError naming the parameter
             self.cfg = cfg
@@ -193,7 +194,7 @@ class ControllerService:
             out = self.core.step(state)
             cycle_ms = 1e3 * (time.perf_counter() - t0)
             # the numpy array as it is: the encoder converts float arrays in C
-            self.command_pub.put(encode(RobotCommand(t=state.t, tick=state.tick, q=out.q_target)))
+            self.command_pub.put(encode(RobotCommand(t=state.t, tick=state.tick, q=out.q_target)))  # type: ignore[arg-type]
             self.telemetry_pub.put(encode(telemetry_message(out.telemetry, cycle_ms)))
             self.last_tick = state.tick
             self.t_sim = state.t

@@ -1,5 +1,5 @@
-"""`make lint` as part of the suite: ruff on everything, mypy on the wire contract and the cores
-(the files listed under [tool.mypy] in pyproject.toml)."""
+"""`make lint` as part of the suite: ruff and mypy on everything
+(mypy: the folders listed under [tool.mypy] in pyproject.toml)."""
 
 from __future__ import annotations
 
