@@ -9,6 +9,7 @@ import logging
 import os
 import signal
 import sys
+import threading
 
 # sub-command -> (module, one-line help); each module has `add_args(parser)` and `run(args) -> int`
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -47,6 +48,8 @@ def main(argv: list[str] | None = None) -> int:
     except (OSError, ValueError, AttributeError):  # stderr without a file descriptor (in-process)
         pass
     rc = run_command(argv)
+    if argv is None:  # a process of its own (not a call from a test): its exit must not hang
+        _exit_backstop(rc, EXIT_BACKSTOP_S)
     session_module = sys.modules.get("protocol.session")  # not imported: no session was opened
     if session_module is not None and (stuck := session_module.close_stuck()):
         # a zenoh close that never returned leaves threads that would hold the exit: say so, flush
@@ -57,6 +60,26 @@ def main(argv: list[str] | None = None) -> int:
         sys.stderr.flush()
         os._exit(rc)
     return rc
+
+
+EXIT_BACKSTOP_S = 10.0
+
+
+def _exit_backstop(rc: int, seconds: float) -> None:
+    """Leave with `rc` if the interpreter has not exited `seconds` after the command returned.
+
+    Python joins every non-daemon thread before it exits; zenoh's callback threads end only with
+    their session, so a session that never finished closing would hold the exit forever. The
+    timer is a daemon thread: it runs while that join waits, and dies with a normal exit."""
+
+    def leave() -> None:
+        print(f"cocarry: still not exited {seconds:g} s after the command returned; leaving now",
+              file=sys.stderr, flush=True)
+        os._exit(rc)
+
+    timer = threading.Timer(seconds, leave)
+    timer.daemon = True
+    timer.start()
 
 
 def run_command(argv: list[str] | None = None) -> int:

@@ -93,3 +93,25 @@ def test_interrupt_asks_a_process_that_ignores_sigint_for_its_stacks_before_kill
     assert interrupt(proc, timeout=0.3) is False
     assert proc.returncode == -9
     assert "stuck_in_close" in proc.stderr.read().decode()
+
+
+def test_a_process_whose_exit_is_held_by_a_thread_leaves_with_the_commands_status():
+    """What a session that never finished closing does to a process (its callback threads stay):
+    the exit backstop ends it with the command's own status."""
+    import subprocess
+    import sys
+
+    code = ("import sys, threading, time\n"
+            "from services import cli\n"
+            "def command(argv):\n"
+            "    threading.Thread(target=time.sleep, args=(60,)).start()  # non-daemon: holds the exit\n"
+            "    return 3\n"
+            "cli.run_command = command\n"
+            "cli.EXIT_BACKSTOP_S = 0.3\n"
+            "sys.exit(cli.main())\n")
+    t0 = time.monotonic()
+    out = subprocess.run([sys.executable, "-c", code], cwd=cli.__file__.rsplit("/services/", 1)[0],
+                         capture_output=True, text=True, timeout=30)
+    assert out.returncode == 3, out.stderr
+    assert "still not exited 0.3 s after the command returned" in out.stderr
+    assert time.monotonic() - t0 < 20.0
