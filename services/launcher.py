@@ -43,6 +43,8 @@ def add_args(parser: argparse.ArgumentParser) -> None:
                         help="extra argument passed to `cocarry sim` (repeatable)")
     parser.add_argument("--controller-arg", action="append", default=[], metavar="ARG",
                         help="extra argument passed to `cocarry controller` (repeatable)")
+    parser.add_argument("--ui-arg", action="append", default=[], metavar="ARG",
+                        help="extra argument passed to `cocarry ui` (repeatable), e.g. --ui-arg=--stats-file=ui.json")
 
 
 @dataclass
@@ -99,12 +101,8 @@ def stop_children(children: list[Child], log) -> None:
                 log.warning("%s did not stop on %s", c.name, sig.name)
 
 
-def run(args: argparse.Namespace) -> int:
-    log = setup_logging("up")
-    check_name("rig", args.rig)
-    if not 1 <= args.ui_port <= 65535:
-        raise ValueError(f"--ui-port: {args.ui_port} is not a TCP port (1-65535)")
-    host, port = _endpoint_host_port(args.listen)
+def plan_children(args: argparse.Namespace) -> list[Child]:
+    """The processes `cocarry up` starts, in order (none started yet)."""
     exe = [sys.executable, "-m", "services.cli"]
     common = ["--rig", args.rig, "--connect", args.listen, "--mode", args.service_mode]
     children: list[Child] = []
@@ -113,7 +111,18 @@ def run(args: argparse.Namespace) -> int:
     children.append(Child("sim", exe + ["sim", *common] + (["--lockstep"] if args.lockstep else []) + args.sim_arg))
     children.append(Child("controller", exe + ["controller", *common] + args.controller_arg))
     if not args.headless:
-        children.append(Child("ui", exe + ["ui", *common, "--port", str(args.ui_port), "--host", args.ui_host]))
+        children.append(Child("ui", exe + ["ui", *common, "--port", str(args.ui_port), "--host", args.ui_host]
+                              + args.ui_arg))
+    return children
+
+
+def run(args: argparse.Namespace) -> int:
+    log = setup_logging("up")
+    check_name("rig", args.rig)
+    if not 1 <= args.ui_port <= 65535:
+        raise ValueError(f"--ui-port: {args.ui_port} is not a TCP port (1-65535)")
+    host, port = _endpoint_host_port(args.listen)
+    children = plan_children(args)
 
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
