@@ -7,7 +7,7 @@ import argparse
 import signal
 import threading
 
-from protocol.session import CLOSE_TIMEOUT_S, DEFAULT_ROUTER_ENDPOINT, ZenohCfg, close_session, open_session
+from protocol.session import DEFAULT_ROUTER_ENDPOINT, ZenohCfg, close_session, open_session
 from services.runtime import setup_logging
 
 
@@ -30,7 +30,6 @@ def run(args: argparse.Namespace) -> int:
     log.info("zenoh router %s listening on %s", session.info.zid(), ", ".join(cfg.listen))
     while not stop.wait(0.2):  # a timed wait lets the signal handler run promptly
         pass
-    if not close_session(session):
-        log.warning("the zenoh session did not close within %g s; exiting anyway", CLOSE_TIMEOUT_S)
+    close_session(session)  # one that never returns is reported by `cocarry` as it exits
     log.info("stopped")
     return 0

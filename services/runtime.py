@@ -25,7 +25,7 @@ import zenoh
 from protocol.codec import ProtocolError, decode, encode
 from protocol.keys import RigKeys, check_name
 from protocol.messages import ErrorReport
-from protocol.session import CLOSE_TIMEOUT_S, ZenohCfg, close_session, open_session
+from protocol.session import ZenohCfg, close_session, open_session
 
 T = TypeVar("T")
 
@@ -337,8 +337,7 @@ class Service:
             except Exception:
                 pass
         self._declared.clear()
-        if not close_session(self.session):
-            self.log.warning("the zenoh session did not close within %g s; exiting anyway", CLOSE_TIMEOUT_S)
+        close_session(self.session)  # one that never returns is reported by `cocarry` as it exits
         self.log.info("stopped")
 
 
