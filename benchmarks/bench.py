@@ -59,19 +59,11 @@ def bench_protocol(n: int = 2000, rounds: int = 4) -> dict:
 
     from protocol.codec import decode, encode
     from protocol.messages import LeaderHand
-    from protocol.session import ZenohCfg, open_session
 
     router = Router()
     prefix = f"bench/{os.getpid()}"
-    echo = subprocess.Popen([sys.executable, "-m", "benchmarks.echo", "--connect", router.endpoint,
-                             "--prefix", prefix], cwd=REPO, start_new_session=True,
-                            preexec_fn=die_with_parent)
-    session = open_session(ZenohCfg(connect=(router.endpoint,)))
+    echo, session = _start_echo(router, prefix, "client")
     try:
-        deadline = time.monotonic() + 20
-        while not list(session.liveliness().get(f"{prefix}/ready", timeout=1.0)):
-            if time.monotonic() > deadline or echo.poll() is not None:
-                raise RuntimeError("benchmark echo peer did not start")
         cc = zenoh.CongestionControl.BLOCK
         got = threading.Event()
         pong_key = f"{prefix}/typed/pong"
@@ -126,6 +118,63 @@ def bench_protocol(n: int = 2000, rounds: int = 4) -> dict:
     }
     out["protocol_to_raw_rtt_ratio"] = out["protocol_rtt_p50_us"] / out["raw_zenoh_rtt_p50_us"]
     return out
+
+
+def _start_echo(router: Router, prefix: str, mode: str):
+    """The echo process (`benchmarks.echo`) and a session of this process, both in zenoh `mode`
+    and connected to `router`, once the echo answers; returns (process, session)."""
+    from protocol.session import ZenohCfg, close_session, open_session
+
+    echo = subprocess.Popen([sys.executable, "-m", "benchmarks.echo", "--connect", router.endpoint,
+                             "--prefix", prefix, "--mode", mode], cwd=REPO, start_new_session=True,
+                            preexec_fn=die_with_parent)
+    session = open_session(ZenohCfg(mode=mode, connect=(router.endpoint,)))
+    deadline = time.monotonic() + 20
+    while not list(session.liveliness().get(f"{prefix}/ready", timeout=1.0)):
+        if time.monotonic() > deadline or echo.poll() is not None:
+            close_session(session)
+            interrupt(echo)
+            raise RuntimeError("benchmark echo peer did not start")
+    return echo, session
+
+
+def peer_rtt_p50_us(payload_bytes: int, n: int = 1000) -> float:
+    """Bare zenoh round trip between two peers on loopback with `payload_bytes` each way, p50
+    [µs]: the two hops of every lockstep tick (state out, command back) with nothing else."""
+    import zenoh
+
+    from protocol.session import close_session
+
+    router = Router()  # discovery only: the two peers then talk directly, as the services do
+    prefix = f"benchpeer/{os.getpid()}"
+    echo, session = _start_echo(router, prefix, "peer")
+    try:
+        got = threading.Event()
+        sub = session.declare_subscriber(f"{prefix}/raw/pong", lambda sample: got.set())
+        pub = session.declare_publisher(f"{prefix}/raw/ping", congestion_control=zenoh.CongestionControl.BLOCK,
+                                        express=True)
+        payload = bytes(payload_bytes)
+        samples = []
+        for i in range(n + 200):
+            got.clear()
+            t0 = time.perf_counter()
+            pub.put(payload)
+            if got.wait(1.0) and i >= 200:  # the first 200: warm-up
+                samples.append(time.perf_counter() - t0)
+        sub.undeclare()
+    finally:
+        close_session(session)
+        interrupt(echo)
+        router.close()
+    if len(samples) < n // 2:
+        raise RuntimeError(f"only {len(samples)} of {n} peer round trips came back")
+    return percentile_us(samples, 50)
+
+
+def lockstep_ceiling(dt_control: float, physics_tick_s: float, ik_solve_s: float, rtt_s: float) -> float:
+    """The fastest any sequential lockstep can run [x real time]: every tick must at least step
+    the physics, solve the IK once and cross zenoh twice, one after the other."""
+    return dt_control / (physics_tick_s + ik_solve_s + rtt_s)
 
 
 def bench_sim(ticks: int = 3000) -> dict:
@@ -288,13 +337,32 @@ def _pid_of(fragment: str) -> int | None:
 
 def bench_closed_loop() -> dict:
     """The same simulator and controller cores stepped in one process, then as three processes in
-    lockstep over zenoh, in one run: their ratio is the price of the distribution."""
+    lockstep over zenoh, in one run: their ratio is the price of the distribution. Beside them,
+    `lockstep_ceiling_rtf`: what this machine allows any lockstep at all (`lockstep_ceiling`)."""
+    import mujoco
+
     from benchmarks.inprocess import bench_inprocess
+    from protocol.codec import encode
+    from services.simulator import state_message
+    from sim import Simulator
 
     results = {k: v for k, v in bench_inprocess(10.0).items() if k not in ("sim_seconds", "fallen")}
     results.update(bench_lockstep())  # services as zenoh peers (the default of `cocarry up`)
     results["lockstep_rtf_client_mode"] = bench_lockstep(service_mode="client")["lockstep_rtf"]
     results["lockstep_to_inprocess_ratio"] = results["lockstep_rtf"] / results["inprocess_rtf"]
+    # The ceiling of this machine: one tick's bare physics, one IK solve and a bare zenoh round
+    # trip of a sim/state-sized payload, with no controller logic, no readout and no Python.
+    sim = Simulator()
+    n_steps = 400 * sim.cfg.n_substeps
+    t0 = time.perf_counter()
+    for _ in range(n_steps):
+        mujoco.mj_step(sim.model, sim.data)
+    physics_tick_s = (time.perf_counter() - t0) / n_steps * sim.cfg.n_substeps
+    sim.reset()
+    state_bytes = len(encode(state_message(sim.state(), 0.0, False, True)))
+    results["peer_rtt_p50_us"] = peer_rtt_p50_us(state_bytes)
+    results["lockstep_ceiling_rtf"] = lockstep_ceiling(
+        sim.cfg.dt_control, physics_tick_s, results["ik_solve_p50_ms"] * 1e-3, results["peer_rtt_p50_us"] * 1e-6)
     return results
 
 
@@ -375,6 +443,9 @@ def run(args: argparse.Namespace) -> int:
         except KeyError:
             continue
         print(f"goal: {goal.text}: {verdict}")
+    if "lockstep_ceiling_rtf" in results:
+        print(f"(no sequential lockstep can pass {results['lockstep_ceiling_rtf']:.1f}x real time on this machine: "
+              "lockstep_ceiling_rtf, one tick's bare physics + one IK solve + one bare zenoh round trip)")
     if args.repeat > 1:
         print(f"(medians of {args.repeat} runs per section; the goals are checked on the medians)")
     return 0

@@ -21,8 +21,9 @@ def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--connect", required=True)
     p.add_argument("--prefix", required=True)
+    p.add_argument("--mode", choices=("client", "peer"), default="client")
     args = p.parse_args()
-    session = open_session(ZenohCfg(connect=(args.connect,)))
+    session = open_session(ZenohCfg(mode=args.mode, connect=(args.connect,)))
     cc = zenoh.CongestionControl.BLOCK
     pong_typed = session.declare_publisher(f"{args.prefix}/typed/pong", congestion_control=cc, express=True)
     pong_raw = session.declare_publisher(f"{args.prefix}/raw/pong", congestion_control=cc, express=True)

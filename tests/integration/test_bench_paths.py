@@ -1,0 +1,19 @@
+"""The benchmark's own measuring paths (`cocarry bench`), small: they must run where CI runs."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from benchmarks.bench import lockstep_ceiling, peer_rtt_p50_us
+
+
+def test_two_peers_round_trip_a_state_sized_payload_through_the_echo_process() -> None:
+    rtt_us = peer_rtt_p50_us(1200, n=100)
+    assert math.isfinite(rtt_us) and 0.0 < rtt_us < 100_000.0  # came back, in under 0.1 s
+
+
+def test_the_lockstep_ceiling_is_the_control_period_over_the_three_sequential_floors() -> None:
+    # 5 ms of simulated time per tick; 0.4 ms physics + 0.1 ms IK + 0.5 ms round trip = 1 ms
+    assert lockstep_ceiling(0.005, 0.0004, 0.0001, 0.0005) == pytest.approx(5.0)
