@@ -177,10 +177,19 @@ def lockstep_ceiling(dt_control: float, physics_tick_s: float, ik_solve_s: float
     return dt_control / (physics_tick_s + ik_solve_s + rtt_s)
 
 
+def bare_steps_per_s(model, data, n: int) -> float:
+    """`n` bare `mj_step`s from the current state, one Python call each: steps per wall second."""
+    import mujoco
+
+    t_start = time.perf_counter()
+    for _ in range(n):
+        mujoco.mj_step(model, data)
+    return n / (time.perf_counter() - t_start)
+
+
 def bench_sim(ticks: int = 3000) -> dict:
     """The simulator service stepping as fast as it can while publishing every `sim/state`
     (free run, no controller), beside bare `mj_step` on the same model in this process."""
-    import mujoco
 
     from protocol.client import RigClient
     from protocol.codec import decode
@@ -232,19 +241,13 @@ def bench_sim(ticks: int = 3000) -> dict:
     service_rate = (k1 - k0) * n_sub / (t1 - t0)
     m, d = sim.model, sim.data
     n_bare = (k1 - k0) * n_sub
-    t_start = time.perf_counter()
-    for _ in range(n_bare):
-        mujoco.mj_step(m, d)
-    bare_rate = n_bare / (time.perf_counter() - t_start)
+    bare_rate = bare_steps_per_s(m, d, n_bare)
     # the machine's own penalty, for reading the ratio: bare mj_step again while a pure-Python
     # loop runs in another process (on a machine whose cores share a physical core, < 1)
     spinner = subprocess.Popen([sys.executable, "-c", "while True: pass"], preexec_fn=die_with_parent)
     try:
         time.sleep(0.3)
-        t_start = time.perf_counter()
-        for _ in range(n_bare):
-            mujoco.mj_step(m, d)
-        busy_rate = n_bare / (time.perf_counter() - t_start)
+        busy_rate = bare_steps_per_s(m, d, n_bare)
     finally:
         spinner.kill()
         spinner.wait()
@@ -339,7 +342,6 @@ def bench_closed_loop() -> dict:
     """The same simulator and controller cores stepped in one process, then as three processes in
     lockstep over zenoh, in one run: their ratio is the price of the distribution. Beside them,
     `lockstep_ceiling_rtf`: what this machine allows any lockstep at all (`lockstep_ceiling`)."""
-    import mujoco
 
     from benchmarks.inprocess import bench_inprocess
     from protocol.codec import encode
@@ -353,11 +355,7 @@ def bench_closed_loop() -> dict:
     # The ceiling of this machine: one tick's bare physics, one IK solve and a bare zenoh round
     # trip of a sim/state-sized payload, with no controller logic, no readout and no Python.
     sim = Simulator()
-    n_steps = 400 * sim.cfg.n_substeps
-    t0 = time.perf_counter()
-    for _ in range(n_steps):
-        mujoco.mj_step(sim.model, sim.data)
-    physics_tick_s = (time.perf_counter() - t0) / n_steps * sim.cfg.n_substeps
+    physics_tick_s = sim.cfg.n_substeps / bare_steps_per_s(sim.model, sim.data, 400 * sim.cfg.n_substeps)
     sim.reset()
     state_bytes = len(encode(state_message(sim.state(), 0.0, False, True)))
     results["peer_rtt_p50_us"] = peer_rtt_p50_us(state_bytes)
