@@ -5,8 +5,11 @@ WORKDIR /opt/cocarry
 COPY pyproject.toml README.md ./
 COPY protocol ./protocol
 COPY sim ./sim
+COPY control ./control
+COPY robot ./robot
 COPY services ./services
 COPY web_ui ./web_ui
+COPY tools ./tools
 COPY benchmarks ./benchmarks
 RUN pip install --no-cache-dir .
 ENTRYPOINT ["cocarry"]

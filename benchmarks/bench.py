@@ -367,7 +367,7 @@ def bench_closed_loop() -> dict:
 def bench_ui() -> dict:
     """Drag the handle from headless Chromium: browser drag event to `leader_target` in
     `sim/state`, and the UI's memory (needs /usr/bin/chromium)."""
-    from web_ui.bench import measure
+    from benchmarks.ui import measure
 
     return measure()
 

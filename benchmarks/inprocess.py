@@ -14,9 +14,9 @@ import time
 
 import numpy as np
 
-from services.controller.carry import CarryCfg, CarryController
-from services.profiles import ProfileOpts, minjerk
+from control.carry import CarryCfg, CarryController
 from sim import Simulator
+from tools.profiles import ProfileOpts, minjerk
 
 # a 1 m minimum-jerk move (peak 0.2 m/s) after 0.5 s
 LEADER = minjerk(ProfileOpts(distance=1.0, speed=0.2, hold_start=0.5, hold_mid=2.0, hold_end=2.0))

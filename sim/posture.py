@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from robot.description import RobotDescription, urdf_joints
 from sim.config import PostureCfg
-from sim.robot import RobotDescription, urdf_joints
 
 _CACHE_VERSION = 1
 # Arm/torso/head posture the solver is pulled towards (elbows bent, as when holding a load); the
@@ -50,7 +50,7 @@ _NOMINAL_JOINTS = {
 class StandingPosture:
     """A whole-body configuration: base pose in the world and joint angles by name."""
 
-    joint_names: tuple[str, ...]  # the order of `q`: the URDF's (`sim.robot.urdf_joints`)
+    joint_names: tuple[str, ...]  # the order of `q`: the URDF's (`robot.description.urdf_joints`)
     q: tuple[float, ...]  # [rad]
     base_pos: tuple[float, float, float]  # [m] base_link origin, world
     base_quat: tuple[float, float, float, float]  # (w, x, y, z) base_link orientation, world

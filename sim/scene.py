@@ -1,6 +1,6 @@
 """The MuJoCo scene, built with MjSpec at start-up: Talos, the beam, the floor.
 
-The robot comes from `sim.robot`'s URDF with its meshes stripped (the physics needs none: every
+The robot comes from `robot.description`'s URDF with its meshes stripped (the physics needs none: every
 link keeps its URDF inertial), a free joint on `base_link`, one box per sole as its only contact,
 position servos on its 32 joints and a force-torque site at each wrist. The beam is a free body
 welded to both hands where they are in the standing posture. The leader is not a body: the
@@ -14,9 +14,9 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from robot.description import RobotDescription, UrdfJoint, urdf_joints
 from sim.config import SimCfg
 from sim.posture import StandingPosture
-from sim.robot import RobotDescription, UrdfJoint, urdf_joints
 
 SIDES = ("left", "right")
 _FLOOR_GROUP, _BODY_GROUP = 1, 1  # contype of the floor, conaffinity of what touches it

@@ -14,10 +14,10 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from robot.description import ROBOT_NAME, RobotDescription, load_description
 from sim.config import SimCfg
 from sim.leader import LeaderArm
 from sim.posture import StandingPosture, standing_posture
-from sim.robot import ROBOT_NAME, RobotDescription, load_description
 from sim.scene import build_scene
 
 

@@ -18,8 +18,8 @@ import pytest
 from protocol.client import RigClient
 from protocol.messages import ControllerTelemetry, SimState
 from protocol.session import ZenohCfg
-from services.profiles import ProfileOpts, minjerk
 from tests.conftest import cocarry, free_port, stop, wait_port
+from tools.profiles import ProfileOpts, minjerk
 
 pytestmark = pytest.mark.e2e
 

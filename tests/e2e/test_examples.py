@@ -15,7 +15,7 @@ from conftest import REPO, cocarry, free_port, stop, wait_port
 
 from protocol.client import RigClient
 from protocol.session import ZenohCfg
-from services.record import decode_messages
+from tools.record import decode_messages
 
 pytestmark = pytest.mark.e2e
 EXAMPLES = sorted((REPO / "examples").glob("*.py"))

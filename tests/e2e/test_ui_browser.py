@@ -21,12 +21,12 @@ from pathlib import Path
 import msgpack
 import pytest
 
+from benchmarks.browser import CHROMIUM, drag_handle, open_page, wait_for_scene
 from protocol.client import RigClient
 from protocol.codec import ProtocolError, decode, encode
 from protocol.messages import ErrorReport, LeaderHand
 from protocol.session import ZenohCfg
 from tests.conftest import cocarry, free_port, stop, wait_port
-from web_ui.browser import CHROMIUM, drag_handle, open_page, wait_for_scene
 
 pytestmark = [pytest.mark.e2e, pytest.mark.browser]
 

@@ -16,9 +16,9 @@ import math
 import numpy as np
 import pytest
 
-from services.controller.carry import CarryCfg, CarryController
-from services.profiles import ProfileOpts, minjerk, paper
+from control.carry import CarryCfg, CarryController
 from sim import Simulator
+from tools.profiles import ProfileOpts, minjerk, paper
 
 V_PEAK, DIST = 0.2, 1.0  # [m/s], [m]
 PROFILE = minjerk(ProfileOpts(distance=DIST, speed=V_PEAK, hold_start=1.5, hold_mid=5.0, hold_end=6.0))

@@ -23,7 +23,7 @@ from protocol.codec import decode, encode, to_map
 from protocol.keys import RigKeys
 from protocol.messages import ControllerTelemetry, LeaderHand, SimState
 from protocol.session import ZenohCfg, open_session
-from services.record import decode_messages, json_schema, read_messages, replay_schedule
+from tools.record import decode_messages, json_schema, read_messages, replay_schedule
 
 DT = 0.005  # [s] the control tick
 

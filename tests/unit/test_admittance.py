@@ -7,13 +7,13 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from services.controller.admittance import (
+from control.admittance import (
     Admittance,
     discretize,
     equilibrium_trajectory,
     impedance_force,
 )
-from services.controller.config import AdmittanceCfg
+from control.config import AdmittanceCfg
 
 G = 9.81
 

@@ -1,4 +1,4 @@
-"""The pure carrying controller (services/controller/carry.py) on the simulator's initial state.
+"""The pure carrying controller (control/carry.py) on the simulator's initial state.
 
 Tolerances: the hands' targets move by less than the admittance's answer to sensor-level residual
 forces (1 N at k = 40 N/m is 2.5 cm; standing still must stay well under it), joint targets by
@@ -12,8 +12,8 @@ import dataclasses
 import numpy as np
 import pytest
 
+from control.carry import CarryCfg, CarryController, TickOutput, apply_updates, params
 from protocol.messages import SimState
-from services.controller.carry import CarryCfg, CarryController, TickOutput, apply_updates, params
 from sim import Simulator
 
 

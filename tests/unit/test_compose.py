@@ -9,7 +9,7 @@ import jsonschema
 import yaml
 
 REPO = Path(__file__).resolve().parents[2]
-SCHEMA = REPO.parent / "shared" / "schemas" / "compose-spec.json"
+SCHEMA = REPO / "tests" / "schemas" / "compose-spec.json"
 
 
 def _compose() -> dict:

@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from services.controller.config import (
+from control.config import (
     AdmittanceCfg,
     ControllerCfg,
     FollowerCfg,

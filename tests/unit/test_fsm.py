@@ -7,8 +7,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from services.controller.config import FollowerCfg
-from services.controller.fsm import FollowerFsm, FsmState
+from control.config import FollowerCfg
+from control.fsm import FollowerFsm, FsmState
 
 CFG = FollowerCfg()  # T = 1 s, V_default = 0.2, v_start = 0.05, v_brake = 0.06, brake_fraction = 0.5
 DT = 0.01

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from services.metrics import (
+from tools.metrics import (
     V_ONSET,
     Events,
     Switch,
@@ -25,7 +25,7 @@ from services.metrics import (
     spread,
     velocity,
 )
-from services.profiles import ProfileOpts, paper, trapezoid
+from tools.profiles import ProfileOpts, paper, trapezoid
 
 DT = 0.005  # [s] the control tick
 TIMES = (3.0, 4.0, 10.0, 12.0, 18.0, 19.5)

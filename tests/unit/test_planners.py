@@ -10,16 +10,16 @@ import math
 import numpy as np
 import pytest
 
-from services.controller.config import ControllerCfg, LeaderCfg, apply_updates
-from services.controller.core import AdmittanceController
-from services.controller.planners import (
+from control.config import ControllerCfg, LeaderCfg, apply_updates
+from control.law import AdmittanceController
+from control.planners import (
     FollowerPlanner,
     LeaderPlanner,
     PassivePlanner,
     PlannerObs,
     StandalonePlanner,
 )
-from services.controller.primitives import CvpSequence, Primitive, omega0_from_T
+from control.primitives import CvpSequence, Primitive, omega0_from_T
 
 CFG = ControllerCfg()
 K, B = CFG.admittance.k_xy, CFG.admittance.b_xy

@@ -7,8 +7,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from services.controller.config import PrimitiveCfg
-from services.controller.primitives import CvpSequence, Interpolator, Primitive, omega0_from_T
+from control.config import PrimitiveCfg
+from control.primitives import CvpSequence, Interpolator, Primitive, omega0_from_T
 
 CRIT = PrimitiveCfg(interpolator="critically_damped")
 MINJERK = PrimitiveCfg(interpolator="min_jerk")

@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from services.profiles import (
+from tools.profiles import (
     ARM_PRESETS,
     BUILTIN,
     MIN_JERK_PEAK,
@@ -190,7 +190,7 @@ def test_arm_presets_are_ordered_and_normal_is_the_simulator_default():
 
 
 def test_leader_script_is_keyed_to_simulation_time_from_the_handle():
-    from services.lead import LeaderScript
+    from tools.lead import LeaderScript
 
     p = paper(ProfileOpts(short=True))
     origin = (2.0, 0.1, 0.9)

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from sim import benchmark
+from benchmarks import sim as sim_benchmark
 
 
 def test_benchmark_script_runs_and_reports():
-    results = benchmark.main(["--ticks", "20", "--repeats", "1"])
+    results = sim_benchmark.main(["--ticks", "20", "--repeats", "1"])
     assert results["build_cold_s"] > 0.0 and results["build_warm_s"] > 0.0
     assert results["bare_steps_per_s"] > 0.0 and results["step_control_steps_per_s"] > 0.0

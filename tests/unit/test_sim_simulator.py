@@ -11,9 +11,9 @@ import mujoco
 import numpy as np
 import pytest
 
+from robot.description import load_description, urdf_joints
 from sim import SimCfg, Simulator
 from sim.config import SensorNoiseCfg
-from sim.robot import load_description, urdf_joints
 
 TICKS_PER_S = 200
 

@@ -129,7 +129,7 @@ def test_paper_parameters_come_first() -> None:
 def test_kinematics_agree_with_yourdfpy() -> None:
     import yourdfpy
 
-    from sim.robot import load_description
+    from robot.description import load_description
     from web_ui.kinematics import Kinematics, quat_to_matrix
 
     urdf = yourdfpy.URDF.load(str(load_description().urdf_path), build_scene_graph=True, load_meshes=False)

@@ -1,4 +1,4 @@
-"""The walking + whole-body IK core (services/controller/walking.py) on the shared Talos posture.
+"""The walking + whole-body IK core (control/walking.py) on the shared Talos posture.
 
 Tolerances come from the walk itself: the planned body trails the integral of the velocity
 command by about one step (the foot in the air keeps its landing spot; shared notes: 1.1-1.4 s),
@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from services.controller.walking import (
+from control.walking import (
     ReachLimits,
     RobotState,
     WalkCfg,
@@ -20,9 +20,9 @@ from services.controller.walking import (
     urdf_joint_names,
     walk_velocity,
 )
+from robot.description import load_description
 from sim.config import PostureCfg
 from sim.posture import standing_posture
-from sim.robot import load_description
 
 V_WALK = 0.15  # [m/s] the notes' validated walking speed
 

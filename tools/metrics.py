@@ -1,7 +1,7 @@
 """Analysis of one run, on plain arrays: onsets of the leader's motion, the FSM's detections and
 their delays, the four-CVP trapezoidal fit of Section II-D, force and work statistics.
 
-Pure functions of numpy arrays (no I/O); `services.report` loads a recording into them. Times are
+Pure functions of numpy arrays (no I/O); `tools.report` loads a recording into them. Times are
 simulation seconds, positions metres along the transport axis, velocities m/s, forces newtons.
 """
 

@@ -26,8 +26,8 @@ import numpy as np
 from protocol.codec import ProtocolError, decode
 from protocol.keys import ROOT
 from protocol.messages import ControllerTelemetry, SimState
-from services import metrics as mt
-from services.record import read_messages
+from tools import metrics as mt
+from tools.record import read_messages
 
 
 @dataclass(frozen=True)
@@ -136,7 +136,7 @@ def _plain(x: Any) -> Any:
 
 
 def analyse(run: Run, v_thr: float = mt.V_ONSET) -> dict[str, Any]:
-    """Every metric of the run, as a JSON-ready dict (see the module docstring of services.metrics)."""
+    """Every metric of the run, as a JSON-ready dict (see the module docstring of tools.metrics)."""
     v_lead, source = leader_velocity(run)
     onsets = mt.leader_onsets(run.s_t, v_lead, v_thr)
     switches = mt.fsm_switches(run.c_t, run.fsm, run.V)

@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 import placo
 
-from services.controller.walk_config import WalkCfg
+from control.walk_config import WalkCfg
 
 __all__ = [
     "Footprint",

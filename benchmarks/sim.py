@@ -1,6 +1,6 @@
 """Measure and print the simulator's build time and stepping rate (nothing is asserted).
 
-    python -m sim.benchmark [--ticks N] [--repeats R]
+    python -m benchmarks.sim [--ticks N] [--repeats R]
 
 Build: cold (standing posture solved with placo, no cache) and warm (posture from the disk
 cache). Rate: `step_control()` against bare `mj_step` on the same model and state, as physics

@@ -18,10 +18,10 @@ import subprocess
 import time
 from pathlib import Path
 
+from benchmarks.browser import drag_handle, open_page, wait_for_scene
 from protocol.client import RigClient
 from protocol.session import ZenohCfg
 from services.runtime import free_port, interrupt, rss_mb, spawn_cocarry, wait_port
-from web_ui.browser import drag_handle, open_page, wait_for_scene
 
 REPO = Path(__file__).resolve().parents[1]
 

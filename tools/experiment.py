@@ -26,10 +26,10 @@ from typing import Any
 from protocol.client import RigClient
 from protocol.keys import check_name
 from protocol.session import ZenohCfg
-from services import report as rp
-from services.lead import Progress, format_progress, lead
-from services.profiles import ARM_PRESETS, ProfileOpts, paper
 from services.runtime import setup_logging
+from tools import report as rp
+from tools.lead import Progress, format_progress, lead
+from tools.profiles import ARM_PRESETS, ProfileOpts, paper
 
 FOLLOWERS = ("follower", "passive")
 GOAL_R = 0.99  # CVP fit correlation (human dyads 0.997, Section II-D)

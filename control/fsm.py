@@ -33,7 +33,7 @@ import math
 from dataclasses import dataclass
 from enum import Enum
 
-from services.controller.config import FollowerCfg
+from control.config import FollowerCfg
 
 # Timers compare δt to T after summing dt's; this absorbs the rounding of, e.g., 100 × 0.01.
 _TIME_EPS = 1e-9  # [s]

@@ -14,6 +14,7 @@ import time
 
 import zenoh
 
+from control.carry import CarryCfg, CarryController, CarryTelemetry, apply_updates, params
 from protocol.client import QueryFailed, RigClient
 from protocol.codec import ProtocolError, decode, encode
 from protocol.keys import DEFAULT_RIG
@@ -30,9 +31,8 @@ from protocol.messages import (
     Support,
 )
 from protocol.session import ZenohCfg, add_zenoh_args, zenoh_cfg_from_args
-from services.controller.carry import CarryCfg, CarryController, CarryTelemetry, apply_updates, params
+from robot.description import load_description
 from services.runtime import Inbox, LatestSlot, Received, Service, reply, reply_error, setup_logging
-from sim.robot import load_description
 
 
 def add_args(parser: argparse.ArgumentParser) -> None:

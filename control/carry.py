@@ -38,13 +38,13 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from services.controller.config import ControllerCfg, _choice, _coerce, _num, _validate, parse_number
-from services.controller.config import apply_updates as _apply_controller_updates
-from services.controller.core import AdmittanceController, ControllerTelemetry
-from services.controller.planners import FollowerPlanner, LeaderPlanner, PassivePlanner, StandalonePlanner
-from services.controller.primitives import CvpSequence, Primitive
-from services.controller.walk_config import WalkCfg
-from services.controller.walking import ReachLimits, RobotState, WalkCommand, WalkingController, walk_velocity
+from control.config import ControllerCfg, _choice, _coerce, _num, _validate, parse_number
+from control.config import apply_updates as _apply_controller_updates
+from control.law import AdmittanceController, ControllerTelemetry
+from control.planners import FollowerPlanner, LeaderPlanner, PassivePlanner, StandalonePlanner
+from control.primitives import CvpSequence, Primitive
+from control.walk_config import WalkCfg
+from control.walking import ReachLimits, RobotState, WalkCommand, WalkingController, walk_velocity
 
 MODES = ("follower", "leader", "standalone", "passive")
 FSM_STATES = ("0", "TV", "V", "T0")

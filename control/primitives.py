@@ -13,7 +13,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import lru_cache
 
-from services.controller.config import PrimitiveCfg
+from control.config import PrimitiveCfg
 
 
 @lru_cache(maxsize=64)

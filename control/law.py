@@ -24,10 +24,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from services.controller.admittance import Admittance, equilibrium_trajectory, impedance_force
-from services.controller.config import ControllerCfg
-from services.controller.fsm import FsmEvent
-from services.controller.planners import FollowerPlanner, Planner, PlannerObs, PlanOutput
+from control.admittance import Admittance, equilibrium_trajectory, impedance_force
+from control.config import ControllerCfg
+from control.fsm import FsmEvent
+from control.planners import FollowerPlanner, Planner, PlannerObs, PlanOutput
 
 # An axis component below this does not count the reach bound on that world axis as saturating the
 # transport motion.

@@ -1,7 +1,7 @@
 """Driving the UI from a real headless browser (Playwright + the system's Chromium): open the page,
 wait for the scene, find the leader handle's gizmo on screen, drag it with the mouse.
 
-Used by the browser tests and by `web_ui.bench`. Playwright is imported only when a page is opened,
+Used by the browser tests and by `benchmarks.ui`. Playwright is imported only when a page is opened,
 and never downloads a browser: it runs the Chromium at `CHROMIUM` (software WebGL, SwiftShader).
 """
 

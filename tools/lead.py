@@ -1,5 +1,5 @@
 """`cocarry lead PROFILE`: a scripted leader. Publishes `leader/hand` targets from a profile of
-`services.profiles`, keyed to simulation time, in real time or lockstep, and ends by itself at the
+`tools.profiles`, keyed to simulation time, in real time or lockstep, and ends by itself at the
 profile's end.
 
 target(t) = leader_handle_pos (sim/model) + profile(t_sim - t_start), t_start being the simulation
@@ -22,8 +22,8 @@ from protocol.client import QueryFailed, RigClient
 from protocol.keys import DEFAULT_RIG
 from protocol.messages import SimState
 from protocol.session import add_zenoh_args, zenoh_cfg_from_args
-from services.profiles import ARM_PRESETS, BUILTIN, Profile, ProfileOpts, build_profile
 from services.runtime import LatestSlot, setup_logging
+from tools.profiles import ARM_PRESETS, BUILTIN, Profile, ProfileOpts, build_profile
 
 MIN_RATE = 50.0  # [Hz]
 

@@ -170,7 +170,7 @@ class ControllerCfg:
     primitive: PrimitiveCfg = field(default_factory=PrimitiveCfg)
     follower: FollowerCfg = field(default_factory=FollowerCfg)
     leader: LeaderCfg = field(default_factory=LeaderCfg)
-    # The walking settings (`WalkCfg`, services/controller/walk_config.py) join here as `walk`.
+    # The walking settings (`WalkCfg`, control/walk_config.py) join here as `walk`.
 
 
 def _sections(cfg: ControllerCfg) -> dict[str, Any]:

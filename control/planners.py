@@ -16,9 +16,9 @@ import math
 from dataclasses import dataclass
 from typing import Protocol
 
-from services.controller.config import ControllerCfg, FollowerCfg, LeaderCfg, PrimitiveCfg
-from services.controller.fsm import FollowerFsm, FsmEvent
-from services.controller.primitives import CvpSequence, Interpolator
+from control.config import ControllerCfg, FollowerCfg, LeaderCfg, PrimitiveCfg
+from control.fsm import FollowerFsm, FsmEvent
+from control.primitives import CvpSequence, Interpolator
 
 # The sequence clock sums dt's; this absorbs the rounding of, e.g., 300 × 0.01 against 3 s.
 _TIME_EPS = 1e-9  # [s]

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from services.controller.config import AdmittanceCfg
+from control.config import AdmittanceCfg
 
 
 def impedance_force(x, xdot, x_0, k, b):

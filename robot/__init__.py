@@ -1,0 +1,1 @@
+"""The robot description shared by the simulator, the controller and the web UI (PAL Talos)."""
