@@ -31,19 +31,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from enum import Enum
 
 from control.config import FollowerCfg
+from protocol.vocabulary import FsmState
 
 # Timers compare δt to T after summing dt's; this absorbs the rounding of, e.g., 100 × 0.01.
 _TIME_EPS = 1e-9  # [s]
-
-
-class FsmState(str, Enum):
-    ZERO = "0"
-    TV = "TV"
-    V = "V"
-    T0 = "T0"
 
 
 @dataclass(frozen=True)

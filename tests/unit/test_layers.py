@@ -20,7 +20,7 @@ ALLOWED: dict[str, set[str]] = {
     "robot": set(),
     "protocol": set(),
     "sim": {"robot"},
-    "control": {"robot"},
+    "control": {"robot", "protocol"},  # the shared names (protocol.vocabulary) and message types
 }
 ROOMS = {"protocol", "sim", "control", "robot", "services", "web_ui", "tools", "benchmarks"}
 # the control core is pure: (state, input, dt) in, new values out

@@ -1,0 +1,49 @@
+"""The names the wire and the control core share: controller modes, the follower FSM's states
+(Section IV-B), motion-primitive kinds (Section IV-A) and foot sides.
+
+Each is a `str` enum: inside the program it is a type (`FsmState.TV is not "TV"` to a type
+checker), on the wire its value is the string the protocol documents. Defined here, below both
+`protocol.messages` and `control`, so that neither spells a name of the other.
+"""
+
+from __future__ import annotations
+
+from enum import Enum
+
+
+class Mode(str, Enum):
+    """The controller's planner; the control law is the same in every mode (Section III-C)."""
+
+    FOLLOWER = "follower"  # the FSM of Section IV-B plans from the measured object velocity
+    LEADER = "leader"  # a CVP plan, slowed down when the partner resists
+    STANDALONE = "standalone"  # a CVP plan, whatever the forces
+    PASSIVE = "passive"  # x_0 = x: a pure damper, F = -b v
+
+
+class FsmState(str, Enum):
+    """The follower FSM's four states (Section IV-B)."""
+
+    ZERO = "0"  # zero CVP, V = 0
+    TV = "TV"  # acceleration to V = ±V_default
+    V = "V"  # CVP, V re-sampled from the object velocity every T
+    T0 = "T0"  # braking to V = 0
+
+
+class PrimitiveKind(str, Enum):
+    """A CVP motion primitive (Section IV-A)."""
+
+    CHANGE = "change"  # change to V within T
+    STAY = "stay"  # stay at V for T
+
+
+class FootSide(str, Enum):
+    """Which foot a support is under."""
+
+    LEFT = "left"
+    RIGHT = "right"
+    BOTH = "both"  # double support
+
+
+def values(enum: type[Enum]) -> tuple[str, ...]:
+    """The wire strings of an enum, in declaration order."""
+    return tuple(str(member.value) for member in enum)
