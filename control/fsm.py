@@ -16,8 +16,8 @@ Transitions (δt is the time spent in the current state):
 - T0 → 0 when δt ≥ T. A reversal thus goes V → T0 → 0 → TV with the other sign.
 
 While the hands are at their reach limit (`saturated`), their clamped velocity says nothing about
-the partner (the feasibility prototype's FSM sampled V ≈ 0 there and cycled), and the caller
-passes as v the velocity the unclamped hands would take (`core`: eq. (2) without inertia). That
+the partner (an FSM that saw it would sample V ≈ 0 there and cycle), and the caller passes as
+v the velocity the unclamped hands would take (`law`: eq. (2) without inertia). That
 is a partner's force F_h against the limit seen through the damper, F_h/b, so a start needs the
 same force b·v_start as from free hands: a partner who pulls the parked robot's hands against a
 limit starts it that way. In TV and V no braking and no sampling of V take place while saturated
