@@ -37,7 +37,7 @@ def bench_inprocess(sim_seconds: float = 10.0) -> dict:
     sim = Simulator()
     info = sim.model_info()
     state = sim.state()
-    cc = CarryController(CarryCfg(), info, state, sim.description.urdf_path)
+    cc = CarryController(CarryCfg(), info, state, sim.description.urdf_path, timer=time.perf_counter)
     p_leader0 = np.array(info.leader_handle_pos)
     n = round(sim_seconds / info.dt_control)
     step_ms = np.empty(n)
@@ -49,9 +49,9 @@ def bench_inprocess(sim_seconds: float = 10.0) -> dict:
         t0 = time.perf_counter()
         out = cc.step(state)
         t1 = time.perf_counter()
-        work = cc.do_pending_work()
+        worked = cc.do_pending_work()
         step_ms[k] = (t1 - t0) * 1e3
-        work_ms[k] = work
+        work_ms[k] = (time.perf_counter() - t1) * 1e3 if worked else 0.0
         ik_ms[k] = cc.walker.last_solve_ms
         sim.apply_command(out.q_target)
         sim.step_control()

@@ -1,9 +1,11 @@
 """The whole carrying controller, pure: admittance + planner + FSM (Sections III-IV) driving the
 reactive walker and whole-body IK (Section V-A), one control tick at a time.
 
-`CarryController.step(obs)` takes a simulator state (duck-typed: `sim.SimulatorState` or the wire's
-`protocol.messages.SimState`) and returns joint targets and the paper's signals. It opens no
-socket and starts no thread; the zenoh service wraps it.
+`CarryController.step(obs)` takes a simulator state (any `ObsLike`: `sim.SimulatorState` or the
+wire's `protocol.messages.SimState`) and returns joint targets, the tick's
+`protocol.messages.ControllerTelemetry` and the core's own diagnostics. It opens no socket,
+starts no thread and reads no clock; the zenoh service wraps it and stamps the telemetry's
+`cycle_ms`.
 
 One tick:
 
@@ -15,9 +17,10 @@ One tick:
 3. the planner (follower FSM, plan, or passive) gives x_d, V and, by eq. (3), x_0;
 4. the walker is commanded v_walk = V + k_c·dz(x - s_walk - (reach_nominal - walk_lead·V)),
    capped at v_max, zero below v_walk_min. s_walk is the integral of the walk command since the
-   walker last stood, where the body will be: the walker trails it by ~1.1 s, so feeding back
-   the body itself would put that lag in the loop (the prototype's limit cycle); walk_lead·V
-   lets the command run ahead of the hands so that the lagging body keeps them near mid-reach.
+   walker last stood, where the body will be: the body trails it by about a step
+   (`control.walking`), and feeding back the body itself would put that lag in the loop, which
+   then oscillates; walk_lead·V lets the command run ahead of the hands so that the lagging body
+   keeps them near mid-reach.
    It steps as soon as the FSM enters TV (V = ±V_default); the dead band keeps a still leader's
    residual force from making the robot shuffle;
 5. the whole-body IK puts the hands at x and returns the joint targets.
@@ -30,8 +33,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -40,14 +42,14 @@ import numpy as np
 
 from control.config import ControllerCfg, _choice, _coerce, _num, _validate, parse_number
 from control.config import apply_updates as _apply_controller_updates
-from control.law import AdmittanceController, ControllerTelemetry
-from control.planners import FollowerPlanner, LeaderPlanner, PassivePlanner, StandalonePlanner
+from control.fsm import FsmEvent
+from control.law import AdmittanceController, LawOutput
+from control.planners import FollowerPlanner, LeaderPlanner, PassivePlanner, Planner, StandalonePlanner
 from control.primitives import CvpSequence, Primitive
 from control.walk_config import WalkCfg
 from control.walking import ReachLimits, RobotState, WalkCommand, WalkingController, walk_velocity
-
-MODES = ("follower", "leader", "standalone", "passive")
-FSM_STATES = ("0", "TV", "V", "T0")
+from protocol.messages import ControllerTelemetry, Support
+from protocol.vocabulary import FsmState, Mode, PrimitiveKind, values
 
 # The heading may be this far off a world axis [rad] (the reach box is per world axis).
 _AXIS_TOL = math.radians(2.0)
@@ -57,7 +59,7 @@ _AXIS_TOL = math.radians(2.0)
 class CouplingCfg:
     """The glue between the admittance and the walker: reach box, dead band, start mode."""
 
-    mode: str = _choice("follower", MODES)  # mode at start-up
+    mode: Mode = _choice(Mode.FOLLOWER, values(Mode))  # mode at start-up
     # The admittance's reach box lies this far inside the walker's reach limits along the axis, so
     # the IK is never asked for an arm at its joint limits [m].
     reach_margin: float = _num(0.02, 0.0, 0.1)
@@ -65,7 +67,7 @@ class CouplingCfg:
     # is the admittance's answer (F = k·dx) to a 2 N residual at k = 40 N/m.
     reach_deadband: float = _num(0.05, 0.0, 0.2)
     # The walk command leads the hands by walk_lead·V [m] while moving, so that the walker, which
-    # trails its command integral by ~1.2 s, keeps the hands near mid-reach [s].
+    # trails its command integral by about a step, keeps the hands near mid-reach [s].
     walk_lead: float = _num(0.6, 0.0, 3.0)
     # Walk commands slower than this are zero, so that the walker closes its walk and stands
     # instead of shuffling on with millimetre steps (which it does not stop from) [m/s].
@@ -287,49 +289,41 @@ class ObsLike(Protocol):
 
 
 @dataclass(frozen=True)
-class CarryTelemetry:
-    """One tick: the paper's signals along the transport axis and the walker's state."""
+class TickDiagnostics:
+    """What the core knows of a tick besides its telemetry message."""
 
-    tick: int  # the answered state's tick
-    t: float  # [s] the answered state's simulation time
-    mode: str
-    fsm: str  # "0", "TV", "V", "T0"; "0" outside the follower mode
-    x: float  # [m] admittance output, eq. (2)
-    x_d: float  # [m]
-    x_0: float  # [m] eq. (3)
-    X: float  # [m] integral of V
-    v: float  # [m/s] hands' (object) velocity
-    v_d: float  # [m/s]
-    V: float  # [m/s]
-    F: float  # [N] eq. (1), robot on object
-    F_passive: float  # [N] -b·v
-    walking: bool
-    walk_vx: float  # [m/s] walking command along the axis (heading frame)
-    hands_pos: tuple[float, float, float]  # [m] commanded hands' midpoint (world)
-    supports: tuple[tuple[float, float, float, str], ...]  # current then planned (x, y, yaw, side)
     saturated: bool  # hands at the reach box along the axis
     estimating: bool  # still estimating m (hands held)
     m: float  # [kg] robot's share of the object mass (nan while estimating)
     reach: float  # [m] hands minus planned CoM along the axis
-    cycle_ms: float  # [ms] wall time of this step (replans done here included)
-    events: tuple  # FSM transitions of this tick (`fsm.FsmEvent`)
+    events: tuple[FsmEvent, ...]  # FSM transitions of this tick
 
 
 @dataclass(frozen=True)
 class TickOutput:
     q_target: np.ndarray  # [rad] joint order of the model
-    telemetry: CarryTelemetry
+    telemetry: ControllerTelemetry  # cycle_ms is 0: the shell, which reads the clock, stamps it
+    diagnostics: TickDiagnostics
 
 
 def _default_plan(cfg: ControllerCfg) -> CvpSequence:
-    return CvpSequence((Primitive("stay", 0.0, cfg.primitive.T),))
+    return CvpSequence((Primitive(PrimitiveKind.STAY, 0.0, cfg.primitive.T),))
 
 
 class CarryController:
     """Admittance + planner + walker + IK for the robot carrying a beam with a partner."""
 
-    def __init__(self, cfg: CarryCfg, model: ModelLike, obs: ObsLike, urdf_path: str | Path) -> None:
-        """Start at rest from the measured state `obs` (the hands where the IK puts them)."""
+    def __init__(
+        self,
+        cfg: CarryCfg,
+        model: ModelLike,
+        obs: ObsLike,
+        urdf_path: str | Path,
+        timer: Callable[[], float] | None = None,
+    ) -> None:
+        """Start at rest from the measured state `obs` (the hands where the IK puts them).
+
+        `timer` (seconds) times the walker's IK solves (`WalkingController.last_solve_ms`)."""
         if abs(cfg.walk.dt - model.dt_control) > 1e-12:
             raise ValueError(f"walk.dt={cfg.walk.dt!r}: must equal the model's dt_control {model.dt_control!r}")
         self.cfg = cfg
@@ -341,7 +335,7 @@ class CarryController:
             np.asarray(obs.base_pos, dtype=float),
             np.asarray(obs.base_quat, dtype=float),
         )
-        self.walker = WalkingController(cfg.walk, state, urdf_path, joint_names=self.joint_names)
+        self.walker = WalkingController(cfg.walk, state, urdf_path, joint_names=self.joint_names, timer=timer)
         R = self.walker.T_world_trunk[:3, :3]
         yaw = math.atan2(R[1, 0], R[0, 0])
         quarter = round(yaw / (math.pi / 2))
@@ -358,24 +352,22 @@ class CarryController:
         self.admittance = AdmittanceController(cfg.controller)
         self.admittance.reset(self._p_hands0, self.axis)
         self._plan = _default_plan(cfg.controller)
-        self._mode = "follower"
-        self.admittance.set_planner(self._planner_for(cfg.carry.mode))
-        self._mode = cfg.carry.mode
+        self.set_mode(cfg.carry.mode)
         # Where the walker takes the trunk along the axis: the integral of the walk command since
-        # it last stood (the body trails it by ~1.2 s and stops within half a step of it).
+        # it last stood (the body trails it by about a step and stops within half a step of it).
         self._s_walk = float(self.axis @ self.walker.p_world_trunk)
         self._vx = 0.0  # [m/s] the last walk command
         self._supports_wanted = self._footprints_key()
-        self._supports_key: tuple | None = None
-        self._supports: tuple = ()
+        self._supports_key: tuple[int, float | None] | None = None
+        self._supports: tuple[Support, ...] = ()
         self._update_footprints()
-        self.last: CarryTelemetry | None = None
+        self._fsm = FsmState.ZERO  # the FSM state of the last tick
 
     # --------------------------------------------------------------------------- settings
 
     @property
-    def mode(self) -> str:
-        return self._mode
+    def mode(self) -> Mode:
+        return self.admittance.planner.mode
 
     def _set_reach(self, walk: WalkCfg) -> None:
         n = self._reach_nominal
@@ -392,25 +384,26 @@ class CarryController:
         self.walker.cfg = cfg.walk
         self._set_reach(cfg.walk)
 
-    def _planner_for(self, mode: str):
+    def _planner_for(self, mode: Mode) -> Planner:
         c = self.cfg.controller
-        if mode == "follower":
+        if mode is Mode.FOLLOWER:
             return FollowerPlanner(c.follower, c.primitive)
-        if mode == "standalone":
+        if mode is Mode.STANDALONE:
             return StandalonePlanner(self._plan, c.primitive)
-        if mode == "leader":
+        if mode is Mode.LEADER:
             return LeaderPlanner(self._plan, c.primitive, c.leader)
-        if mode == "passive":
-            return PassivePlanner()
-        raise ValueError(f"mode={mode!r}: must be one of {', '.join(MODES)}")
+        return PassivePlanner()
 
-    def set_mode(self, mode: str) -> None:
+    def set_mode(self, mode: Mode) -> None:
         """Switch planners at the next tick without a jump in x_d (Section III-C); the standalone
         and leader modes start the last plan (`set_plan`) from its beginning."""
+        try:
+            mode = Mode(mode)  # a name from outside data may not be a Mode
+        except ValueError:
+            raise ValueError(f"mode={mode!r}: must be one of {', '.join(values(Mode))}") from None
         self.admittance.set_planner(self._planner_for(mode))
-        self._mode = mode
 
-    def set_plan(self, primitives: Sequence[tuple[str, float, float]], start: bool = True) -> float:
+    def set_plan(self, primitives: Sequence[tuple[PrimitiveKind, float, float]], start: bool = True) -> float:
         """Set the CVP sequence of the standalone and leader modes; returns its duration [s].
 
         `primitives` are (kind "change"|"stay", V [m/s], T [s]); invalid input raises ValueError
@@ -418,20 +411,18 @@ class CarryController:
         starts now (from the current x_d).
         """
         try:
-            seq = CvpSequence(tuple(Primitive(str(k), float(V), float(T)) for k, V, T in primitives))
+            seq = CvpSequence(tuple(Primitive(k, float(V), float(T)) for k, V, T in primitives))
         except (TypeError, ValueError) as e:
             raise ValueError(f"primitives: malformed ({e}), expected (kind, V, T) triples") from None
-        seq.validate(self.cfg.controller.primitive)
-        self._plan = seq
-        if start and self._mode in ("standalone", "leader"):
-            self.set_mode(self._mode)
-        return seq.duration
+        self._plan = seq.validate(self.cfg.controller.primitive)
+        if start and self.mode in (Mode.STANDALONE, Mode.LEADER):
+            self.set_mode(self.mode)
+        return self._plan.duration
 
     # ------------------------------------------------------------------------------ the tick
 
     def step(self, obs: ObsLike) -> TickOutput:
-        """One control tick from the measured state `obs`: joint targets and telemetry."""
-        t0 = time.perf_counter()
+        """One control tick from the measured state `obs`: joint targets, telemetry, diagnostics."""
         cfg, wc, a = self.cfg, self.walker, self.axis
         wl, wr = obs.wrench_left, obs.wrench_right
         F_meas = np.array([wl[0] + wr[0], wl[1] + wr[1], wl[2] + wr[2]], dtype=float)
@@ -439,74 +430,76 @@ class CarryController:
         box = self._reach_box(s_body)
         # A walker closing its walk (zero command, still stepping) pushes the beam with its own
         # stopping body, which the wrists read as the partner: no FSM start from state 0 then.
-        closing = wc.is_walking and self._vx == 0.0 and (self.last is None or self.last.fsm == "0")
-        tel: ControllerTelemetry = self.admittance.step(F_meas, self.dt, reach=box, hold=closing)
+        closing = wc.is_walking and self._vx == 0.0 and self._fsm is FsmState.ZERO
+        law: LawOutput = self.admittance.step(F_meas, self.dt, reach=box, hold=closing)
+        fsm = FsmState.ZERO if law.fsm is None else law.fsm  # "0" outside the follower mode
         if not wc.is_walking:
             self._s_walk = s_body
-        if tel.estimating:
+        if law.estimating:
             vx = 0.0
         else:
             c = cfg.carry
             # In T0 the plan brakes to V = 0 whatever the object does next; the body must keep
             # the hands in reach all the same, so it follows the object's velocity (a partner
-            # who reverses already moves it the other way, and the walker lags ~1.1 s).
-            V_walk = tel.V
-            if tel.fsm == "T0":
-                V_walk = tel.v_object
-            elif tel.fsm == "0":
+            # who reverses already moves it the other way, and the walker lags it).
+            V_walk = law.V
+            if law.fsm is FsmState.T0:
+                V_walk = law.v_object
+            elif law.fsm is FsmState.ZERO:  # the follower's state 0; other planners walk at their V
                 v_start = cfg.controller.follower.v_start
-                V_walk = math.copysign(max(abs(tel.v_object) - v_start, 0.0), tel.v_object)
-            err = tel.x - self._s_walk - (self.reach.nominal - c.walk_lead * V_walk)
+                V_walk = math.copysign(max(abs(law.v_object) - v_start, 0.0), law.v_object)
+            err = law.x - self._s_walk - (self.reach.nominal - c.walk_lead * V_walk)
             dz = math.copysign(max(abs(err) - c.reach_deadband, 0.0), err)
             vx = walk_velocity(V_walk, self.reach.nominal + dz, 0.0, self.reach, cfg.walk.k_c, cfg.walk.v_max)
             if abs(vx) < c.v_walk_min:
                 vx = 0.0
         self._s_walk += vx * self.dt
         self._vx = vx
-        # The command is in the heading frame: forward = the transport axis.
         if self._supports_key != self._supports_wanted:
             self._update_footprints()  # do_pending_work was skipped: same result, computed here
-        q = wc.step(WalkCommand(vx), tel.x_world)
+        # The command is in the heading frame: forward = the transport axis.
+        q = wc.step(WalkCommand(vx), law.x_world)
         self._supports_wanted = self._footprints_key()
-        out = CarryTelemetry(
-            tick=int(obs.tick),
+        self._fsm = fsm
+        telemetry = ControllerTelemetry(
             t=float(obs.t),
-            mode=self._mode,
-            fsm=tel.fsm if tel.fsm in FSM_STATES else "0",
-            x=tel.x,
-            x_d=tel.x_d,
-            x_0=tel.x_0,
-            X=tel.X,
-            v=tel.v,
-            v_d=tel.v_d,
-            V=tel.V,
-            F=tel.F,
-            F_passive=tel.F_passive,
+            tick=int(obs.tick),
+            mode=self.mode,
+            fsm=fsm,
+            x=law.x,
+            x_d=law.x_d,
+            x_0=law.x_0,
+            X=law.X,
+            xdot=law.v,
+            v_d=law.v_d,
+            V=law.V,
+            F=law.F,
+            F_passive=law.F_passive,
+            cycle_ms=0.0,
             walking=wc.is_walking,
             walk_vx=vx,
-            hands_pos=(float(tel.x_world[0]), float(tel.x_world[1]), float(tel.x_world[2])),
+            hands_pos=(float(law.x_world[0]), float(law.x_world[1]), float(law.x_world[2])),
             supports=self._supports,
-            saturated=tel.saturated,
-            estimating=tel.estimating,
-            m=tel.m,
-            reach=tel.x - s_body,
-            cycle_ms=(time.perf_counter() - t0) * 1e3,
-            events=tel.events,
         )
-        self.last = out
-        return TickOutput(q, out)
+        diagnostics = TickDiagnostics(
+            saturated=law.saturated,
+            estimating=law.estimating,
+            m=law.m,
+            reach=law.x - s_body,
+            events=law.events,
+        )
+        return TickOutput(q, telemetry, diagnostics)
 
-    def do_pending_work(self) -> float:
+    def do_pending_work(self) -> bool:
         """Slow work between ticks: a requested walking replan, and the footprints telemetry
-        after a plan or support change; returns its wall time [ms] (0 when there was none).
+        after a plan or support change; returns whether there was any.
 
         Optional: what is not done here is done by the next `step`, with the same result."""
-        ms = self.walker.do_pending_work()
+        worked = self.walker.do_pending_work()
         if self._supports_key != self._supports_wanted:
-            t0 = time.perf_counter()
             self._update_footprints()
-            ms += (time.perf_counter() - t0) * 1e3
-        return ms
+            worked = True
+        return worked
 
     # ------------------------------------------------------------------------------ internals
 
@@ -525,15 +518,15 @@ class CarryController:
             lo[i], hi[i] = -hi_s, -lo_s
         return lo, hi
 
-    def _footprints_key(self) -> tuple:
+    def _footprints_key(self) -> tuple[int, float | None]:
         """Changes when the plan or the current support does (what the footprints depend on)."""
-        wc = self.walker
-        traj = wc._traj
-        return (wc.n_plans, traj is not None and traj.get_support(min(wc.t, traj.t_end)).t_start)
+        return (self.walker.n_plans, self.walker.support_t_start)
 
     def _update_footprints(self) -> None:
-        """Current and planned supports as of the last tick (0.4-0.8 ms, so kept out of `step`:
-        the telemetry's supports are those at the end of the previous tick)."""
+        """Current and planned supports as of the last tick (slow next to a tick, so kept out of
+        `step`: the telemetry's supports are those at the end of the previous tick)."""
         fp = self.walker.footprints()
-        self._supports = tuple((f.x, f.y, f.yaw, f.side) for group in (fp.current, *fp.planned) for f in group)
+        self._supports = tuple(
+            Support(x=f.x, y=f.y, yaw=f.yaw, side=f.side) for group in (fp.current, *fp.planned) for f in group
+        )
         self._supports_key = self._supports_wanted

@@ -10,7 +10,7 @@ tick (zero-order hold, so x trails a ramp x_d by about dt/2):
    partner), the velocity the unclamped hands would take: eq. (2) without its inertia term,
    b·v_free = F_h + k(x_0 - x), with x_0 held from the previous tick;
 3. the planner steps from the new x, ẋ; with a reach box and an axis along a world axis, x_d is
-   kept inside the box too (a planner with `shift_x_d`): a plan that runs ahead of the hands'
+   kept inside the box too (a `ShiftablePlanner`): a plan that runs ahead of the hands'
    reach would otherwise leave a lasting k·(x_d - x) force once the motion is over;
 4. eq. (3) (or the planner's override) gives x_0.
 
@@ -27,7 +27,8 @@ import numpy as np
 from control.admittance import Admittance, equilibrium_trajectory, impedance_force
 from control.config import ControllerCfg
 from control.fsm import FsmEvent
-from control.planners import FollowerPlanner, Planner, PlannerObs, PlanOutput
+from control.planners import FollowerPlanner, Planner, PlannerObs, PlanOutput, ShiftablePlanner
+from protocol.vocabulary import FsmState, Mode
 
 # An axis component below this does not count the reach bound on that world axis as saturating the
 # transport motion.
@@ -35,8 +36,8 @@ _AXIS_EPS = 1e-6
 
 
 @dataclass(frozen=True)
-class ControllerTelemetry:
-    """One tick of the controller: scalars along the transport axis, plus the hands' command."""
+class LawOutput:
+    """One tick of the control law: scalars along the transport axis, plus the hands' command."""
 
     t: float  # [s] since reset
     x: float  # hands (object) position [m]
@@ -51,8 +52,8 @@ class ControllerTelemetry:
     V: float  # primitive velocity [m/s]
     F: float  # eq. (1): force the robot applies on the object [N]
     F_passive: float  # -b·v, the force of a passive damper (Fig. 7) [N]
-    fsm: str  # follower FSM state, "" for other planners
-    planner: str
+    fsm: FsmState | None  # follower FSM state, None for the other planners
+    planner: Mode  # the mode of the planner that planned this tick
     saturated: bool  # hands clamped to the reach box along the axis this tick
     estimating: bool  # still estimating m; the hands are held still
     m: float  # robot's share of the object mass [kg], nan while estimating
@@ -106,7 +107,7 @@ class AdmittanceController:
         lo, hi = float(np.asarray(lo_world)[i]), float(np.asarray(hi_world)[i])
         return (lo, hi) if self.axis[i] > 0 else (-hi, -lo)
 
-    def step(self, F_meas_world, dt: float, reach=None, hold: bool = False) -> ControllerTelemetry:
+    def step(self, F_meas_world, dt: float, reach=None, hold: bool = False) -> LawOutput:
         """One tick of dt [s] from F_meas_world, the sum of the wrist forces robot-on-beam [N].
 
         `reach` is an optional (x_min_world, x_max_world) box for the hands [m] (anti-windup).
@@ -134,9 +135,9 @@ class AdmittanceController:
                 b_axis, k_axis = float(a @ (adm.b * a)), float(a @ (adm.k * a))
                 v_free = (-F_axis + k_axis * float(a @ (self._x_0_world - x))) / b_axis
             plan = self.planner.step(PlannerObs(s, v, F_axis, saturated, hold, v_free), dt)
-            if reach is not None and hasattr(self.planner, "shift_x_d"):
-                bounds = self._axis_bounds(*reach)
-                if bounds is not None and not bounds[0] <= plan.x_d <= bounds[1]:
+            bounds = None if reach is None else self._axis_bounds(*reach)
+            if bounds is not None and not bounds[0] <= plan.x_d <= bounds[1]:
+                if isinstance(self.planner, ShiftablePlanner):
                     plan = self.planner.shift_x_d(min(max(plan.x_d, bounds[0]), bounds[1]) - plan.x_d)
             self._last = plan
         if plan.x_0 is not None:
@@ -149,7 +150,7 @@ class AdmittanceController:
             )
         self._x_0_world = x_0_world
         F = float(a @ impedance_force(x, xdot, x_0_world, adm.k, adm.b))
-        return ControllerTelemetry(
+        return LawOutput(
             t=self.t,
             x=s,
             x_d=plan.x_d,
@@ -162,7 +163,7 @@ class AdmittanceController:
             F=F,
             F_passive=float(a @ (-adm.b * xdot)),
             fsm=plan.fsm_state,
-            planner=self.planner.name,
+            planner=self.planner.mode,
             saturated=saturated,
             estimating=adm.estimating,
             m=float("nan") if adm.m is None else adm.m,

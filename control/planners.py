@@ -2,7 +2,7 @@
 
 A planner works on scalars along the transport axis: it observes the hands' position x [m],
 velocity v [m/s] and the force F [N] the robot applies on the beam along the axis, and produces the
-desired motion x_d, v_d, a_d (turned into x_0 by eq. (3) in `core.AdmittanceController`), the
+desired motion x_d, v_d, a_d (turned into x_0 by eq. (3) in `law.AdmittanceController`), the
 primitives trajectory X and its velocity V. A planner may override x_0 directly (`PassivePlanner`).
 
 Every planner starts from the (x_d, v_d, a_d) handed to `reset`, so that switching planners at run
@@ -14,11 +14,12 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 from control.config import ControllerCfg, FollowerCfg, LeaderCfg, PrimitiveCfg
 from control.fsm import FollowerFsm, FsmEvent
 from control.primitives import CvpSequence, Interpolator
+from protocol.vocabulary import FsmState, Mode, PrimitiveKind
 
 # The sequence clock sums dt's; this absorbs the rounding of, e.g., 300 × 0.01 against 3 s.
 _TIME_EPS = 1e-9  # [s]
@@ -47,13 +48,13 @@ class PlanOutput:
     X: float  # primitives trajectory, the integral of V [m]
     V: float  # current primitive velocity [m/s]
     x_0: float | None = None  # equilibrium position overriding eq. (3) when set [m]
-    fsm_state: str = ""  # the follower FSM's state, "" for the other planners
+    fsm_state: FsmState | None = None  # the follower FSM's state, None for the other planners
     v_fsm: float | None = None  # the object velocity the follower FSM saw [m/s], None for others
     events: tuple[FsmEvent, ...] = ()
 
 
 class Planner(Protocol):
-    name: str
+    mode: Mode  # the controller mode this planner implements
 
     def reset(self, x_d: float, v_d: float = 0.0, a_d: float = 0.0) -> None:
         """Start the plan from the desired state (x_d, v_d, a_d)."""
@@ -63,6 +64,14 @@ class Planner(Protocol):
 
     def set_cfg(self, cfg: ControllerCfg) -> None:
         """Use new settings from the next step on, keeping the plan's state."""
+
+
+@runtime_checkable
+class ShiftablePlanner(Planner, Protocol):
+    """A planner whose x_d the controller can move, to keep it inside the hands' reach."""
+
+    def shift_x_d(self, dx: float) -> PlanOutput:
+        """Move x_d by dx [m] (the reach anti-windup); returns the shifted output of this step."""
 
 
 def _plan(interp: Interpolator, **extra) -> PlanOutput:
@@ -78,7 +87,7 @@ class FollowerPlanner:
     started at v_d and held on `hold` steps.
     """
 
-    name = "follower"
+    mode = Mode.FOLLOWER
 
     def __init__(self, follower: FollowerCfg, primitive: PrimitiveCfg):
         self.fsm = FollowerFsm(follower)
@@ -109,7 +118,7 @@ class FollowerPlanner:
         out = self.fsm.step(self.v_filtered, dt, obs.saturated, obs.hold)
         self.interp.set_target(out.V, self.fsm.cfg.T)
         self.interp.step(dt)
-        self._out = _plan(self.interp, fsm_state=out.state.value, v_fsm=self.v_filtered, events=out.events)
+        self._out = _plan(self.interp, fsm_state=out.state, v_fsm=self.v_filtered, events=out.events)
         return self._out
 
 
@@ -130,7 +139,7 @@ class _SequenceClock:
         start = 0.0
         for p in self.sequence.primitives:
             if self.tau + _TIME_EPS < start + p.T:
-                return p.V, p.T if p.kind == "change" else self.T_default
+                return p.V, p.T if p.kind is PrimitiveKind.CHANGE else self.T_default
             start += p.T
         return 0.0, self.T_default
 
@@ -143,7 +152,7 @@ class _SequenceClock:
 class StandalonePlanner:
     """Executes a CVP sequence from the moment of `reset` (Section IV-A, standalone mode)."""
 
-    name = "standalone"
+    mode = Mode.STANDALONE
 
     def __init__(self, sequence: CvpSequence, primitive: PrimitiveCfg):
         self.clock = _SequenceClock(sequence, primitive)
@@ -185,7 +194,7 @@ class LeaderPlanner:
     changes of alpha·V_seq over the primitive's T.
     """
 
-    name = "leader"
+    mode = Mode.LEADER
 
     def __init__(self, sequence: CvpSequence, primitive: PrimitiveCfg, leader: LeaderCfg):
         self.cfg = leader
@@ -233,7 +242,7 @@ class PassivePlanner:
     keeping that offset, so that switching to and from this planner leaves x_d continuous.
     """
 
-    name = "passive"
+    mode = Mode.PASSIVE
 
     def __init__(self) -> None:
         self.reset(0.0)

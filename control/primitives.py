@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 from control.config import PrimitiveCfg
+from protocol.vocabulary import PrimitiveKind, values
 
 
 @lru_cache(maxsize=64)
@@ -125,14 +126,11 @@ class Interpolator:
         self.a_d = (self.a_d - w * c * dt) * decay
 
 
-PRIMITIVE_KINDS = ("change", "stay")
-
-
 @dataclass(frozen=True)
 class Primitive:
     """One motion primitive: "change" to V [m/s] in T [s], or "stay" at V [m/s] for T [s]."""
 
-    kind: str
+    kind: PrimitiveKind
     V: float
     T: float
 
@@ -149,15 +147,16 @@ class CvpSequence:
     axis: tuple[float, float, float] | None = None
 
     def validate(self, cfg: PrimitiveCfg) -> CvpSequence:
-        """Return self if valid against cfg's limits, else raise ValueError saying which field and why."""
+        """The sequence, its kinds as `PrimitiveKind`, if valid against cfg's limits; else raise
+        ValueError saying which field and why."""
         if not self.primitives:
             raise ValueError("primitives: empty sequence")
         if len(self.primitives) > cfg.max_primitives:
             raise ValueError(f"primitives: {len(self.primitives)} primitives, at most {cfg.max_primitives}")
         for i, p in enumerate(self.primitives):
             where = f"primitives[{i}]"
-            if p.kind not in PRIMITIVE_KINDS:
-                raise ValueError(f"{where}.kind={p.kind!r}: must be one of {', '.join(PRIMITIVE_KINDS)}")
+            if p.kind not in values(PrimitiveKind):  # a sequence built from outside data
+                raise ValueError(f"{where}.kind={p.kind!r}: must be one of {', '.join(values(PrimitiveKind))}")
             for name, value in (("V", p.V), ("T", p.T)):
                 if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
                     raise ValueError(f"{where}.{name}={value!r}: not a finite number")
@@ -172,7 +171,8 @@ class CvpSequence:
                 raise ValueError(f"axis={self.axis!r}: must be 3 finite numbers")
             if math.hypot(*self.axis) < 1e-6:
                 raise ValueError(f"axis={self.axis!r}: must have a nonzero length")
-        return self
+        typed = tuple(dataclasses.replace(p, kind=PrimitiveKind(p.kind)) for p in self.primitives)
+        return dataclasses.replace(self, primitives=typed)
 
     @classmethod
     def from_dict(cls, d: Mapping, cfg: PrimitiveCfg) -> CvpSequence:

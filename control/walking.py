@@ -1,13 +1,16 @@
 """Walking + whole-body IK core of the controller: placo's walk pattern generator and IK on Talos.
 
-A pure object, no socket, no thread: `WalkingController.step(cmd, p_world_hands)` is called once
-per control tick (`WalkCfg.dt`) with a walking velocity command and the desired world position
-of the hands' midpoint (the admittance output x), and returns joint position targets.
+A pure object, no socket, no thread, no clock read (a caller that wants the IK solve's wall time
+passes a `timer`): `WalkingController.step(cmd, p_world_hands)` is called once per control tick
+(`WalkCfg.dt`) with a walking velocity command and the desired world position of the hands'
+midpoint (the admittance output x), and returns joint position targets.
 
-Reactive walking follows the sequence of the shared notes (placo 0.10.2): a fresh plan starts a
-walk from standing; while walking, a replan from the current command at most every
-`replan_period` when `can_replan_supports`; after `stop_delay` of zero command one closing step
-(`configure(0, 0, 0, 1)`), then the end of the trajectory is held.
+Reactive walking on placo 0.10.2: a fresh plan starts a walk from standing; while walking, a
+replan from the current command at most every `replan_period` when `can_replan_supports`; after
+`stop_delay` of zero command one closing step (`configure(0, 0, 0, 1)`), then the end of the
+trajectory is held. The planned body trails the integral of the velocity command by about one
+step period, since the foot in the air keeps its landing spot: a caller that feeds the body's
+position back into the command puts that lag in its loop.
 
 Replanning never runs inside `step`'s budget when the caller uses `do_pending_work()`: a (re)plan
 requested at tick k is computed by `do_pending_work()`, which the service calls after publishing
@@ -15,19 +18,16 @@ tick k's targets (the idle part of the period), and applied at tick k + d (`repl
 If it has not been computed by then, `step` computes it first, so the outputs are the same
 either way: identical inputs give identical targets (lockstep determinism).
 
-Why not a child process owning the planner: with N = 3 planned steps a replan measured 2.5 ms
-p50, 3.2 ms p99 (N = 2: 1.6 ms, N = 4: 3.8 ms, same CoM trace within 1 mm), and `step` itself
-0.14 ms p50 / 0.24 ms p99 (IK solve 0.07 ms), so tick + replan fit inside one 5 ms period; a
-child would add a ~0.5 ms round trip, must ship trajectory samples (`WPGTrajectory` does not
-pickle) and would duplicate the robot model. Measured by tests/unit/test_walking.py
-(test_timing_report, `pytest -s`).
+The planner runs in this process, between ticks, not in a child process: a tick and a replan
+fit together in one control period, and a child would add a round trip to every replan, would
+have to ship trajectory samples (`WPGTrajectory` does not pickle) and would hold a second robot
+model.
 """
 
 from __future__ import annotations
 
-import time
 import xml.etree.ElementTree as ET
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -36,6 +36,7 @@ import numpy as np
 import placo
 
 from control.walk_config import WalkCfg
+from protocol.vocabulary import FootSide
 
 __all__ = [
     "Footprint",
@@ -84,7 +85,7 @@ class ReachLimits:
 class Footprint:
     """One foot on the floor: world position and yaw."""
 
-    side: str  # "left" or "right"
+    side: FootSide  # LEFT or RIGHT
     x: float  # [m]
     y: float  # [m]
     yaw: float  # [rad]
@@ -141,12 +142,12 @@ def _R_z(yaw: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-def _frame_footprint(side: str, T: np.ndarray) -> Footprint:
+def _frame_footprint(side: FootSide, T: np.ndarray) -> Footprint:
     return Footprint(side, float(T[0, 3]), float(T[1, 3]), float(np.arctan2(T[1, 0], T[0, 0])))
 
 
 def _footprint(footstep) -> Footprint:
-    side = "left" if footstep.side == placo.HumanoidRobot_Side.left else "right"
+    side = FootSide.LEFT if footstep.side == placo.HumanoidRobot_Side.left else FootSide.RIGHT
     return _frame_footprint(side, footstep.frame)
 
 
@@ -162,7 +163,6 @@ class _Request:
     T_world_right: np.ndarray | None = None
     p_world_com: np.ndarray | None = None
     result: object = None  # the new WPGTrajectory once computed
-    compute_ms: float = 0.0
     error: str | None = None  # why placo refused to (re)plan, if it did
 
 
@@ -175,13 +175,16 @@ class WalkingController:
         state: RobotState,
         urdf_path: str | Path,
         joint_names: Sequence[str] | None = None,
+        timer: Callable[[], float] | None = None,
     ) -> None:
         """Build the placo robot, planner and IK, starting from the measured `state`.
 
         `joint_names` is the order of `state.q` and of the returned targets (default: the
         URDF's revolute joints in file order; MuJoCo's order from the same URDF differs).
+        `timer` (seconds, e.g. `time.perf_counter`) times each IK solve into `last_solve_ms`.
         """
         self.cfg = cfg
+        self._timer = timer
         self.joint_names = list(joint_names) if joint_names is not None else urdf_joint_names(urdf_path)
         self.robot = placo.HumanoidRobot(str(urdf_path), placo.Flags.ignore_collisions)
         self._q_index = np.array([self.robot.get_joint_offset(n) for n in self.joint_names])
@@ -216,9 +219,7 @@ class WalkingController:
         self._request: _Request | None = None
         self.n_failed_plans = 0  # (re)plans placo refused (the walk went on on the last trajectory)
         self.last_plan_error: str | None = None
-        self.last_step_ms = 0.0  # wall time of the last step() [ms]
-        self.last_solve_ms = 0.0  # wall time of its IK solve [ms]
-        self.last_plan_ms = 0.0  # wall time of the last (re)plan [ms]
+        self.last_solve_ms = 0.0  # wall time of the last IK solve [ms], with a `timer` only
         self.n_plans = 0
 
     # ----------------------------------------------------------------------------------- setup
@@ -331,6 +332,14 @@ class WalkingController:
         """The hands' midpoint target of the last tick [m]."""
         return self._p_world_hands.copy()
 
+    @property
+    def support_t_start(self) -> float | None:
+        """When the support the robot stands on began [s], None when standing (no trajectory):
+        it changes at each support change, as the footprints do."""
+        if self._traj is None:
+            return None
+        return float(self._current_support().t_start)
+
     def hand_targets(self) -> dict[str, np.ndarray]:
         """The left/right hand frame targets (4x4) of the last tick."""
         return {side: np.array(task.T_world_frame) for side, task in self._hand_tasks.items()}
@@ -344,12 +353,11 @@ class WalkingController:
         if self._traj is None:
             return Footprints(
                 (
-                    _frame_footprint("left", np.array(self.tasks.left_foot_task.T_world_frame)),
-                    _frame_footprint("right", np.array(self.tasks.right_foot_task.T_world_frame)),
+                    _frame_footprint(FootSide.LEFT, np.array(self.tasks.left_foot_task.T_world_frame)),
+                    _frame_footprint(FootSide.RIGHT, np.array(self.tasks.right_foot_task.T_world_frame)),
                 )
             )
-        t = min(self.t, self._traj.t_end)
-        current = self._traj.get_support(t)
+        current = self._current_support()
         planned = tuple(
             tuple(_footprint(fs) for fs in s.footsteps)
             for s in self._traj.get_supports()
@@ -362,7 +370,6 @@ class WalkingController:
     def step(self, cmd: WalkCommand, p_world_hands: np.ndarray | None = None) -> np.ndarray:
         """Advance one tick: follow `cmd`, put the hands' midpoint at `p_world_hands` (world, [m];
         None keeps the last target); return joint position targets in `joint_names` order."""
-        t0 = time.perf_counter()
         self.k += 1
         self.t = self.k * self.cfg.dt
         if self._request is not None and self._request.k_apply <= self.k:
@@ -387,22 +394,19 @@ class WalkingController:
             T[:3, 3] = self._p_world_hands + R_dyaw @ self._hand_offsets[side]
             task.T_world_frame = T
 
-        t1 = time.perf_counter()
+        t1 = self._timer() if self._timer is not None else 0.0
         self.solver.solve(True)
         self.robot.update_kinematics()
-        self.last_solve_ms = (time.perf_counter() - t1) * 1e3
-        q = self.q_targets()
-        self.last_step_ms = (time.perf_counter() - t0) * 1e3
-        return q
+        if self._timer is not None:
+            self.last_solve_ms = (self._timer() - t1) * 1e3
+        return self.q_targets()
 
-    def do_pending_work(self) -> float:
-        """Compute a requested (re)plan now (call after publishing a tick's targets).
-
-        Returns its wall time [ms] (0 when there was nothing to do)."""
+    def do_pending_work(self) -> bool:
+        """Compute a requested (re)plan now (call after publishing a tick's targets); returns
+        whether there was one to compute."""
         req = self._request
         if req is None or req.result is not None or req.error is not None:
-            return 0.0
-        t0 = time.perf_counter()
+            return False
         t_apply = req.k_apply * self.cfg.dt
         self.planner.configure(*req.step, req.n_steps)
         try:
@@ -421,10 +425,13 @@ class WalkingController:
             # at the next replan period. Deterministic, like the rest of the planning.
             req.error = self.last_plan_error = str(exc)
             self.n_failed_plans += 1
-        req.compute_ms = (time.perf_counter() - t0) * 1e3
-        return req.compute_ms
+        return True
 
     # ------------------------------------------------------------------------------ internals
+
+    def _current_support(self):
+        """The trajectory's support at the last tick (its last one once the tick is past its end)."""
+        return self._traj.get_support(min(self.t, self._traj.t_end))
 
     def _apply_request(self) -> None:
         req = self._request
@@ -438,7 +445,6 @@ class WalkingController:
         self._traj = req.result
         self._t_last_replan = req.k_apply * self.cfg.dt
         self._stopping = req.n_steps == 1 and req.step == (0.0, 0.0, 0.0)
-        self.last_plan_ms = req.compute_ms
         self.n_plans += 1
         self._request = None
 
@@ -449,9 +455,8 @@ class WalkingController:
         placo refuses double supports, but then a command that arrives during a double support
         (or in the last replan period before it) is only taken at the next single support, whose
         swing foot already flies to the landing spot planned from the old command: the body then
-        goes on the old way for two steps (a reversal +0.15 -> -0.18 m/s overshot 24 cm, the CoM
-        turning back 1.8 s later, instead of 12 cm and 1.0 s). In a double support no foot is in
-        the air, so the next swing can take the new command; see `_replan_supports`.
+        goes on the old way for two steps instead of one. In a double support no foot is in the
+        air, so the next swing can take the new command; see `_replan_supports`.
         """
         traj = self._traj
         if self.walk.can_replan_supports(traj, t):

@@ -10,16 +10,16 @@ ticks restart (a reset or a new simulator) and, when itself restarted, picks up 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 
 import zenoh
 
-from control.carry import CarryCfg, CarryController, CarryTelemetry, apply_updates, params
+from control.carry import CarryCfg, CarryController, apply_updates, params
 from protocol.client import QueryFailed, RigClient
 from protocol.codec import ProtocolError, decode, encode
 from protocol.keys import DEFAULT_RIG
 from protocol.messages import (
-    MODES,
     ConfigReply,
     ControllerTelemetry,
     ModeReply,
@@ -28,16 +28,16 @@ from protocol.messages import (
     RobotCommand,
     SimModel,
     SimState,
-    Support,
 )
 from protocol.session import ZenohCfg, add_zenoh_args, zenoh_cfg_from_args
+from protocol.vocabulary import Mode, PrimitiveKind, values
 from robot.description import load_description
 from services.runtime import Inbox, LatestSlot, Received, Service, reply, reply_error, setup_logging
 
 
 def add_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rig", default=DEFAULT_RIG)
-    parser.add_argument("--control-mode", choices=MODES, default="follower",
+    parser.add_argument("--control-mode", choices=values(Mode), default=Mode.FOLLOWER.value,
                         help="planner at start (--mode is the zenoh session mode)")
     parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                         help="set a gain or planner parameter at start (repeatable), e.g. --set k_xy=40")
@@ -55,20 +55,15 @@ def parse_assignments(items: list[str]) -> dict[str, str]:
     return out
 
 
-def telemetry_message(tel: CarryTelemetry, cycle_ms: float) -> ControllerTelemetry:
-    return ControllerTelemetry(
-        t=tel.t, tick=tel.tick, mode=tel.mode, fsm=tel.fsm, x=tel.x, x_d=tel.x_d, x_0=tel.x_0, X=tel.X,
-        xdot=tel.v, v_d=tel.v_d, V=tel.V, F=tel.F, F_passive=tel.F_passive, cycle_ms=cycle_ms,
-        walking=bool(tel.walking), walk_vx=float(tel.walk_vx), hands_pos=tuple(float(v) for v in tel.hands_pos),
-        supports=tuple(Support(x=float(x), y=float(y), yaw=float(yaw), side=str(side))
-                       for x, y, yaw, side in tel.supports),
-    )
+def with_cycle_ms(tel: ControllerTelemetry, cycle_ms: float) -> ControllerTelemetry:
+    """The core's telemetry stamped with the tick's compute time [ms], which only the shell reads."""
+    return dataclasses.replace(tel, cycle_ms=cycle_ms)
 
 
 class ControllerService:
     """The zenoh shell around one `CarryController`."""
 
-    def __init__(self, rig: str, zcfg: ZenohCfg, mode: str, cfg: CarryCfg, log) -> None:
+    def __init__(self, rig: str, zcfg: ZenohCfg, mode: Mode, cfg: CarryCfg, log) -> None:
         self.log = log
         self.cfg = cfg
         self.mode = mode
@@ -87,7 +82,7 @@ class ControllerService:
         self.core: CarryController | None = None
         self.last_tick = -1
         self.t_sim = 0.0  # [s] simulation time of the last answered state
-        self.plan: tuple[tuple[str, float, float], ...] = ()
+        self.plan: tuple[tuple[PrimitiveKind, float, float], ...] = ()
 
     # -- set-up -----------------------------------------------------------------------------
     def _fetch_model(self) -> SimModel | None:
@@ -105,7 +100,7 @@ class ControllerService:
             self.model = model
         t0 = time.perf_counter()
         self.core = CarryController(self.cfg, self.model, state, self.urdf_path)
-        if self.mode != "follower":
+        if self.mode is not Mode.FOLLOWER:
             self.core.set_mode(self.mode)
         if self.plan:
             self.core.set_plan(self.plan)
@@ -134,13 +129,15 @@ class ControllerService:
     def _mode_query(self, query: zenoh.Query, t: float) -> None:
         value = query.parameters.get("set")
         if value is not None:
-            if value not in MODES:
-                raise ValueError(f"parameter 'set': {value!r} is not one of {', '.join(MODES)}")
+            try:
+                mode = Mode(value)
+            except ValueError:
+                raise ValueError(f"parameter 'set': {value!r} is not one of {', '.join(values(Mode))}") from None
             if self.core is not None:
-                self.core.set_mode(value)
-            if value != self.mode:
-                self.log.info("mode %s -> %s", self.mode, value)
-            self.mode = value
+                self.core.set_mode(mode)
+            if mode is not self.mode:
+                self.log.info("mode %s -> %s", self.mode, mode)
+            self.mode = mode
         reply(query, ModeReply(t=t, mode=self.mode))
 
     def _config_query(self, query: zenoh.Query, t: float) -> None:
@@ -160,7 +157,7 @@ class ControllerService:
         plan = decode(str(query.key_expr), Plan, query.payload.to_bytes())
         if not plan.primitives:
             raise ValueError("field 'primitives': the sequence is empty")
-        prims = tuple((p.kind, p.V, p.T) for p in plan.primitives)
+        prims = tuple((PrimitiveKind(p.kind), p.V, p.T) for p in plan.primitives)  # the codec checked kind
         duration = self.core.set_plan(prims) if self.core is not None else sum(p.T for p in plan.primitives)
         self.plan = prims
         self.log.info("plan of %d primitives (%.1f s) accepted", len(prims), duration)
@@ -195,7 +192,7 @@ class ControllerService:
             cycle_ms = 1e3 * (time.perf_counter() - t0)
             # the numpy array as it is: the encoder converts float arrays in C
             self.command_pub.put(encode(RobotCommand(t=state.t, tick=state.tick, q=out.q_target)))  # type: ignore[arg-type]
-            self.telemetry_pub.put(encode(telemetry_message(out.telemetry, cycle_ms)))
+            self.telemetry_pub.put(encode(with_cycle_ms(out.telemetry, cycle_ms)))
             self.last_tick = state.tick
             self.t_sim = state.t
             failed = self.core.walker.n_failed_plans
@@ -211,7 +208,7 @@ class ControllerService:
 def run(args: argparse.Namespace) -> int:
     log = setup_logging("controller", args.verbose)
     cfg = apply_updates(CarryCfg(), parse_assignments(args.set)) if args.set else CarryCfg()
-    service = ControllerService(args.rig, zenoh_cfg_from_args(args), args.control_mode, cfg, log)
+    service = ControllerService(args.rig, zenoh_cfg_from_args(args), Mode(args.control_mode), cfg, log)
     try:
         service.run()
     finally:

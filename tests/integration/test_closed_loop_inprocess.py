@@ -52,7 +52,7 @@ def closed_loop(sim: Simulator, mode: str, profile=PROFILE) -> dict:
         cc.do_pending_work()
         sim.step_control()
         state = sim.state()
-        events += [(out.telemetry.t, e) for e in out.telemetry.events]
+        events += [(out.telemetry.t, e) for e in out.diagnostics.events]
         t.append(state.t)
         F.append(np.linalg.norm(state.leader_force[:2]))
         tilt.append(tilt_deg(state.base_quat))

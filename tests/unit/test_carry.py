@@ -52,19 +52,19 @@ def test_construction_and_first_tick_match_the_standing_robot(sim):
     assert out.q_target.shape == (len(sim.joint_names),)
     np.testing.assert_allclose(out.q_target, sim.state().q, atol=1e-3)  # starts from the measured q
     tel = out.telemetry
-    assert tel.mode == "follower" and tel.fsm == "0" and tel.estimating
+    assert tel.mode == "follower" and tel.fsm == "0" and out.diagnostics.estimating
     assert not tel.walking and tel.walk_vx == 0.0
     hands = np.mean([sim.model_info().hand_left, sim.model_info().hand_right], axis=0)
     assert np.linalg.norm(np.array(tel.hands_pos) - hands) < 0.01  # IK hands vs simulated grasp [m]
-    assert {s[3] for s in tel.supports} == {"left", "right"}
+    assert {s.side for s in tel.supports} == {"left", "right"}
     assert cc.axis.tolist() == [1.0, 0.0, 0.0]
 
 
 def test_standing_still_holds_after_the_mass_estimate(sim):
     cc = make(sim)
     outs = run(sim, cc, 3.0)
-    est = next(i for i, o in enumerate(outs) if not o.telemetry.estimating)
-    m = outs[-1].telemetry.m
+    est = next(i for i, o in enumerate(outs) if not o.diagnostics.estimating)
+    m = outs[-1].diagnostics.m
     # the robot carries about the half the leader does not (weight_share 0.5)
     assert m == pytest.approx(0.5 * sim.model_info().beam_mass, rel=0.2)
     after = outs[est:]

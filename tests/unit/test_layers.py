@@ -1,6 +1,6 @@
 """Every import points down the tree: the cores (`sim/`, `control/`, `robot/`) and the wire
 contract (`protocol/`) never import the process shells, the UI, the user tools or the
-benchmarks; and the control core opens no socket and starts no thread.
+benchmarks; and the control core opens no socket, starts no thread and reads no clock.
 
 Imports are read from the source (top-level and inside functions), so a lazy import that would
 only fail at run time is caught too.
@@ -24,7 +24,7 @@ ALLOWED: dict[str, set[str]] = {
 }
 ROOMS = {"protocol", "sim", "control", "robot", "services", "web_ui", "tools", "benchmarks"}
 # the control core is pure: (state, input, dt) in, new values out
-CONTROL_FORBIDDEN = {"zenoh", "viser", "threading", "socket", "asyncio", "subprocess"}
+CONTROL_FORBIDDEN = {"zenoh", "viser", "threading", "socket", "asyncio", "subprocess", "time"}
 
 
 def imports_of(path: Path) -> list[tuple[int, str]]:
@@ -49,7 +49,7 @@ def test_cores_and_protocol_import_only_downwards(room: str) -> None:
     assert not wrong, "imports pointing up the tree:\n" + "\n".join(wrong)
 
 
-def test_control_core_opens_no_socket_starts_no_thread() -> None:
+def test_control_core_opens_no_socket_starts_no_thread_reads_no_clock() -> None:
     wrong = []
     for path in sorted((REPO / "control").rglob("*.py")):
         for line, module in imports_of(path):

@@ -7,6 +7,8 @@ and one step is `v * step_period` long.
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 
@@ -219,18 +221,21 @@ def test_planned_footprints_lead_when_walking_forward(description, standing):
 
 def test_timing_report(description, standing):
     """Prints the per-tick cost (not asserted: it depends on the machine)."""
-    wc = make(description, standing)
+    wc = WalkingController(WalkCfg(), standing, description.urdf_path, timer=time.perf_counter)
     step_ms, solve_ms, plan_ms, inline_ms = [], [], [], []
     for k in range(1, round(8.0 / wc.cfg.dt) + 1):
         t = k * wc.cfg.dt
         vx = V_WALK if 0.5 <= t < 5.0 else 0.0
-        wc.step(WalkCommand(vx), hands_at_reach(wc))
-        step_ms.append(wc.last_step_ms)
+        hands = hands_at_reach(wc)
+        t0 = time.perf_counter()
+        wc.step(WalkCommand(vx), hands)
+        t1 = time.perf_counter()
+        step_ms.append((t1 - t0) * 1e3)
         solve_ms.append(wc.last_solve_ms)
-        ms = wc.do_pending_work()
-        if ms:
+        if wc.do_pending_work():
+            ms = (time.perf_counter() - t1) * 1e3
             plan_ms.append(ms)
-            inline_ms.append(wc.last_step_ms + ms)  # what a tick costs if the plan ran inside it
+            inline_ms.append(step_ms[-1] + ms)  # what a tick costs if the plan ran inside it
     p = np.percentile
     print(
         f"\nwalking tick: step() p50 {p(step_ms, 50):.3f} ms, p99 {p(step_ms, 99):.3f} ms; "
