@@ -3,6 +3,7 @@ FROM python:3.11-slim
 ENV PYTHONDONTWRITEBYTECODE=1 PYTHONUNBUFFERED=1 MUJOCO_GL=disable
 WORKDIR /opt/cocarry
 COPY pyproject.toml README.md ./
+COPY cfg ./cfg
 COPY protocol ./protocol
 COPY sim ./sim
 COPY control ./control

@@ -17,12 +17,13 @@ REPO = Path(__file__).resolve().parents[2]
 
 # room -> the rooms it may import from (besides itself, the standard library and third parties)
 ALLOWED: dict[str, set[str]] = {
+    "cfg": set(),  # the settings mechanism, below both cores and the services
     "robot": set(),
     "protocol": set(),
-    "sim": {"robot"},
-    "control": {"robot", "protocol"},  # the shared names (protocol.vocabulary) and message types
+    "sim": {"robot", "cfg"},
+    "control": {"robot", "protocol", "cfg"},  # the shared names (protocol.vocabulary) and message types
 }
-ROOMS = {"protocol", "sim", "control", "robot", "services", "web_ui", "tools", "benchmarks"}
+ROOMS = {"cfg", "protocol", "sim", "control", "robot", "services", "web_ui", "tools", "benchmarks"}
 # the control core is pure: (state, input, dt) in, new values out
 CONTROL_FORBIDDEN = {"zenoh", "viser", "threading", "socket", "asyncio", "subprocess"}
 
