@@ -34,17 +34,19 @@ import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Protocol
 
 import numpy as np
 
-from control.config import ControllerCfg, _choice, _coerce, _num, _validate, parse_number
-from control.config import apply_updates as _apply_controller_updates
+from cfg import apply, check, check_live, choice, num, read
+from cfg import params as cfg_params
+from control.config import ControllerCfg
 from control.law import AdmittanceController, ControllerTelemetry
 from control.planners import FollowerPlanner, LeaderPlanner, PassivePlanner, StandalonePlanner
 from control.primitives import CvpSequence, Primitive
 from control.walk_config import WalkCfg
 from control.walking import ReachLimits, RobotState, WalkCommand, WalkingController, walk_velocity
+from protocol.vocabulary import Mode
 
 MODES = ("follower", "leader", "standalone", "passive")
 FSM_STATES = ("0", "TV", "V", "T0")
@@ -57,24 +59,24 @@ _AXIS_TOL = math.radians(2.0)
 class CouplingCfg:
     """The glue between the admittance and the walker: reach box, dead band, start mode."""
 
-    mode: str = _choice("follower", MODES)  # mode at start-up
+    mode: Mode = choice(Mode.FOLLOWER)  # mode at start-up (`CarryController.set_mode` changes it)
     # The admittance's reach box lies this far inside the walker's reach limits along the axis, so
-    # the IK is never asked for an arm at its joint limits [m].
-    reach_margin: float = _num(0.02, 0.0, 0.1)
-    # Reach error (x - x_trunk - nominal) below this gives no walk correction [m]: 0.05 m of reach
-    # is the admittance's answer (F = k·dx) to a 2 N residual at k = 40 N/m.
-    reach_deadband: float = _num(0.05, 0.0, 0.2)
+    # the IK is never asked for an arm at its joint limits.
+    reach_margin: float = num(0.02, ge=0.0, le=0.1, unit="m", live=True)
+    # Reach error (x - x_trunk - nominal) below this gives no walk correction: 0.05 m of reach is
+    # the admittance's answer (F = k·dx) to a 2 N residual at k = 40 N/m.
+    reach_deadband: float = num(0.05, ge=0.0, le=0.2, unit="m", live=True)
     # The walk command leads the hands by walk_lead·V [m] while moving, so that the walker, which
-    # trails its command integral by ~1.2 s, keeps the hands near mid-reach [s].
-    walk_lead: float = _num(0.6, 0.0, 3.0)
+    # trails its command integral, keeps the hands near mid-reach.
+    walk_lead: float = num(0.6, ge=0.0, le=3.0, unit="s", live=True)
     # Walk commands slower than this are zero, so that the walker closes its walk and stands
-    # instead of shuffling on with millimetre steps (which it does not stop from) [m/s].
-    v_walk_min: float = _num(0.02, 0.0, 0.2)
-    lateral_reach: float = _num(0.08, 0.0, 0.3)  # hands' box across the axis, about the start [m]
-    vertical_reach: float = _num(0.08, 0.0, 0.3)  # hands' box in height, about the start [m]
+    # instead of shuffling on with millimetre steps (which it does not stop from).
+    v_walk_min: float = num(0.02, ge=0.0, le=0.2, unit="m/s", live=True)
+    lateral_reach: float = num(0.08, ge=0.0, le=0.3, unit="m", live=True)  # hands' box across the axis, about the start
+    vertical_reach: float = num(0.08, ge=0.0, le=0.3, unit="m", live=True)  # hands' box in height, about the start
 
     def __post_init__(self) -> None:
-        _validate(self)
+        check(self)
 
 
 def _default_controller() -> ControllerCfg:
@@ -94,96 +96,13 @@ class CarryCfg:
     walk: WalkCfg = field(default_factory=WalkCfg)
     carry: CouplingCfg = field(default_factory=CouplingCfg)
 
+    def __post_init__(self) -> None:
+        check(self)
 
-# WalkCfg has no range metadata (walk_config.py): its ranges and whether a change takes effect at
-# run time ("live") or only at construction. (lo, hi, live); lo is open for durations and gains.
-_WALK_FIELDS: dict[str, tuple[float, float, bool]] = {
-    "dt": (0.0, 0.1, False),
-    "single_support_duration": (0.1, 5.0, False),
-    "single_support_timesteps": (2, 1000, False),
-    "double_support_ratio": (0.0, 5.0, False),
-    "startend_double_support_ratio": (0.0, 10.0, False),
-    "planned_timesteps": (10, 10_000, False),
-    "foot_height": (0.0, 0.3, False),
-    "feet_spacing": (0.05, 0.5, False),
-    "foot_length": (0.05, 0.5, False),
-    "foot_width": (0.02, 0.3, False),
-    "zmp_margin": (0.0, 0.1, False),
-    "max_step_forward": (0.0, 0.5, False),
-    "max_step_backward": (0.0, 0.5, False),
-    "max_step_lateral": (0.0, 0.3, False),
-    "max_step_yaw": (0.0, 1.0, False),
-    "planned_steps": (2, 20, True),
-    "replan_period": (0.0, 10.0, True),
-    "replan_delay_ticks": (0, 100, True),
-    "stop_delay": (0.0, 10.0, True),
-    "v_zero": (0.0, 0.1, True),
-    "k_c": (0.0, 1.0, True),
-    "v_max": (0.0, 0.5, True),
-    "vy_max": (0.0, 0.3, True),
-    "wz_max": (0.0, 1.0, True),
-    "reach_forward": (0.0, 0.4, True),
-    "reach_backward": (0.0, 0.4, True),
-    "com_weight": (0.0, 1e6, False),
-    "feet_weight": (0.0, 1e6, False),
-    "trunk_orientation_weight": (0.0, 1e6, False),
-    "hand_position_weight": (0.0, 1e6, False),
-    "hand_orientation_weight": (0.0, 1e6, False),
-    "posture_weight": (0.0, 1e6, False),
-    "regularization": (0.0, 1e6, False),
-}
+
 # Short names that are not unique across sections, mapped to the paper's meaning: T is the
 # primitive duration of the follower FSM (Section IV-B).
-_ALIASES = {"T": ("follower", "T")}
-
-
-def _sections(cfg: CarryCfg) -> dict[str, object]:
-    ctrl = cfg.controller
-    out = {f.name: getattr(ctrl, f.name) for f in dataclasses.fields(ctrl)}
-    out["walk"] = cfg.walk
-    out["carry"] = cfg.carry
-    return out
-
-
-def _numeric_fields(section: object) -> list[str]:
-    return [
-        f.name
-        for f in dataclasses.fields(section)  # type: ignore[arg-type]
-        if isinstance(getattr(section, f.name), (int, float)) and not isinstance(getattr(section, f.name), bool)
-    ]
-
-
-def _all_fields(cfg: CarryCfg) -> dict[str, list[str]]:
-    return {s: [f.name for f in dataclasses.fields(sub)] for s, sub in _sections(cfg).items()}  # type: ignore[arg-type]
-
-
-def _resolve(cfg: CarryCfg, name: str) -> tuple[str, str]:
-    fields = _all_fields(cfg)
-    if "." in name:
-        section, _, fname = name.partition(".")
-        if fname in fields.get(section, ()):
-            return section, fname
-        raise ValueError(f"{name}: unknown parameter")
-    if name in _ALIASES:
-        return _ALIASES[name]
-    owners = [s for s, names in fields.items() if name in names]
-    if not owners:
-        raise ValueError(f"{name}: unknown parameter")
-    if len(owners) > 1:
-        raise ValueError(f"{name}: ambiguous, use one of {', '.join(f'{s}.{name}' for s in owners)}")
-    return owners[0], name
-
-
-def _coerce_walk(name: str, value: object, default: object, startup: bool) -> object:
-    if name not in _WALK_FIELDS:
-        raise ValueError(f"walk.{name}: not settable by name")
-    lo, hi, live = _WALK_FIELDS[name]
-    if not (live or startup):
-        raise ValueError(f"walk.{name}: takes effect only at start-up, not while running")
-    number = parse_number(f"walk.{name}", value, isinstance(default, int) and not isinstance(default, bool))
-    if not lo <= number <= hi:
-        raise ValueError(f"walk.{name}={value!r}: out of range, must be in [{lo}, {hi}]")
-    return number
+ALIASES = {"T": "follower.T"}
 
 
 def apply_updates(cfg: CarryCfg, updates: Mapping[str, object], *, startup: bool = False) -> CarryCfg:
@@ -192,35 +111,10 @@ def apply_updates(cfg: CarryCfg, updates: Mapping[str, object], *, startup: bool
     Names are dotted (``admittance.k_xy``, ``walk.k_c``, ``carry.reach_margin``) or bare when one
     section has the field (``k_xy``, ``b_z``, ``V_default``, ``k_c``); ``T`` is the follower FSM's
     T. Values may be numbers or their text. All are checked before any is applied; a bad one
-    raises ValueError whose message starts with the dotted name and says why. Walking settings
-    that the placo walker reads only at construction are refused unless `startup`.
+    raises ValueError whose message starts with the dotted name and says why. Settings that are
+    not live (the walking settings placo reads only at construction) are refused unless `startup`.
     """
-    per_section: dict[str, dict[str, object]] = {}
-    for name, value in updates.items():
-        section, fname = _resolve(cfg, name)
-        per_section.setdefault(section, {})[fname] = value
-    ctrl_updates = {
-        f"{s}.{n}": v for s, changes in per_section.items() if s not in ("walk", "carry") for n, v in changes.items()
-    }
-    controller = _apply_controller_updates(cfg.controller, ctrl_updates) if ctrl_updates else cfg.controller
-    walk = cfg.walk
-    if "walk" in per_section:
-        changes_walk: dict[str, Any] = {
-            n: _coerce_walk(n, v, getattr(cfg.walk, n), startup) for n, v in per_section["walk"].items()}
-        walk = dataclasses.replace(cfg.walk, **changes_walk)
-    carry = cfg.carry
-    if "carry" in per_section:
-        changes: dict[str, Any] = {}
-        for n, v in per_section["carry"].items():
-            try:
-                changes[n] = _coerce(CouplingCfg, n, v)
-            except ValueError as e:
-                raise ValueError(f"carry.{e}") from None
-        try:
-            carry = dataclasses.replace(cfg.carry, **changes)
-        except ValueError as e:
-            raise ValueError(f"carry.{e}") from None
-    return CarryCfg(controller, walk, carry)
+    return apply(cfg, read(cfg, updates, ALIASES), startup=startup)
 
 
 def params(cfg: CarryCfg) -> dict[str, float]:
@@ -228,20 +122,7 @@ def params(cfg: CarryCfg) -> dict[str, float]:
 
     ``T`` (the follower FSM's) is listed bare besides ``follower.T`` and ``primitive.T``.
     """
-    fields = _all_fields(cfg)
-    counts: dict[str, int] = {}
-    for names in fields.values():
-        for n in names:
-            counts[n] = counts.get(n, 0) + 1
-    out: dict[str, float] = {}
-    for section, sub in _sections(cfg).items():
-        for n in _numeric_fields(sub):
-            if section == "walk" and n not in _WALK_FIELDS:
-                continue
-            out[n if counts[n] == 1 else f"{section}.{n}"] = float(getattr(sub, n))
-    for alias, (section, n) in _ALIASES.items():
-        out[alias] = float(getattr(_sections(cfg)[section], n))
-    return out
+    return cfg_params(cfg, ALIASES)
 
 
 class ModelLike(Protocol):
@@ -382,11 +263,9 @@ class CarryController:
         self.reach = ReachLimits(n, n - walk.reach_backward, n + walk.reach_forward)  # about the CoM
 
     def set_cfg(self, cfg: CarryCfg) -> None:
-        """Use new settings from the next tick on; walking settings read only at construction
-        (see `apply_updates`) must be unchanged (ValueError naming the first that differs)."""
-        for name, (_, _, live) in _WALK_FIELDS.items():
-            if not live and getattr(cfg.walk, name) != getattr(self.cfg.walk, name):
-                raise ValueError(f"walk.{name}: takes effect only at start-up, not while running")
+        """Use new settings from the next tick on; settings that are not live (see
+        `apply_updates`) must be unchanged (ValueError naming the first that differs)."""
+        check_live(self.cfg, cfg)
         self.cfg = cfg
         self.admittance.set_cfg(cfg.controller)
         self.walker.cfg = cfg.walk

@@ -210,7 +210,10 @@ class ControllerService:
 
 def run(args: argparse.Namespace) -> int:
     log = setup_logging("controller", args.verbose)
-    cfg = apply_updates(CarryCfg(), parse_assignments(args.set)) if args.set else CarryCfg()
+    try:
+        cfg = apply_updates(CarryCfg(), parse_assignments(args.set), startup=True)
+    except ValueError as exc:
+        raise ValueError(f"--set {exc}") from None
     service = ControllerService(args.rig, zenoh_cfg_from_args(args), args.control_mode, cfg, log)
     try:
         service.run()
