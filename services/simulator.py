@@ -26,13 +26,13 @@ from dataclasses import dataclass, field
 
 import zenoh
 
+from cfg import Flag, add_flags, check, flag, from_flags, integer, num, text
 from protocol.codec import ProtocolError, decode, encode, new
 from protocol.keys import DEFAULT_RIG
 from protocol.messages import LeaderHand, PauseReply, ResetReply, RobotCommand, SimModel, SimState
 from protocol.session import ZenohCfg, add_zenoh_args, zenoh_cfg_from_args
 from services.runtime import Inbox, LatestSlot, Received, Schedule, Service, reply, reply_error, setup_logging
-from sim import BeamCfg, LeaderArmCfg, SimCfg, Simulator, SimulatorState
-from sim.config import SensorNoiseCfg
+from sim import SimCfg, Simulator, SimulatorState
 from sim.simulator import RawState
 
 
@@ -40,84 +40,58 @@ from sim.simulator import RawState
 class SimServiceCfg:
     """The service's own settings (the physics is `SimCfg`)."""
 
-    rig: str = DEFAULT_RIG
-    lockstep: bool = False
-    command_timeout: float = 0.050  # [s] wall time without a command before holding (real time)
-    lockstep_timeout: float = 2.0  # [s] wall time waiting for the answer to a tick (lockstep)
-    leader_stale: float = 0.250  # [s] wall time after which the leader's last target is stale
-    paused_state_period: float = 0.1  # [s] how often state is republished while paused
-    max_ticks: int = 0  # stop after this many ticks (0: run until stopped); for benchmarks
-    free_run: bool = False  # step as fast as possible, commands optional (benchmarks)
+    rig: str = text(DEFAULT_RIG)
+    lockstep: bool = flag(False)
+    # wall time without a command before holding (real time)
+    command_timeout: float = num(0.050, gt=0.0, le=10.0, unit="s")
+    # wall time waiting for the answer to a tick (lockstep)
+    lockstep_timeout: float = num(2.0, gt=0.0, le=600.0, unit="s")
+    # wall time after which the leader's last target is stale
+    leader_stale: float = num(0.250, gt=0.0, le=60.0, unit="s")
+    paused_state_period: float = num(0.1, gt=0.0, le=10.0, unit="s")  # how often state is republished while paused
+    max_ticks: int = integer(0, ge=0, unit="ticks")  # stop after this many ticks (0: run until stopped); for benchmarks
+    free_run: bool = flag(False)  # step as fast as possible, commands optional (benchmarks)
     sim: SimCfg = field(default_factory=SimCfg)
+
+    def __post_init__(self) -> None:
+        check(self)
+
+
+# Every flag that sets a number of the cfg, by the field it sets.
+FLAGS = (
+    Flag("--beam-mass", "beam.mass"),
+    Flag("--beam-length", "beam.length"),
+    Flag("--leader-stiffness", "leader.stiffness", "human-arm stiffness, all three axes", every=True),
+    Flag("--leader-damping", "leader.damping", "human-arm damping, all three axes", every=True),
+    Flag("--command-timeout", "command_timeout", "real time without commands before holding"),
+)
+NOISE_FLAGS = (
+    Flag("--force-noise", "noise.force_std", "white noise per axis on the wrist forces", metavar="STD"),
+    Flag("--torque-noise", "noise.torque_std", "white noise per axis on the wrist torques", metavar="STD"),
+    Flag("--force-bias", "noise.force_bias", "constant offset, world frame", metavar="X,Y,Z"),
+    Flag("--torque-bias", "noise.torque_bias", "constant offset", metavar="X,Y,Z"),
+    Flag("--noise-seed", "noise.seed", "seed of the noise (re-applied by sim/reset)"),
+)
+HIDDEN_FLAGS = (Flag("--max-ticks", "max_ticks", argparse.SUPPRESS),)
 
 
 def add_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rig", default=DEFAULT_RIG)
     parser.add_argument("--lockstep", action="store_true",
                         help="step only when the command answering the last state arrives")
-    parser.add_argument("--beam-mass", type=float, default=BeamCfg.mass, help="[kg]")
-    parser.add_argument("--beam-length", type=float, default=BeamCfg.length, help="[m]")
-    parser.add_argument("--leader-stiffness", type=float, default=LeaderArmCfg.stiffness[0],
-                        help="human-arm stiffness [N/m], all three axes")
-    parser.add_argument("--leader-damping", type=float, default=LeaderArmCfg.damping[0],
-                        help="human-arm damping [N·s/m], all three axes")
-    parser.add_argument("--command-timeout", type=float, default=SimServiceCfg.command_timeout,
-                        help="[s] real time without commands before holding")
-    noise = parser.add_argument_group("wrist force-torque sensor imperfections (off by default)")
-    noise.add_argument("--force-noise", type=float, default=0.0, metavar="STD",
-                       help="[N] white noise per axis on the wrist forces")
-    noise.add_argument("--torque-noise", type=float, default=0.0, metavar="STD",
-                       help="[N·m] white noise per axis on the wrist torques")
-    noise.add_argument("--force-bias", default="0,0,0", metavar="X,Y,Z", help="[N] constant offset, world frame")
-    noise.add_argument("--torque-bias", default="0,0,0", metavar="X,Y,Z", help="[N·m] constant offset")
-    noise.add_argument("--noise-seed", type=int, default=0, help="seed of the noise (re-applied by sim/reset)")
-    parser.add_argument("--max-ticks", type=int, default=0, help=argparse.SUPPRESS)
+    add_flags(parser, SimServiceCfg(), FLAGS)
+    add_flags(parser.add_argument_group("wrist force-torque sensor imperfections (off by default)"),
+              SimServiceCfg(), NOISE_FLAGS)
+    add_flags(parser, SimServiceCfg(), HIDDEN_FLAGS)
     parser.add_argument("--free-run", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("-v", "--verbose", action="store_true")
     add_zenoh_args(parser)
 
 
 def cfg_from_args(args: argparse.Namespace) -> SimServiceCfg:
-    def positive(name: str, value: float, hi: float) -> float:
-        if not 0.0 < value <= hi:
-            raise ValueError(f"--{name}: {value} is out of range (0, {hi}]")
-        return value
-
-    beam = dataclasses.replace(BeamCfg(), mass=positive("beam-mass", args.beam_mass, 50.0),
-                               length=positive("beam-length", args.beam_length, 5.0))
-    k = positive("leader-stiffness", args.leader_stiffness, 5000.0)
-    b = positive("leader-damping", args.leader_damping, 1000.0)
-    leader = dataclasses.replace(LeaderArmCfg(), stiffness=(k, k, k), damping=(b, b, b))
-    if args.max_ticks < 0:
-        raise ValueError(f"--max-ticks: {args.max_ticks} is negative")
-
-    def std(name: str, value: float, hi: float) -> float:
-        if not 0.0 <= value <= hi:  # nan fails too
-            raise ValueError(f"--{name}: {value} is out of range [0, {hi}]")
-        return value
-
-    def bias(name: str, text: str, hi: float) -> tuple[float, float, float]:
-        try:
-            values = tuple(float(v) for v in text.split(","))
-        except ValueError:
-            raise ValueError(f"--{name}: {text!r} is not three numbers X,Y,Z") from None
-        if len(values) != 3 or not all(-hi <= v <= hi for v in values):
-            raise ValueError(f"--{name}: {text!r} must be three numbers X,Y,Z within [-{hi}, {hi}]")
-        return values  # type: ignore[return-value]
-
-    noise = SensorNoiseCfg(
-        force_std=std("force-noise", args.force_noise, 100.0),
-        torque_std=std("torque-noise", args.torque_noise, 20.0),
-        force_bias=bias("force-bias", args.force_bias, 200.0),
-        torque_bias=bias("torque-bias", args.torque_bias, 50.0),
-        seed=args.noise_seed,
-    )
-    return SimServiceCfg(
-        rig=args.rig, lockstep=args.lockstep,
-        command_timeout=positive("command-timeout", args.command_timeout, 10.0),
-        max_ticks=args.max_ticks, free_run=args.free_run,
-        sim=dataclasses.replace(SimCfg(), beam=beam, leader=leader, noise=noise),
-    )
+    """The cfg the flags set; ValueError naming the flag and the field's range when one is refused."""
+    cfg = SimServiceCfg(rig=args.rig, lockstep=args.lockstep, free_run=args.free_run)
+    return from_flags(cfg, args, FLAGS + NOISE_FLAGS + HIDDEN_FLAGS)
 
 
 def state_message(s: SimulatorState, leader_stamp: float, paused: bool, lockstep: bool) -> SimState:

@@ -1,7 +1,8 @@
 """Configuration of the simulator: one nested dataclass per component, built once and passed down.
 
-Every number carries its unit in a trailing comment. `SimCfg.validate()` refuses inconsistent
-settings before any model is built.
+Every field declares its range and unit next to its default (`cfg`); the constraints between
+fields follow in `__post_init__`, so an inconsistent cfg is refused before any model is built.
+None of these may change while the simulator runs: the scene is built from them once.
 """
 
 from __future__ import annotations
@@ -9,33 +10,43 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from cfg import CfgError, check, flag, integer, num, vec
+
 
 @dataclass(frozen=True)
 class ActuatorCfg:
-    """Position servos on the 32 joints (gains from the walking trials, shared/notes/feasibility.md).
+    """Position servos on the 32 joints.
 
-    They exceed the URDF effort limits on purpose (kp 3000 sags and falls, 7000 passes); the
-    simulator reports the peak |torque| / effort ratio so the excess can be watched.
+    The leg and torso gains exceed the URDF effort limits on purpose: a softer servo sags under
+    the robot's weight and falls. The simulator reports the peak |torque| / effort ratio so the
+    excess can be watched.
     """
 
-    legs_torso_kp: float = 10000.0  # [N·m/rad] leg_* and torso_* joints
-    legs_torso_kv: float = 200.0  # [N·m·s/rad]
-    arms_kp: float = 800.0  # [N·m/rad] arm_* joints
-    arms_kv: float = 16.0  # [N·m·s/rad]
-    head_kp: float = 200.0  # [N·m/rad]
-    head_kv: float = 4.0  # [N·m·s/rad]
-    gripper_kp: float = 100.0  # [N·m/rad]
-    gripper_kv: float = 2.0  # [N·m·s/rad]
-    armature: float = 0.2  # [kg·m²] reflected rotor inertia, every joint (stabilises the stiff servos)
-    joint_damping: float = 0.0  # [N·m·s/rad] passive joint damping, every joint
+    legs_torso_kp: float = num(10000.0, gt=0.0, le=1e6, unit="N·m/rad")  # leg_* and torso_* joints
+    legs_torso_kv: float = num(200.0, ge=0.0, le=1e5, unit="N·m·s/rad")
+    arms_kp: float = num(800.0, gt=0.0, le=1e6, unit="N·m/rad")  # arm_* joints
+    arms_kv: float = num(16.0, ge=0.0, le=1e5, unit="N·m·s/rad")
+    head_kp: float = num(200.0, gt=0.0, le=1e6, unit="N·m/rad")
+    head_kv: float = num(4.0, ge=0.0, le=1e5, unit="N·m·s/rad")
+    gripper_kp: float = num(100.0, gt=0.0, le=1e6, unit="N·m/rad")
+    gripper_kv: float = num(2.0, ge=0.0, le=1e5, unit="N·m·s/rad")
+    # reflected rotor inertia, every joint (stabilises the stiff servos)
+    armature: float = num(0.2, ge=0.0, le=100.0, unit="kg·m²")
+    joint_damping: float = num(0.0, ge=0.0, le=1e4, unit="N·m·s/rad")  # passive joint damping, every joint
+
+    def __post_init__(self) -> None:
+        check(self)
 
 
 @dataclass(frozen=True)
 class SoleCfg:
     """The primitive box under each foot: the robot's only contact with the floor."""
 
-    size: tuple[float, float, float] = (0.20, 0.12, 0.02)  # [m] full length, width, thickness
-    friction: float = 1.0  # [-] sliding friction coefficient (floor uses the same)
+    size: tuple[float, float, float] = vec((0.20, 0.12, 0.02), gt=0.0, le=1.0, unit="m")  # length, width, thickness
+    friction: float = num(1.0, gt=0.0, le=10.0, unit="-")  # sliding friction coefficient (floor uses the same)
+
+    def __post_init__(self) -> None:
+        check(self)
 
 
 @dataclass(frozen=True)
@@ -47,30 +58,37 @@ class BeamCfg:
     10 kg, so that the leader can let go without toppling the robot (which has no balance
     controller): alone, the robot holds the beam's whole moment, which shifts its centre of
     pressure by mass·(hand reach + length/2)/(total mass) = 4·1.25/94 = 5.3 cm, and the arms'
-    underdamped response (kp 800, kv 16) nearly doubles that for ~0.3 s, touching the sole's
-    10 cm toe edge. Measured on release: 4 kg recovers quickly, 5 kg rocks on its toes for ~1 s,
-    6 kg and 10 kg (12.5 cm static shift, beyond the sole) topple it.
+    underdamped response (kp 800, kv 16) nearly doubles that for a moment, close to the sole's
+    10 cm toe edge; 10 kg would shift it 12.5 cm, beyond the sole.
     """
 
-    length: float = 1.8  # [m] from the robot handles' cross-bar to the leader handle, along +x
-    mass: float = 4.0  # [kg] uniform along the length
-    section: tuple[float, float] = (0.04, 0.04)  # [m] bar cross-section (width, height), for inertia
-    collide_with_floor: bool = True  # the beam (not the robot) may rest on the floor if dropped
+    length: float = num(1.8, gt=0.0, le=5.0, unit="m")  # from the robot handles' cross-bar to the leader handle
+    mass: float = num(4.0, gt=0.0, le=50.0, unit="kg")  # uniform along the length
+    # bar cross-section (width, height), for inertia
+    section: tuple[float, float] = vec((0.04, 0.04), gt=0.0, le=0.5, unit="m")
+    collide_with_floor: bool = flag(True)  # the beam (not the robot) may rest on the floor if dropped
+
+    def __post_init__(self) -> None:
+        check(self)
 
 
 @dataclass(frozen=True)
 class PostureCfg:
     """The initial standing posture, solved once with placo's KinematicsSolver (then cached)."""
 
-    feet_spacing: float = 0.17  # [m] lateral distance between the sole centres, feet flat at z = 0
-    com_height: float = 0.85  # [m] CoM above the floor, CoM over the feet midpoint
-    # Robot handle (hand grasp point) positions relative to the feet midpoint [m]: forward reach,
+    # lateral distance between the sole centres, feet flat at z = 0
+    feet_spacing: float = num(0.17, ge=0.05, le=0.5, unit="m")
+    com_height: float = num(0.85, ge=0.5, le=1.0, unit="m")  # CoM above the floor, CoM over the feet midpoint
+    # Robot handle (hand grasp point) positions relative to the feet midpoint: forward reach,
     # half the lateral spacing of the two handles, height ("waist height": the pelvis is at ~0.97 m).
-    hand_forward: float = 0.35  # [m]
-    hand_half_spacing: float = 0.20  # [m]
-    hand_height: float = 0.85  # [m]
-    ik_iterations: int = 300  # [-] KinematicsSolver.solve() calls
-    cache: bool = True  # cache the solution on disk (keyed by URDF and this cfg)
+    hand_forward: float = num(0.35, ge=0.0, le=1.0, unit="m")
+    hand_half_spacing: float = num(0.20, gt=0.0, le=0.5, unit="m")
+    hand_height: float = num(0.85, ge=0.3, le=1.5, unit="m")
+    ik_iterations: int = integer(300, ge=1, le=100_000, unit="-")  # KinematicsSolver.solve() calls
+    cache: bool = flag(True)  # cache the solution on disk (keyed by URDF and this cfg)
+
+    def __post_init__(self) -> None:
+        check(self)
 
 
 @dataclass(frozen=True)
@@ -80,51 +98,63 @@ class LeaderArmCfg:
     F = K (p_hand - p_handle) + D (v_hand - v_handle) + share·m·g·z, clipped to `max_force`.
     K: human arm endpoint stiffness is a few hundred N/m in relaxed postures (Mussa-Ivaldi, Hogan &
     Bizzi, J. Neurosci. 1985: ~200-700 N/m; Burdet et al., Nature 2001: ~300-1000 N/m when
-    co-contracting); 350 N/m is the middle of the relaxed range and the value the trials walked
-    with. D: measured endpoint damping is ~5-50 N·s/m (Tsuji et al., IEEE SMC 1995); 60 N·s/m,
-    the upper end, makes the coupling to the leader's half of the beam (m/2 = 2.5 kg) overdamped,
-    so a still leader does not oscillate the beam.
+    co-contracting); 350 N/m is the middle of the relaxed range. D: measured endpoint damping is
+    ~5-50 N·s/m (Tsuji et al., IEEE SMC 1995); 60 N·s/m, the upper end, makes the coupling to the
+    leader's half of the beam (m/2 = 2.5 kg) overdamped, so a still leader does not oscillate the
+    beam.
     The hand follows the target through a critically damped 2nd-order filter with time constant
     `filter_tau`: 0.1 s (bandwidth 1.6 Hz, above deliberate carrying motions, which stay under
     ~1 Hz) turns the browser's 20 Hz position steps (50 ms) into a smooth hand motion.
     """
 
-    stiffness: tuple[float, float, float] = (350.0, 350.0, 350.0)  # [N/m] K, world x, y, z
-    damping: tuple[float, float, float] = (60.0, 60.0, 60.0)  # [N·s/m] D, world x, y, z
-    weight_share: float = 0.5  # [-] fraction of the beam's weight the leader carries (feed-forward)
-    max_force: float = 150.0  # [N] bound on |F| (a person pulling hard with one arm)
-    filter_tau: float = 0.1  # [s] time constant of the target smoothing filter
+    # K and D along world x, y, z
+    stiffness: tuple[float, float, float] = vec((350.0, 350.0, 350.0), gt=0.0, le=5000.0, unit="N/m")
+    damping: tuple[float, float, float] = vec((60.0, 60.0, 60.0), gt=0.0, le=1000.0, unit="N·s/m")
+    # fraction of the beam's weight the leader carries (feed-forward)
+    weight_share: float = num(0.5, ge=0.0, le=1.0, unit="-")
+    max_force: float = num(150.0, ge=0.0, unit="N")  # bound on |F| (a person pulling hard with one arm)
+    filter_tau: float = num(0.1, gt=0.0, le=10.0, unit="s")  # time constant of the target smoothing filter
+
+    def __post_init__(self) -> None:
+        check(self)
 
 
 @dataclass(frozen=True)
 class SensorNoiseCfg:
     """Wrist force-torque sensor imperfections, off by default; seeded so runs are repeatable."""
 
-    force_std: float = 0.0  # [N] white noise per axis, drawn at each state() call
-    torque_std: float = 0.0  # [N·m]
-    force_bias: tuple[float, float, float] = (0.0, 0.0, 0.0)  # [N] constant offset, world frame
-    torque_bias: tuple[float, float, float] = (0.0, 0.0, 0.0)  # [N·m]
-    seed: int = 0  # RNG seed, re-applied by reset()
+    force_std: float = num(0.0, ge=0.0, le=100.0, unit="N")  # white noise per axis, drawn at each state() call
+    torque_std: float = num(0.0, ge=0.0, le=20.0, unit="N·m")
+    # constant offset, world frame
+    force_bias: tuple[float, float, float] = vec((0.0, 0.0, 0.0), ge=-200.0, le=200.0, unit="N")
+    torque_bias: tuple[float, float, float] = vec((0.0, 0.0, 0.0), ge=-50.0, le=50.0, unit="N·m")
+    seed: int = integer(0, ge=0, le=2**32 - 1, unit="-")  # RNG seed, re-applied by reset()
+
+    def __post_init__(self) -> None:
+        check(self)
 
 
 @dataclass(frozen=True)
 class SimCfg:
     """The whole simulated scene: robot, beam, leader, floor, and the stepping rates."""
 
-    # 1 ms: the issue's 1-2 ms range and one of the feasibility trials' two working steps (0.002
-    # does not divide the 5 ms control tick: it would need 2.5 substeps). 5 substeps per tick also
-    # spread the service's per-tick cost (state readout, encoding, publishing) over more physics.
-    # 2.5 ms (2 substeps) walked as well, ~20% faster in closed loop: `SimCfg(dt_physics=0.0025)`.
-    dt_physics: float = 0.001  # [s]
-    dt_control: float = 0.005  # [s] one step_control() tick (200 Hz)
-    gravity: float = 9.81  # [m/s²]
-    solver_iterations: int = 50  # [-] MuJoCo constraint solver iterations
-    settle_time: float = 2.0  # [s] simulated once at build to start in static equilibrium
-    joint_limit_tolerance: float = 1e-3  # [rad] commands this far past a limit are clipped, beyond refused
-    fallen_height_ratio: float = 0.6  # [-] fallen when the base is below this x its standing height
-    fallen_tilt: float = math.radians(45.0)  # [rad] ... or the trunk tilts past this
-    weld_solref: tuple[float, float] = (0.005, 1.0)  # [s, -] hand-handle welds: time constant, damping ratio
-    weld_solimp: tuple[float, float, float] = (0.99, 0.999, 0.001)  # [-, -, m] weld impedance d0, dwidth, width
+    # Physics step: 1 ms divides the 5 ms control tick (0.002 would need 2.5 substeps), and 5
+    # substeps per tick spread the service's per-tick cost (state readout, encoding, publishing)
+    # over more physics. 2.5 ms (2 substeps) walks as well, with fewer steps per tick.
+    dt_physics: float = num(0.001, gt=0.0, le=0.01, unit="s")
+    dt_control: float = num(0.005, gt=0.0, le=0.1, unit="s")  # one step_control() tick (200 Hz)
+    gravity: float = num(9.81, ge=0.0, le=100.0, unit="m/s²")
+    solver_iterations: int = integer(50, ge=1, le=10_000, unit="-")  # MuJoCo constraint solver iterations
+    settle_time: float = num(2.0, ge=0.0, le=60.0, unit="s")  # simulated once at build to start in static equilibrium
+    # commands this far past a joint limit are clipped, beyond it refused
+    joint_limit_tolerance: float = num(1e-3, ge=0.0, le=0.1, unit="rad")
+    # fallen when the base is below this times its standing height ...
+    fallen_height_ratio: float = num(0.6, gt=0.0, lt=1.0, unit="-")
+    fallen_tilt: float = num(math.radians(45.0), gt=0.0, le=math.pi, unit="rad")  # ... or the trunk tilts past this
+    # hand-handle welds: time constant, damping ratio
+    weld_solref: tuple[float, float] = vec((0.005, 1.0), gt=0.0, le=10.0, unit="s, -")
+    # weld impedance d0, dwidth, width
+    weld_solimp: tuple[float, float, float] = vec((0.99, 0.999, 0.001), gt=0.0, lt=1.0, unit="-, -, m")
     actuator: ActuatorCfg = field(default_factory=ActuatorCfg)
     sole: SoleCfg = field(default_factory=SoleCfg)
     beam: BeamCfg = field(default_factory=BeamCfg)
@@ -132,28 +162,17 @@ class SimCfg:
     leader: LeaderArmCfg = field(default_factory=LeaderArmCfg)
     noise: SensorNoiseCfg = field(default_factory=SensorNoiseCfg)
 
+    def __post_init__(self) -> None:
+        check(self)
+        ratio = self.dt_control / self.dt_physics
+        if self.n_substeps < 1 or abs(ratio - self.n_substeps) > 1e-9 * ratio:
+            raise CfgError("dt_control", self.dt_control,
+                           f"must be a whole multiple of dt_physics={self.dt_physics!r} (ratio {ratio:g})")
+        if not 2.0 * self.dt_physics <= self.weld_solref[0]:
+            raise CfgError("weld_solref", self.weld_solref,
+                           f"time constant must be >= 2 dt_physics = {2.0 * self.dt_physics!r}")
+
     @property
     def n_substeps(self) -> int:
         """Physics steps per control tick."""
         return round(self.dt_control / self.dt_physics)
-
-    def validate(self) -> None:
-        """Raise ValueError naming the first inconsistent field."""
-        if not self.dt_physics > 0.0:
-            raise ValueError(f"SimCfg.dt_physics: must be > 0, got {self.dt_physics}")
-        ratio = self.dt_control / self.dt_physics
-        if self.n_substeps < 1 or abs(ratio - self.n_substeps) > 1e-9 * ratio:
-            raise ValueError(
-                f"SimCfg.dt_control: {self.dt_control} s must be a whole multiple of dt_physics "
-                f"{self.dt_physics} s (ratio {ratio:g})"
-            )
-        if not 2.0 * self.dt_physics <= self.weld_solref[0]:
-            raise ValueError(f"SimCfg.weld_solref: time constant must be >= 2 dt_physics, got {self.weld_solref}")
-        if not (self.beam.length > 0.0 and self.beam.mass > 0.0):
-            raise ValueError(f"BeamCfg: length and mass must be > 0, got {self.beam.length}, {self.beam.mass}")
-        if not self.leader.filter_tau > 0.0:
-            raise ValueError(f"LeaderArmCfg.filter_tau: must be > 0, got {self.leader.filter_tau}")
-        if not self.leader.max_force >= 0.0:
-            raise ValueError(f"LeaderArmCfg.max_force: must be >= 0, got {self.leader.max_force}")
-        if self.settle_time < 0.0:
-            raise ValueError(f"SimCfg.settle_time: must be >= 0, got {self.settle_time}")

@@ -116,7 +116,6 @@ class Simulator:
         cache_dir: Path | None = None,
     ) -> None:
         self.cfg = cfg = cfg if cfg is not None else SimCfg()
-        cfg.validate()
         self.description = description if description is not None else load_description(cache_dir)
         self.posture: StandingPosture = standing_posture(self.description, cfg.posture, cache_dir)
         self.model, self.index, qpos_init = build_scene(self.description, cfg, self.posture)

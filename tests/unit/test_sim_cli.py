@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import re
 
 import pytest
 
@@ -26,14 +27,25 @@ def test_sensor_noise_is_off_by_default_and_set_by_the_flags() -> None:
 @pytest.mark.parametrize(
     ("argv", "words"),
     [
-        (("--force-noise", "-1"), "--force-noise: -1.0 is out of range"),
-        (("--torque-noise", "nan"), "--torque-noise: nan is out of range"),
-        (("--force-bias", "1,2"), "--force-bias: '1,2' must be three numbers"),
-        (("--force-bias", "a,b,c"), "--force-bias: 'a,b,c' is not three numbers"),
-        (("--torque-bias", "0,0,1e9"), "--torque-bias: '0,0,1e9' must be three numbers"),
-        (("--beam-mass", "0"), "--beam-mass: 0.0 is out of range"),
+        (("--force-noise", "-1"), "--force-noise -1: out of range, must be >= 0; "
+                                  "noise.force_std is a number in [0, 100] [N]"),
+        (("--torque-noise", "nan"), "--torque-noise nan: not a finite number; noise.torque_std is a number in [0, 20]"),
+        (("--force-bias", "1,2"), "--force-bias 1,2: not 3 numbers; noise.force_bias is 3 numbers in [-200, 200] [N]"),
+        (("--force-bias", "a,b,c"), "--force-bias a,b,c: element 0: not a number"),
+        (("--torque-bias", "0,0,1e9"), "--torque-bias 0,0,1e9: element 2: out of range, must be <= 50; "
+                                       "noise.torque_bias is 3 numbers in [-50, 50]"),
+        (("--beam-mass", "0"), "--beam-mass 0: out of range, must be > 0; beam.mass is a number in (0, 50] [kg]"),
+        (("--leader-stiffness", "6000"), "--leader-stiffness 6000: out of range, must be <= 5000; "
+                                         "each element of leader.stiffness is a number in (0, 5000] [N/m]"),
+        (("--command-timeout", "soon"), "--command-timeout soon: not a number; command_timeout is a number in (0, 10]"),
+        (("--noise-seed", "1.5"), "--noise-seed 1.5: must be an integer"),
     ],
 )
-def test_bad_values_are_refused_naming_the_flag(argv: tuple[str, ...], words: str) -> None:
-    with pytest.raises(ValueError, match=words.replace("(", r"\(").replace(".", r"\.")):
+def test_bad_values_are_refused_naming_the_flag_and_the_fields_range(argv: tuple[str, ...], words: str) -> None:
+    with pytest.raises(ValueError, match=re.escape(words)):
         parse(*argv)
+
+
+def test_one_number_sets_every_axis_of_the_leader_arm() -> None:
+    leader = parse("--leader-stiffness", "200", "--leader-damping", "40").sim.leader
+    assert leader.stiffness == (200.0, 200.0, 200.0) and leader.damping == (40.0, 40.0, 40.0)

@@ -422,5 +422,5 @@ def test_sensor_noise_and_bias_are_seeded():
 
 def test_config_refuses_a_control_tick_that_is_not_whole_physics_steps():
     with pytest.raises(ValueError, match="dt_control"):
-        SimCfg(dt_physics=0.002, dt_control=0.005).validate()
-    SimCfg(dt_physics=0.001, dt_control=0.005).validate()
+        SimCfg(dt_physics=0.002, dt_control=0.005)
+    SimCfg(dt_physics=0.001, dt_control=0.005)
