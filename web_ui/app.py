@@ -2,14 +2,21 @@
 handle; the panel shows the controller's FSM, mode and parameters, service health and the paper's
 signals.
 
-Threads, and what each may touch:
-- zenoh and viser callbacks only enqueue (inboxes below) and wake a loop;
-- the *leader loop* (30 Hz, woken at once by a drag) decides who holds the handle
-  (`web_ui.leader.HandleArbiter`) and publishes `leader/hand`;
-- the *worker* runs the queries that can block (sim/model, controller/mode, controller/config,
-  sim/reset, sim/pause) and queues their answers;
-- the *view loop* (main thread, 30 Hz) drains states, telemetry, errors, tokens and answers, and
-  updates the scene (every tick), the panel (5 Hz) and the plots (10 Hz).
+Threads, and what each owns (nothing is shared but the inboxes, each a locked FIFO):
+- *callbacks* (zenoh's subscriber threads, viser's event loop and GUI callback threads) own
+  nothing: they wrap what they got in a `web_ui.requests` value, put it on an inbox and, for the
+  leader thread, wake it;
+- the *leader thread* (`_leader_loop`, 30 Hz, woken at once by a drag) owns the `HandleArbiter`
+  (created inside the loop) and publishes `leader/hand`: that path never waits on the view. It
+  hands the arbiter's `Refuse`/`MoveGizmo` decisions and a `LeaderStatus` to the view loop
+  (`from_leader`) and each `Publish` to `sent` (the latency clock); it touches no viser handle;
+- the *worker* (`_worker`) runs the queries that can block (a `Query` from `jobs`) and puts each
+  `Answer` on `answers`; it owns nothing else;
+- the *view loop* (`_view_loop`, the main thread, 30 Hz) owns everything viser shows and what it
+  is computed from: the `Scene` (the gizmo included) and the `Panel` handles, the viser clients'
+  notifications, `Health`, `History`, the model, the last state and telemetry, the last
+  `LeaderStatus`. It drains every inbox but `to_leader` at the start of a tick and updates the
+  scene (every tick), the panel (5 Hz) and the plots (10 Hz).
 """
 
 from __future__ import annotations
@@ -17,15 +24,15 @@ from __future__ import annotations
 import argparse
 import ipaddress
 import json
+import logging
 import math
 import os
 import queue
 import threading
 import time
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, assert_never
 
 import viser
 import zenoh
@@ -38,8 +45,28 @@ from robot.description import load_description
 from services.runtime import Inbox, Schedule, Service, rss_mb, setup_logging
 from web_ui.health import Health
 from web_ui.history import FIGURES, History
-from web_ui.leader import HandleArbiter, MoveGizmo, Publish, Refuse
-from web_ui.panel import Panel, Request, set_value
+from web_ui.leader import Action, HandleArbiter, MoveGizmo, Publish, Refuse
+from web_ui.panel import Panel, set_value
+from web_ui.requests import (
+    Answer,
+    Disconnect,
+    GizmoEvent,
+    Home,
+    LeaderInput,
+    LeaderStatus,
+    Liveliness,
+    PanelInput,
+    Pause,
+    Query,
+    ReadConfig,
+    ReadModel,
+    Reset,
+    SetGrip,
+    SetMode,
+    SetParam,
+    StateArrived,
+    TogglePause,
+)
 from web_ui.scene import DEFAULT_HANDLE, Scene
 
 
@@ -101,44 +128,39 @@ def _is_loopback(host: str) -> bool:
         return False
 
 
-@dataclass(frozen=True)
-class GizmoEvent:
-    client_id: int
-    phase: str
-    pos: tuple[float, float, float]
-    t: float  # [s] wall clock when viser delivered the event
-
-
 class App:
-    """The UI process: zenoh service shell + viser server + the three loops."""
+    """The UI process: zenoh service shell + viser server + the leader thread, the worker and the
+    view loop (the module docstring says which owns what)."""
 
-    def __init__(self, cfg: UiCfg, zcfg: ZenohCfg, log) -> None:
+    def __init__(self, cfg: UiCfg, zcfg: ZenohCfg, log: logging.Logger) -> None:
         self.cfg = cfg
         self.log = log
         self.service = Service("ui", cfg.rig, zcfg, log)
         self.keys = self.service.keys
         self.client = RigClient(cfg.rig, session=self.service.session)
         self.stop = self.service.stop
-        # filled by callbacks, drained by loops
-        self.states: Inbox[tuple[float, SimState]] = Inbox(2048)
+        self.clock = time.time  # leader/hand stamps (wall clock) and the arrival times compared with them
+        # inboxes: filled by callbacks and threads, each drained by one loop
+        self.states: Inbox[StateArrived] = Inbox(2048)
         self.telemetry: Inbox[ControllerTelemetry] = Inbox(2048)
         self.errors: Inbox[ErrorReport] = Inbox(64)
-        self.tokens: Inbox[tuple[str, bool]] = Inbox(64)
-        self.requests: Inbox[Request] = Inbox(256)
-        self.gizmo_events: Inbox[GizmoEvent] = Inbox(1024)
-        self.leader_cmds: Inbox[tuple[str, Any]] = Inbox(64)
-        self.answers: Inbox[tuple[str, Any]] = Inbox(256)
-        self.sent: Inbox[tuple[float, str]] = Inbox(4096)
+        self.tokens: Inbox[Liveliness] = Inbox(64)
+        self.requests: Inbox[PanelInput] = Inbox(256)
+        self.answers: Inbox[Answer] = Inbox(256)
+        self.sent: Inbox[Publish] = Inbox(4096)
+        self.from_leader: Inbox[Refuse | MoveGizmo | LeaderStatus] = Inbox(1024)
+        self.to_leader: Inbox[LeaderInput] = Inbox(1024)  # drained by the leader thread
         self.leader_wake = threading.Event()
-        self.clock = time.time  # leader/hand stamps (wall clock) and the arrival times compared with them
-        self._jobs: queue.Queue[tuple[str, Callable[[], Any]] | None] = queue.Queue()
-        # view state
+        self.jobs: queue.Queue[Query | None] = queue.Queue()  # drained by the worker; None stops it
+        # the leader thread's: read by `run` only once that thread has ended
+        self._published = 0
+        # the view loop's
         self.health = Health()
         self.history = History(window=cfg.plot_window)
-        self.arbiter = HandleArbiter(DEFAULT_HANDLE, hold_period=1.0 / cfg.hold_hz)
         self.model: SimModel | None = None
         self.state: SimState | None = None
         self.tel: ControllerTelemetry | None = None
+        self.leader: LeaderStatus | None = None  # the leader thread's last word
         self._model_pending = False
         self._last_model_try = -math.inf
         self._mode_request_wall = -math.inf
@@ -146,9 +168,7 @@ class App:
         self._unreported = 0
         self._last_report = -math.inf
         self._refusal_notice: dict[int, float] = {}
-        self._frames = 0
         self._frame_times: list[float] = []
-        self.published = 0
         self.server: viser.ViserServer | None = None
 
     # -- set-up -------------------------------------------------------------------------------
@@ -168,189 +188,232 @@ class App:
         async def _(event: viser.TransformControlsEvent) -> None:  # async: keeps the phase order
             if event.client_id is not None:
                 x, y, z = (float(v) for v in event.target.position)
-                pos = (x, y, z)
-                self.gizmo_events.put(GizmoEvent(event.client_id, event.phase, pos, self.clock()))
-                self.leader_wake.set()
+                self._to_leader(GizmoEvent(event.client_id, event.phase, (x, y, z), self.clock()))
 
         @self.server.on_client_disconnect
         def _(client: viser.ClientHandle) -> None:
-            self.leader_cmds.put(("disconnect", client.client_id))
-            self.leader_wake.set()
+            self._to_leader(Disconnect(client.client_id))
 
     def _subscribe(self) -> None:
-        self.client.on_state(lambda m: self.states.put((self.clock(), m)))
+        self.client.on_state(lambda m: self.states.put(StateArrived(self.clock(), m)))
         self.client.on_telemetry(self.telemetry.put)
         self.client.on_error(self.errors.put)
 
         def on_token(sample: zenoh.Sample) -> None:
             name = str(sample.key_expr).rsplit("/", 1)[-1]
-            self.tokens.put((name, sample.kind == zenoh.SampleKind.PUT))
+            self.tokens.put(Liveliness(name, sample.kind == zenoh.SampleKind.PUT))
 
         self.service.declare(self.service.session.liveliness().declare_subscriber(
             self.keys.alive("*"), on_token, history=True))
 
-    def _submit(self, req: Request) -> None:
-        self.requests.put(req)
+    def _to_leader(self, item: LeaderInput) -> None:
+        self.to_leader.put(item)
+        self.leader_wake.set()
+
+    def _submit(self, item: PanelInput) -> None:
+        """The panel's callbacks: the grip goes straight to the leader thread, the rest to the view loop."""
+        if isinstance(item, SetGrip):
+            self._to_leader(item)
+        else:
+            self.requests.put(item)
 
     # -- worker: blocking queries -------------------------------------------------------------
-    def _job(self, name: str, fn: Callable[[], Any]) -> None:
-        self._jobs.put((name, fn))
+    def _ask(self, q: Query) -> Any:
+        c = self.client
+        match q:
+            case ReadModel():
+                return c.model(timeout=2.0)
+            case ReadConfig():
+                return c.config(timeout=2.0)
+            case SetMode(mode):
+                return c.set_mode(mode, timeout=3.0)
+            case SetParam(name, value):
+                return c.set_config(timeout=3.0, **{name: value})
+            case Reset():
+                return c.reset(timeout=10.0)
+            case Pause(paused):
+                return c.pause(paused, timeout=3.0)
+            case _:
+                assert_never(q)
 
     def _worker(self) -> None:
         while True:
-            item = self._jobs.get()
-            if item is None:
+            q = self.jobs.get()
+            if q is None:
                 return
-            name, fn = item
             try:
-                self.answers.put((name, fn()))
+                self.answers.put(Answer(q, value=self._ask(q)))
             except (QueryFailed, TimeoutError, ValueError) as exc:
-                self.answers.put((name, exc))
+                self.answers.put(Answer(q, error=exc))
             except Exception as exc:  # a query must never kill the worker
-                self.log.exception("%s failed", name)
-                self.answers.put((name, exc))
+                self.log.exception("%s failed", q)
+                self.answers.put(Answer(q, error=exc))
 
     def _query_model(self) -> None:
         if not self._model_pending:
             self._model_pending = True
             self._last_model_try = time.monotonic()
-            self._job("model", lambda: self.client.model(timeout=2.0))
+            self.jobs.put(ReadModel())
 
-    # -- leader loop -------------------------------------------------------------------------
+    # -- leader thread -----------------------------------------------------------------------
     def _leader_loop(self) -> None:
-        arb = self.arbiter
+        arb = HandleArbiter(DEFAULT_HANDLE, hold_period=1.0 / self.cfg.hold_hz)
+        homed = False  # a Home came: a simulator is up, so the gizmo may follow its hand
+        shown: LeaderStatus | None = None
         while not self.stop.is_set():
             # asleep until the next hold re-send is due, or a drag/grip/disconnect wakes it at once
             self.leader_wake.wait(min(max(arb.next_due() - self.clock(), 0.0), 0.05))
             self.leader_wake.clear()
-            actions = []
-            for ev in self.gizmo_events.drain():
-                actions += arb.drag(ev.client_id, ev.phase, ev.pos, ev.t)
+            actions: list[Action] = []
+            for item in self.to_leader.drain():
+                match item:
+                    case GizmoEvent(client_id, phase, pos, t):
+                        actions += arb.drag(client_id, phase, pos, t)
+                    case SetGrip(client_id, grip):
+                        actions += arb.set_grip(client_id, grip, self.clock())
+                    case Disconnect(client_id):
+                        actions += arb.disconnect(client_id)
+                    case Home(pos):
+                        actions += arb.home(pos)
+                        homed = True
+                    case _:
+                        assert_never(item)
             now = self.clock()
-            for cmd, arg in self.leader_cmds.drain():
-                if cmd == "disconnect":
-                    actions += arb.disconnect(arg)
-                elif cmd == "grip":
-                    client_id, grip = arg
-                    actions += arb.set_grip(client_id, grip, now)
-                elif cmd == "home":
-                    actions += arb.home(arg)
             st = self.client.latest_state()
-            if st is not None and self.model is not None:
+            if st is not None and homed:
                 actions += arb.follow(st.leader_target, now)
             actions += arb.tick(now)
             for a in actions:
-                self._act(a)
+                if isinstance(a, Publish):
+                    self._publish(a)
+                else:
+                    self.from_leader.put(a)
+            status = LeaderStatus(arb.describe(), arb.grip, self._published)
+            if status != shown:
+                self.from_leader.put(status)
+                shown = status
 
-    def _act(self, a) -> None:
-        if isinstance(a, Publish):
-            self.sent.put((a.t, a.kind))  # before sending: the echo may come back at once
-            try:
-                self.client.send_leader(a.pos, grip=a.grip, t=a.t)
-                self.published += 1
-            except Exception as exc:
-                self.log.warning("could not publish leader/hand: %s", exc)
-        elif isinstance(a, Refuse):
-            self.scene.gizmo.position = a.pos
-            set_value(self.panel.grip, self.arbiter.grip)
-            now = time.monotonic()
-            if now - self._refusal_notice.get(a.client_id, -math.inf) > 3.0:
-                self._refusal_notice[a.client_id] = now
-                client = self.server.get_clients().get(a.client_id) if self.server else None
-                if client is not None:
-                    client.add_notification("Handle held elsewhere", a.reason, auto_close_seconds=4.0,
-                                            color="yellow")
-        elif isinstance(a, MoveGizmo):
-            self.scene.gizmo.position = a.pos
+    def _publish(self, a: Publish) -> None:
+        self.sent.put(a)  # before sending: the echo may come back at once
+        try:
+            self.client.send_leader(a.pos, grip=a.grip, t=a.t)
+            self._published += 1
+        except Exception as exc:
+            self.log.warning("could not publish leader/hand: %s", exc)
 
     # -- view loop ---------------------------------------------------------------------------
-    def _apply_answer(self, name: str, value: Any) -> None:
-        failed = isinstance(value, Exception)
-        if name == "model":
-            self._model_pending = False
-            if failed:
-                self.health.model_ok = False
-                return
-            first = self.model is None
-            self.model = value
-            self.health.model_ok = True
-            self.scene.set_model(value)
-            self.leader_cmds.put(("home", value.leader_handle_pos))
-            self.log.info("%s model: %d joints, beam %.2f m, %.1f kg%s", value.robot, len(value.joint_names),
-                          value.beam_length, value.beam_mass, "" if first else " (simulator restarted)")
-            self._job("config", lambda: self.client.config(timeout=2.0))
-        elif name == "mode":
-            if failed:
-                self.panel.config_status.content = f"**mode refused:** {value}"
-                if self.tel is not None:
-                    set_value(self.panel.mode, self.tel.mode)
-            else:
-                set_value(self.panel.mode, value)
-        elif name.startswith("config"):
-            if failed:
-                if name == "config":
-                    self.panel.config_status.content = f"_controller/config: {value}_"
-                else:
-                    param = name.partition(":")[2]
-                    self.panel.config_status.content = f"**{param} refused:** {_reason(value)}"
-                    self.panel.revert_param(param)
-            else:
-                self.panel.set_params(value)
-                if name == "config":
-                    self.panel.config_status.content = "_edit a value to send it to the controller_"
-                else:
-                    param = name.partition(":")[2]
-                    self.panel.config_status.content = f"{param} = {value.get(param, float('nan')):g} accepted"
-        elif name == "reset":
-            self.panel.sim_status.content = f"reset failed: {_reason(value)}" if failed else "reset done"
-            if not failed and self.model is not None:
-                self.leader_cmds.put(("home", self.model.leader_handle_pos))
-                self.history.clear()
-        elif name == "pause":
-            if failed:
-                self.panel.sim_status.content = f"pause failed: {_reason(value)}"
-            else:
-                self.panel.set_paused(bool(value))
+    def _show_leader(self, item: Refuse | MoveGizmo | LeaderStatus) -> None:
+        match item:
+            case LeaderStatus():
+                if self.leader is None or item.grip != self.leader.grip:
+                    set_value(self.panel.grip, item.grip)
+                self.leader = item
+            case MoveGizmo(pos):
+                self.scene.gizmo.position = pos
+            case Refuse(client_id, pos, reason):
+                self.scene.gizmo.position = pos
+                if self.leader is not None:  # a refused grip: the checkbox shows the one in force
+                    set_value(self.panel.grip, self.leader.grip)
+                now = time.monotonic()
+                if now - self._refusal_notice.get(client_id, -math.inf) > 3.0:
+                    self._refusal_notice[client_id] = now
+                    client = self.server.get_clients().get(client_id) if self.server else None
+                    if client is not None:
+                        client.add_notification("Handle held elsewhere", reason, auto_close_seconds=4.0,
+                                                color="yellow")
+            case _:
+                assert_never(item)
 
-    def _handle_request(self, req: Request) -> None:
-        c = self.client
-        if req.kind == "mode":
-            mode = str(req.value)
-            self._mode_request_wall = time.monotonic()
-            self._job("mode", lambda: c.set_mode(mode, timeout=3.0))
-        elif req.kind == "config":
-            name, value = req.name, float(req.value)
-            self._job(f"config:{name}", lambda: c.set_config(timeout=3.0, **{name: value}))
-        elif req.kind == "reset":
-            self.panel.sim_status.content = "resetting…"
-            self._job("reset", lambda: c.reset(timeout=10.0))
-        elif req.kind == "pause":
-            paused = bool(req.value)
-            self._job("pause", lambda: c.pause(paused, timeout=3.0))
-        elif req.kind == "grip":
-            self.leader_cmds.put(("grip", (req.client_id, bool(req.value))))
-            self.leader_wake.set()
+    def _apply_answer(self, a: Answer) -> None:
+        failed = a.error is not None
+        match a.query:
+            case ReadModel():
+                self._model_pending = False
+                if a.error is not None:
+                    self.health.model_ok = False
+                    return
+                first = self.model is None
+                model: SimModel = a.value
+                self.model = model
+                self.health.model_ok = True
+                self.scene.set_model(model)
+                self._to_leader(Home(model.leader_handle_pos))
+                self.log.info("%s model: %d joints, beam %.2f m, %.1f kg%s", model.robot, len(model.joint_names),
+                              model.beam_length, model.beam_mass, "" if first else " (simulator restarted)")
+                self.jobs.put(ReadConfig())
+            case SetMode():
+                if failed:
+                    self.panel.config_status.content = f"**mode refused:** {a.error}"
+                    if self.tel is not None:
+                        set_value(self.panel.mode, self.tel.mode)
+                else:
+                    set_value(self.panel.mode, a.value)
+            case ReadConfig():
+                if failed:
+                    self.panel.config_status.content = f"_controller/config: {a.error}_"
+                else:
+                    self.panel.set_params(a.value)
+                    self.panel.config_status.content = "_edit a value to send it to the controller_"
+            case SetParam(name):
+                if failed:
+                    self.panel.config_status.content = f"**{name} refused:** {_reason(a.error)}"
+                    self.panel.revert_param(name)
+                else:
+                    self.panel.set_params(a.value)
+                    self.panel.config_status.content = f"{name} = {a.value.get(name, float('nan')):g} accepted"
+            case Reset():
+                self.panel.sim_status.content = f"reset failed: {_reason(a.error)}" if failed else "reset done"
+                if not failed and self.model is not None:
+                    self._to_leader(Home(self.model.leader_handle_pos))
+                    self.history.clear()
+            case Pause():
+                if failed:
+                    self.panel.sim_status.content = f"pause failed: {_reason(a.error)}"
+                else:
+                    self.panel.set_paused(bool(a.value))
+            case _:
+                assert_never(a.query)
+
+    def _handle_request(self, req: PanelInput) -> None:
+        match req:
+            case SetMode():
+                self._mode_request_wall = time.monotonic()
+                self.jobs.put(req)
+            case SetParam():
+                self.jobs.put(req)
+            case Reset():
+                self.panel.sim_status.content = "resetting…"
+                self.jobs.put(req)
+            case TogglePause():
+                self.jobs.put(Pause(not self.panel.paused))
+            case SetGrip():
+                self._to_leader(req)
+            case _:
+                assert_never(req)
 
     def _drain(self) -> None:
         h = self.health
-        for name, up in self.tokens.drain():
-            was = name in h.alive
-            (h.alive.add if up else h.alive.discard)(name)
-            if name == "sim" and up and not was:
+        for tok in self.tokens.drain():
+            was = tok.service in h.alive
+            (h.alive.add if tok.up else h.alive.discard)(tok.service)
+            if tok.service == "sim" and tok.up and not was:
                 self._query_model()
-            if name == "controller" and up and not was:
-                self._job("config", lambda: self.client.config(timeout=2.0))
-        for name, value in self.answers.drain():
-            self._apply_answer(name, value)
+            if tok.service == "controller" and tok.up and not was:
+                self.jobs.put(ReadConfig())
+        for answer in self.answers.drain():
+            self._apply_answer(answer)
         for req in self.requests.drain():
             self._handle_request(req)
-        for t, kind in self.sent.drain():
-            h.latency.sent(t, kind)
-        for arrival, st in self.states.drain():
-            if h.ticks.add(st.tick, st.t, arrival):
+        for item in self.from_leader.drain():
+            self._show_leader(item)
+        for p in self.sent.drain():
+            h.latency.sent(p.t, p.kind)
+        for arrived in self.states.drain():
+            st = arrived.state
+            if h.ticks.add(st.tick, st.t, arrived.wall):
                 self.log.info("simulator ticks went back (%d): re-reading sim/model", st.tick)
                 self._query_model()
-            h.latency.seen(st.leader_stamp, arrival)
+            h.latency.seen(st.leader_stamp, arrived.wall)
             h.last_state_wall = time.monotonic()
             self.state = st
         for tel in self.telemetry.drain():
@@ -382,7 +445,8 @@ class App:
                 set_value(p.mode, self.tel.mode)  # changed elsewhere (another tab, `cocarry` CLI)
         if self.state is not None and self.state.paused != p.paused:
             p.set_paused(self.state.paused)
-        set_value(p.holder, self.arbiter.describe())
+        if self.leader is not None:
+            set_value(p.holder, self.leader.holder)
         h.state = self.state
         p.health.content = h.markdown(time.monotonic())
         p.errors.content = h.errors_markdown()
@@ -402,7 +466,7 @@ class App:
             "ui_rss_mb": rss_mb(),
             "drag_to_sim_ms": h.latency.stats_ms("drag"),
             "hold_to_sim_ms": h.latency.stats_ms("hold"),
-            "leader_published": self.published,
+            "leader_published": self.leader.published if self.leader is not None else 0,
             "rejected": self.client.rejected,
             "alive": sorted(h.alive),
             "sim_tick_hz": h.ticks.rate(self.clock()),
@@ -466,12 +530,12 @@ class App:
             self._view_loop()
         finally:
             self.stop.set()
-            self._jobs.put(None)
+            self.jobs.put(None)
             for t in threads:
                 t.join(timeout=3.0)
             s = self.health.latency.stats_ms("drag")
             self.log.info("leader/hand sent %d; drag->sim latency p50 %.0f ms p95 %.0f ms (n %d)",
-                          self.published, s["p50"], s["p95"], s["n"])
+                          self._published, s["p50"], s["p95"], s["n"])
             if self.server is not None:
                 self.server.stop()
             self.client.close()

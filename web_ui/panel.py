@@ -1,13 +1,13 @@
 """The GUI panel: FSM and mode, controller parameters, simulator reset/pause, leader grip, service
-health, last errors, the live plots. A thin viser shell: user input becomes a `Request` on an inbox
-(the app's loop acts on it); the loop pushes new values into the widgets.
+health, last errors, the live plots. A thin viser shell: its callbacks only turn a person's input
+into a `web_ui.requests.PanelInput` and submit it (the app puts it on an inbox); the view loop owns
+the widgets and pushes new values into them.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -16,20 +16,11 @@ import viser.uplot as uplot
 
 from protocol.messages import FSM_STATES, MODES
 from web_ui.history import FIGURES, Figure
+from web_ui.requests import PanelInput, Reset, SetGrip, SetMode, SetParam, TogglePause
 
 SERIES_COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd")
 FSM_COLORS = {"0": "#7f7f7f", "TV": "#ff7f0e", "V": "#17becf", "T0": "#bcbd22"}
 PAPER_PARAMS = ("k", "b", "m", "T", "V_default")  # the paper's symbols, shown first
-
-
-@dataclass(frozen=True)
-class Request:
-    """Something a person asked for in the panel."""
-
-    kind: str  # "mode" | "config" | "reset" | "pause" | "grip"
-    client_id: int | None
-    name: str = ""
-    value: Any = None  # what the widget held: a number, a string or a bool
 
 
 def set_value(handle: Any, value: object) -> None:
@@ -62,7 +53,7 @@ def param_step(value: float) -> float:
 class Panel:
     """Owns the GUI handles."""
 
-    def __init__(self, server: viser.ViserServer, rig: str, submit: Callable[[Request], None]) -> None:
+    def __init__(self, server: viser.ViserServer, rig: str, submit: Callable[[PanelInput], None]) -> None:
         self.server = server
         self._submit = submit
         gui = server.gui
@@ -97,24 +88,23 @@ class Panel:
         self.param_values: dict[str, float] = {}
         self.paused = False
 
-        def user(kind: str, handle, name: str = "") -> None:
-            @handle.on_update
-            def _(event: viser.GuiEvent) -> None:
-                if event.client_id is not None:  # not a value the program set
-                    self._submit(Request(kind, event.client_id, name, handle.value))
+        @self.mode.on_update
+        def _(event: viser.GuiEvent) -> None:
+            if event.client_id is not None:  # not a value the program set
+                self._submit(SetMode(str(self.mode.value)))
 
-        user("mode", self.mode)
-        user("grip", self.grip)
+        @self.grip.on_update
+        def _(event: viser.GuiEvent) -> None:
+            if event.client_id is not None:
+                self._submit(SetGrip(event.client_id, bool(self.grip.value)))
 
         @self.reset.on_click
         def _(event: viser.GuiEvent) -> None:
-            self._submit(Request("reset", event.client_id))
+            self._submit(Reset())
 
         @self.pause.on_click
         def _(event: viser.GuiEvent) -> None:
-            self._submit(Request("pause", event.client_id, value=not self.paused))
-
-        self._user = user
+            self._submit(TogglePause())
 
     def _add_plot(self, gui, fig: Figure) -> viser.GuiUplotHandle:
         series = [uplot.Series(label="t [s]")]
@@ -151,11 +141,17 @@ class Panel:
                 folder = self.params_folder if paper_symbol(name) is not None else self.more_folder
                 with folder:
                     h = self.server.gui.add_number(name, v, step=param_step(v))
-                self._user("config", h, name)
+                self._on_param_edit(name, h)
                 self.params[name] = h
         for name, v in params.items():
             set_value(self.params[name], float(v))
         self.param_values = dict(params)
+
+    def _on_param_edit(self, name: str, handle: viser.GuiNumberHandle) -> None:
+        @handle.on_update
+        def _(event: viser.GuiEvent) -> None:
+            if event.client_id is not None:
+                self._submit(SetParam(name, float(handle.value)))
 
     def revert_param(self, name: str) -> None:
         if name in self.params and name in self.param_values:
