@@ -1,7 +1,7 @@
 """Forward kinematics of the URDF for the 3D view: per-joint local rotations and link poses.
 
-Pure numpy. `viser.extras.ViserUrdf.update_cfg` recomputes and re-sends all 59 joint frames
-(fixed ones included, ~10 ms a frame); the view only needs the rotations of the revolute joints,
+Pure numpy. `viser.extras.ViserUrdf.update_cfg` recomputes and re-sends every joint frame (fixed
+ones included) each frame; the view only needs the rotations of the revolute joints,
 whose local translation never changes, plus the world pose of a few links (the wrists, for the
 force arrows).
 """

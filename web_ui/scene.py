@@ -8,6 +8,7 @@ import math
 from collections.abc import Sequence
 from functools import partial
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import viser
@@ -16,7 +17,11 @@ from viser.extras import ViserUrdf
 from protocol.messages import ControllerTelemetry, SimModel, SimState
 from web_ui.kinematics import Kinematics, matrix_to_quat, quat_to_matrix, world_point
 
+if TYPE_CHECKING:
+    import yourdfpy
+
 GIZMO_NAME = "/leader/handle"
+ROBOT_ROOT = "/robot"
 FORCE_SCALE = 0.01  # [m/N] arrow length per newton
 MAX_ARROW = 1.5  # [m]
 MAX_SUPPORTS = 12
@@ -26,6 +31,23 @@ JOINT_DEADBAND = 5e-4  # [rad] smaller joint changes are not sent to the browser
 DEFAULT_HANDLE = (2.15, 0.0, 0.85)  # [m] until sim/model says where the leader's handle is
 
 WRIST_FRAMES = ("left_hand", "right_hand")
+
+
+def joint_frame(server: viser.ViserServer, urdf: yourdfpy.URDF, child_link: str) -> viser.SceneNodeHandle:
+    """The scene node `ViserUrdf(server, urdf, root_node_name=ROBOT_ROOT)` made for the joint whose
+    child is `child_link`: viser names it by the link path from the URDF's base link, under
+    `<root>/visual`, and hands out no list of its frames."""
+    graph = urdf.scene.graph
+    path = []
+    link = child_link
+    while link != graph.base_frame:
+        path.append(link)
+        link = graph.transforms.parents[link]
+    name = "/".join([ROBOT_ROOT, "visual", *reversed(path)])
+    handle = server.scene.get_handle_by_name(name)
+    if handle is None:
+        raise LookupError(f"viser has no scene node {name} for URDF link {child_link}")
+    return handle
 
 
 def camera_for(leader_handle, robot_base=(0.0, 0.0, 0.0)) -> tuple[np.ndarray, np.ndarray]:
@@ -64,12 +86,12 @@ class Scene:
     """Owns the viser scene nodes; `update(state, telemetry)` moves them."""
 
     def __init__(self, server: viser.ViserServer, urdf_path: Path) -> None:
-        import yourdfpy
+        import yourdfpy  # here, not at import: `GIZMO_NAME`'s readers need no URDF loader
 
         self.server = server
         sc = server.scene
         sc.set_up_direction("+z")
-        # No shadow pass: software-rendered browsers (and the tests) draw a moving robot twice as fast.
+        # No shadow pass: a software-rendered browser (the tests') draws a moving robot far slower with one.
         sc.configure_default_lights(enabled=True, cast_shadow=False)
         sc.add_grid("/floor", width=12.0, height=8.0, cell_size=0.25, section_size=1.0, position=(1.0, 0.0, 0.0),
                     plane_color=(236, 238, 240), plane_opacity=0.6)
@@ -79,11 +101,10 @@ class Scene:
             load_collision_meshes=False,
             filename_handler=partial(yourdfpy.filename_handler_magic, dir=Path(urdf_path).parent),
         )
-        self.urdf = ViserUrdf(server, urdf, root_node_name="/robot")
+        self.urdf = ViserUrdf(server, urdf, root_node_name=ROBOT_ROOT)
         self.kin = Kinematics.from_yourdfpy(urdf)
-        # ViserUrdf keeps one frame per URDF joint, in joint_map order; only revolute ones move.
-        frame_of = {j.child: f for j, f in zip(self.urdf._joint_map_values, self.urdf._joint_frames, strict=False)}
-        self._rev_frames = [frame_of[j.child] for j in self.kin.revolute]
+        # only the revolute joints move: their frames are posed here, not through `ViserUrdf.update_cfg`
+        self._rev_frames = [joint_frame(server, urdf, j.child) for j in self.kin.revolute]
         self._urdf_names = self.kin.joint_order
         order = {n: i for i, n in enumerate(self._urdf_names)}
         self._rev_q = np.array([order[j.name] for j in self.kin.revolute], dtype=int)

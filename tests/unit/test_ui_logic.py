@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from protocol.messages import FSM_STATES, ControllerTelemetry
 from web_ui.health import Latency, TickRate
@@ -140,3 +141,29 @@ def test_kinematics_agree_with_yourdfpy() -> None:
         assert np.allclose(kin.link_pose(link, q), urdf.get_transform(link, "base_link"), atol=1e-9)
     for joint, quat in zip(kin.revolute, kin.revolute_quats(q), strict=True):
         assert np.allclose(quat_to_matrix(quat), urdf.get_transform(joint.child, joint.parent)[:3, :3], atol=1e-9)
+
+
+def test_the_scene_poses_each_revolute_joint_through_the_node_viser_draws_it_with() -> None:
+    import viser
+    import yourdfpy
+    from viser.extras import ViserUrdf
+
+    from robot.description import load_description
+    from tests.conftest import free_port
+    from web_ui.kinematics import Kinematics
+    from web_ui.scene import ROBOT_ROOT, joint_frame
+
+    urdf = yourdfpy.URDF.load(str(load_description().urdf_path), build_scene_graph=True, load_meshes=False)
+    server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
+    try:
+        drawn = ViserUrdf(server, urdf, root_node_name=ROBOT_ROOT)
+        kin = Kinematics.from_yourdfpy(urdf)
+        frames = [joint_frame(server, urdf, j.child) for j in kin.revolute]
+        assert len({id(f) for f in frames}) == len(frames) == len(kin.revolute)
+        # viser's own posing path moves exactly the nodes the scene poses, by the same rotations
+        q = np.random.default_rng(1).uniform(-0.5, 0.5, len(kin.joint_order))
+        drawn.update_cfg(q)
+        for frame, quat in zip(frames, kin.revolute_quats(q), strict=True):
+            assert abs(float(np.dot(frame.wxyz, quat))) == pytest.approx(1.0, abs=1e-9)
+    finally:
+        server.stop()
