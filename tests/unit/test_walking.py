@@ -215,27 +215,3 @@ def test_planned_footprints_lead_when_walking_forward(description, standing):
     assert wc.is_walking and feet.planned
     x_now = max(f.x for f in feet.current)
     assert max(f.x for s in feet.planned for f in s) > x_now
-
-
-def test_timing_report(description, standing):
-    """Prints the per-tick cost (not asserted: it depends on the machine)."""
-    wc = make(description, standing)
-    step_ms, solve_ms, plan_ms, inline_ms = [], [], [], []
-    for k in range(1, round(8.0 / wc.cfg.dt) + 1):
-        t = k * wc.cfg.dt
-        vx = V_WALK if 0.5 <= t < 5.0 else 0.0
-        wc.step(WalkCommand(vx), hands_at_reach(wc))
-        step_ms.append(wc.last_step_ms)
-        solve_ms.append(wc.last_solve_ms)
-        ms = wc.do_pending_work()
-        if ms:
-            plan_ms.append(ms)
-            inline_ms.append(wc.last_step_ms + ms)  # what a tick costs if the plan ran inside it
-    p = np.percentile
-    print(
-        f"\nwalking tick: step() p50 {p(step_ms, 50):.3f} ms, p99 {p(step_ms, 99):.3f} ms; "
-        f"IK solve p50 {p(solve_ms, 50):.3f} ms; (re)plans n={len(plan_ms)} "
-        f"p50 {p(plan_ms, 50):.2f} ms, p99 {p(plan_ms, 99):.2f} ms (in do_pending_work); "
-        f"a tick with its replan inline p50 {p(inline_ms, 50):.2f} ms, p99 {p(inline_ms, 99):.2f} ms"
-    )
-    assert plan_ms
