@@ -140,7 +140,9 @@ def _start_echo(router: Router, prefix: str, mode: str):
 
 def peer_rtt_p50_us(payload_bytes: int, n: int = 1000) -> float:
     """Bare zenoh round trip between two peers on loopback with `payload_bytes` each way, p50
-    [µs]: the two hops of every lockstep tick (state out, command back) with nothing else."""
+    [µs]: the two hops of every lockstep tick (state out, command back) with nothing else. Each
+    ping is numbered and only its own echo, byte for byte, ends its round trip; fewer than half
+    of them coming back raises RuntimeError."""
     import zenoh
 
     from protocol.session import close_session
@@ -150,12 +152,18 @@ def peer_rtt_p50_us(payload_bytes: int, n: int = 1000) -> float:
     echo, session = _start_echo(router, prefix, "peer")
     try:
         got = threading.Event()
-        sub = session.declare_subscriber(f"{prefix}/raw/pong", lambda sample: got.set())
+        payload = b""
+
+        def on_pong(sample: zenoh.Sample) -> None:
+            if sample.payload.to_bytes() == payload:  # this ping's echo, not a late one of an earlier ping
+                got.set()
+
+        sub = session.declare_subscriber(f"{prefix}/raw/pong", on_pong)
         pub = session.declare_publisher(f"{prefix}/raw/ping", congestion_control=zenoh.CongestionControl.BLOCK,
                                         express=True)
-        payload = bytes(payload_bytes)
         samples = []
         for i in range(n + 200):
+            payload = i.to_bytes(8, "little") + bytes(max(payload_bytes - 8, 0))
             got.clear()
             t0 = time.perf_counter()
             pub.put(payload)
@@ -167,7 +175,7 @@ def peer_rtt_p50_us(payload_bytes: int, n: int = 1000) -> float:
         interrupt(echo)
         router.close()
     if len(samples) < n // 2:
-        raise RuntimeError(f"only {len(samples)} of {n} peer round trips came back")
+        raise RuntimeError(f"only {len(samples)} of {n} peer round trips came back with the bytes sent")
     return percentile_us(samples, 50)
 
 

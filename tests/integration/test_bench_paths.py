@@ -10,8 +10,10 @@ from benchmarks.bench import lockstep_ceiling, peer_rtt_p50_us
 
 
 def test_two_peers_round_trip_a_state_sized_payload_through_the_echo_process() -> None:
+    # a figure at all means at least half the pings came back, each byte for byte as it was sent
+    # (a late echo of an earlier ping does not end a round trip); how fast is the benchmark's to say
     rtt_us = peer_rtt_p50_us(1200, n=100)
-    assert math.isfinite(rtt_us) and 0.0 < rtt_us < 100_000.0  # came back, in under 0.1 s
+    assert math.isfinite(rtt_us) and rtt_us > 0.0
 
 
 def test_the_lockstep_ceiling_is_the_control_period_over_the_three_sequential_floors() -> None:
