@@ -195,7 +195,10 @@ def test_bad_payloads_are_refused_and_the_ui_keeps_working(rig: Rig) -> None:
 def test_closing_the_tab_stops_leading(rig: Rig) -> None:
     assert rig.heard.hands_between(time.monotonic() - 1.0, time.monotonic()), "not leading before the close"
     rig.page.close()
-    time.sleep(2.0)  # the websocket closes, the UI's leader loop notices
+    # the websocket closes and the UI's leader thread drops the hold: a gap of ten hold periods
+    quiet = 10.0 / HOLD_RATE  # [s]
+    _wait(lambda: not rig.heard.hands_between(time.monotonic() - quiet, time.monotonic()), 15.0,
+          "leader/hand stopping after the tab closed")
     t0 = time.monotonic()
     time.sleep(1.0)
     assert not rig.heard.hands_between(t0, t0 + 1.0), "leader/hand still sent after the tab closed"
