@@ -5,6 +5,12 @@ The move is minimum-jerk (peak 0.2 m/s, the paper's V_default for HRP-2; the wal
 0.18 m/s). The robot must walk forward and back under the beam without falling, keep the beam level, and its
 FSM must go 0 -> TV -> V -> T0 -> 0 once per motion with the motion's sign, while the leader's
 force stays moderate. The same task in `passive` mode runs for comparison.
+
+The force bounds come from the physics, as in the in-process twin
+(tests/integration/test_closed_loop_inprocess.py): a passive damper needs b·V to keep up with a
+leader at the peak speed V (Fig. 7; b is the controller's `b_xy`, 85 N·s/m × 0.2 m/s = 17 N), so
+the proactive law's RMS force while the leader moves stays below b·V, and its peak, over the
+whole run, below 2·b·V.
 """
 
 from __future__ import annotations
@@ -26,12 +32,21 @@ pytestmark = pytest.mark.e2e
 DISTANCE = 1.0  # [m]
 SPEED = 0.2  # [m/s]
 HOLD = 5.0  # [s] at the far point and at the end
+PROFILE = minjerk(ProfileOpts(distance=DISTANCE, speed=SPEED, hold_start=2.0, hold_mid=HOLD, hold_end=HOLD))
+ONSETS = (PROFILE.hold_start, PROFILE.hold_start + PROFILE.move_time + PROFILE.hold_mid)  # [s] forward, back
 
 
 @dataclass
 class Run:
     states: list[SimState] = field(default_factory=list)
+    t: list[float] = field(default_factory=list)  # [s] profile time of each state
     telemetry: list[ControllerTelemetry] = field(default_factory=list)
+    b: float = math.nan  # [N·s/m] the controller's damping b on x and y
+
+    def moving(self) -> list[SimState]:
+        """The states while the leader's hand moves."""
+        return [s for s, t in zip(self.states, self.t, strict=True)
+                if any(on <= t < on + PROFILE.move_time for on in ONSETS)]
 
 
 def pitch_deg(q: tuple[float, ...]) -> float:
@@ -54,17 +69,17 @@ def lead(mode: str) -> Run:
             client.wait_alive(["sim", "controller"], timeout=120)
             assert client.set_mode(mode) == mode
             client.on_telemetry(run.telemetry.append)
+            run.b = client.config()["b_xy"]
             model = client.model()
             x0, y0, z0 = model.leader_handle_pos
-            profile = minjerk(ProfileOpts(distance=DISTANCE, speed=SPEED, hold_start=2.0, hold_mid=HOLD,
-                                          hold_end=HOLD))
             state = client.wait_state(timeout=30)
             t0 = state.t
-            while state.t - t0 < profile.duration and not state.fallen:
-                dx, dy, dz = profile.offset(state.t - t0)
+            while state.t - t0 < PROFILE.duration and not state.fallen:
+                dx, dy, dz = PROFILE.offset(state.t - t0)
                 client.send_leader((x0 + dx, y0 + dy, z0 + dz), grip=True)
                 state = client.wait_state(timeout=10)
                 run.states.append(state)
+                run.t.append(state.t - t0)
     finally:
         stop(up, timeout=60)
     return run
@@ -106,18 +121,25 @@ def test_follower_fsm_detects_each_motion_with_its_sign(follower_run: Run) -> No
     assert seq == expected
 
 
-def test_follower_leader_force_stays_moderate(follower_run: Run) -> None:
-    forces = [math.hypot(s.leader_force[0], s.leader_force[1]) for s in follower_run.states]
-    rms = math.sqrt(sum(f * f for f in forces) / len(forces))
-    # the proactive law should beat the passive damper's force at the leader's peak speed, b·V = 17 N
-    # (Fig. 7); the peak stays well below a person's one-arm effort and the sim's 150 N bound
-    assert rms < 17.0
-    assert max(forces) < 60.0
+def leader_force(s: SimState) -> float:
+    """[N] the leader's force in the floor plane."""
+    return math.hypot(s.leader_force[0], s.leader_force[1])
+
+
+def rms(forces: list[float]) -> float:
+    return math.sqrt(sum(f * f for f in forces) / len(forces))
+
+
+def test_follower_leader_force_stays_below_the_passive_damper(follower_run: Run) -> None:
+    b, V = follower_run.b, SPEED
+    moving = follower_run.moving()
+    assert moving, "the leader never moved"
+    assert rms([leader_force(s) for s in moving]) < b * V
+    assert max(leader_force(s) for s in follower_run.states) < 2 * b * V
 
 
 def rms_leader_force(run: Run) -> float:
-    forces = [math.hypot(s.leader_force[0], s.leader_force[1]) for s in run.states]
-    return math.sqrt(sum(f * f for f in forces) / len(forces))
+    return rms([leader_force(s) for s in run.states])
 
 
 def test_passive_follower_is_a_pure_damper_that_makes_the_leader_work_harder(follower_run: Run) -> None:
