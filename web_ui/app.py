@@ -2,7 +2,10 @@
 handle; the panel shows the controller's FSM, mode and parameters, service health and the paper's
 signals.
 
-Threads, and what each owns (nothing is shared but the inboxes, each a locked FIFO):
+Threads, and what each owns. Nothing else is shared but the inboxes (locked FIFOs), the stop and
+wake-up events, and the `RigClient`, whose streams are all declared before any thread starts
+(each stream's latest message is a slot its zenoh callback replaces; only the leader thread
+publishes):
 - *callbacks* (zenoh's subscriber threads, viser's event loop and GUI callback threads) own
   nothing: they wrap what they got in a `web_ui.requests` value, put it on an inbox and, for the
   leader thread, wake it;
