@@ -10,7 +10,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
 import sys
 import threading
 import time
@@ -20,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from services.runtime import die_with_parent, free_port, interrupt, rss_mb, wait_port
+from services.processes import cocarry_argv, free_port, interrupt, rss_mb, spawn, wait_port
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -39,9 +38,7 @@ class Router:
     def __init__(self) -> None:
         self.port = free_port()
         self.endpoint = f"tcp/127.0.0.1:{self.port}"
-        self.proc = subprocess.Popen([sys.executable, "-m", "services.cli", "router", "--listen", self.endpoint],
-                                     cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                                     start_new_session=True, preexec_fn=die_with_parent)
+        self.proc = spawn(cocarry_argv("router", "--listen", self.endpoint), cwd=REPO, quiet=True)
         wait_port(self.port)
 
     def close(self) -> None:
@@ -125,9 +122,8 @@ def _start_echo(router: Router, prefix: str, mode: str):
     and connected to `router`, once the echo answers; returns (process, session)."""
     from protocol.session import ZenohCfg, close_session, open_session
 
-    echo = subprocess.Popen([sys.executable, "-m", "benchmarks.echo", "--connect", router.endpoint,
-                             "--prefix", prefix, "--mode", mode], cwd=REPO, start_new_session=True,
-                            preexec_fn=die_with_parent)
+    echo = spawn([sys.executable, "-m", "benchmarks.echo", "--connect", router.endpoint, "--prefix", prefix,
+                  "--mode", mode], cwd=REPO)
     session = open_session(ZenohCfg(mode=mode, connect=(router.endpoint,)))
     deadline = time.monotonic() + 20
     while not list(session.liveliness().get(f"{prefix}/ready", timeout=1.0)):
@@ -201,10 +197,8 @@ def bench_sim(ticks: int = 3000) -> dict:
     n_sub = sim.cfg.n_substeps
     router = Router()
     rig = f"bench{os.getpid()}"
-    proc = subprocess.Popen([sys.executable, "-m", "services.cli", "sim", "--rig", rig, "--connect",
-                             router.endpoint, "--free-run", "--max-ticks", str(ticks + 100_000)],
-                            cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            start_new_session=True, preexec_fn=die_with_parent)
+    proc = spawn(cocarry_argv("sim", "--rig", rig, "--connect", router.endpoint, "--free-run", "--max-ticks",
+                              str(ticks + 100_000)), cwd=REPO, quiet=True)
     client = RigClient(rig, ZenohCfg(connect=(router.endpoint,)))
     try:
         client.wait_alive(["sim"], timeout=60)
@@ -244,7 +238,7 @@ def bench_sim(ticks: int = 3000) -> dict:
     bare_rate = bare_steps_per_s(m, d, n_bare)
     # the machine's own penalty, for reading the ratio: bare mj_step again while a pure-Python
     # loop runs in another process (on a machine whose cores share a physical core, < 1)
-    spinner = subprocess.Popen([sys.executable, "-c", "while True: pass"], preexec_fn=die_with_parent)
+    spinner = spawn([sys.executable, "-c", "while True: pass"])
     try:
         time.sleep(0.3)
         busy_rate = bare_steps_per_s(m, d, n_bare)
@@ -279,10 +273,8 @@ def bench_lockstep(sim_seconds: float = 12.0, wall_limit: float = 120.0, service
     port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     rig = f"benchls{os.getpid()}"
-    argv = [sys.executable, "-m", "services.cli", "up", "--headless", "--lockstep", "--rig", rig,
-            "--listen", endpoint, "--service-mode", service_mode]
-    up = subprocess.Popen(argv, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                          start_new_session=True, preexec_fn=die_with_parent)
+    up = spawn(cocarry_argv("up", "--headless", "--lockstep", "--rig", rig, "--listen", endpoint,
+                            "--service-mode", service_mode), cwd=REPO, quiet=True)
     try:
         wait_port(port, timeout=30)
         client = RigClient(rig, ZenohCfg(connect=(endpoint,)))

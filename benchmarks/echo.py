@@ -7,14 +7,13 @@
 from __future__ import annotations
 
 import argparse
-import signal
-import threading
 
 import zenoh
 
 from protocol.codec import decode, encode
 from protocol.messages import LeaderHand
 from protocol.session import ZenohCfg, open_session
+from services.runtime import stop_on_signals
 
 
 def main() -> None:
@@ -39,10 +38,7 @@ def main() -> None:
     subs = [session.declare_subscriber(key, on_typed),
             session.declare_subscriber(f"{args.prefix}/raw/ping", on_raw)]
     ready = session.liveliness().declare_token(f"{args.prefix}/ready")
-    stop = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    signal.signal(signal.SIGINT, lambda *_: stop.set())
-    stop.wait()
+    stop_on_signals().wait()
     ready.undeclare()
     for s in subs:
         s.undeclare()

@@ -21,13 +21,13 @@ from pathlib import Path
 from benchmarks.browser import drag_handle, open_page, wait_for_scene
 from protocol.client import RigClient
 from protocol.session import ZenohCfg
-from services.runtime import free_port, interrupt, rss_mb, spawn_cocarry, wait_port
+from services.processes import cocarry_argv, free_port, interrupt, rss_mb, spawn, wait_port
 
 REPO = Path(__file__).resolve().parents[1]
 
 
 def _start(*args: str) -> subprocess.Popen:
-    return spawn_cocarry(*args, cwd=REPO, quiet=True)
+    return spawn(cocarry_argv(*args), cwd=REPO, quiet=True)
 
 
 def _read(path: Path) -> dict:

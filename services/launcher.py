@@ -9,15 +9,14 @@ import argparse
 import os
 import signal
 import subprocess
-import sys
-import threading
 import time
 from dataclasses import dataclass, field
 
 from protocol.client import QueryFailed, RigClient
 from protocol.keys import DEFAULT_RIG, check_name
 from protocol.session import DEFAULT_ROUTER_ENDPOINT, ZenohCfg
-from services.runtime import die_with_parent, setup_logging, wait_port
+from services.processes import cocarry_argv, spawn, wait_port
+from services.runtime import setup_logging, stop_on_signals
 
 STOP_GRACE_S = 8.0  # [s] SIGINT, then SIGTERM, then SIGKILL after this much each
 
@@ -55,7 +54,7 @@ class Child:
     reported: bool = field(default=False)
 
     def start(self) -> subprocess.Popen:
-        self.proc = subprocess.Popen(self.argv, preexec_fn=die_with_parent, start_new_session=True)
+        self.proc = spawn(self.argv)
         return self.proc
 
     def alive(self) -> bool:
@@ -103,16 +102,16 @@ def stop_children(children: list[Child], log) -> None:
 
 def plan_children(args: argparse.Namespace) -> list[Child]:
     """The processes `cocarry up` starts, in order (none started yet)."""
-    exe = [sys.executable, "-m", "services.cli"]
     common = ["--rig", args.rig, "--connect", args.listen, "--mode", args.service_mode]
     children: list[Child] = []
     if not args.no_router:
-        children.append(Child("router", exe + ["router", "--listen", args.listen]))
-    children.append(Child("sim", exe + ["sim", *common] + (["--lockstep"] if args.lockstep else []) + args.sim_arg))
-    children.append(Child("controller", exe + ["controller", *common] + args.controller_arg))
+        children.append(Child("router", cocarry_argv("router", "--listen", args.listen)))
+    lockstep = ["--lockstep"] if args.lockstep else []
+    children.append(Child("sim", cocarry_argv("sim", *common, *lockstep, *args.sim_arg)))
+    children.append(Child("controller", cocarry_argv("controller", *common, *args.controller_arg)))
     if not args.headless:
-        children.append(Child("ui", exe + ["ui", *common, "--port", str(args.ui_port), "--host", args.ui_host]
-                              + args.ui_arg))
+        children.append(Child("ui", cocarry_argv("ui", *common, "--port", str(args.ui_port), "--host",
+                                                 args.ui_host, *args.ui_arg)))
     return children
 
 
@@ -124,9 +123,7 @@ def run(args: argparse.Namespace) -> int:
     host, port = _endpoint_host_port(args.listen)
     children = plan_children(args)
 
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+    stop = stop_on_signals()
     code = 0
     client = None
     try:

@@ -4,11 +4,9 @@ PyPI; containers use the official `eclipse/zenoh` image instead)."""
 from __future__ import annotations
 
 import argparse
-import signal
-import threading
 
 from protocol.session import DEFAULT_ROUTER_ENDPOINT, ZenohCfg, close_session, open_session
-from services.runtime import setup_logging
+from services.runtime import setup_logging, stop_on_signals
 
 
 def add_args(parser: argparse.ArgumentParser) -> None:
@@ -23,9 +21,7 @@ def run(args: argparse.Namespace) -> int:
     log = setup_logging("router")
     cfg = ZenohCfg(mode="router", listen=tuple(args.listen or (DEFAULT_ROUTER_ENDPOINT,)),
                    connect=tuple(args.connect), config_file=args.zenoh_config)
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+    stop = stop_on_signals()
     session = open_session(cfg)
     log.info("zenoh router %s listening on %s", session.info.zid(), ", ".join(cfg.listen))
     while not stop.wait(0.2):  # a timed wait lets the signal handler run promptly

@@ -1,19 +1,15 @@
 """The thin shell every cocarry service shares: a zenoh session on one rig, a liveliness token,
 error reports on `errors/<service>`, inboxes that zenoh callbacks only fill, an absolute-time
-loop schedule that counts overruns, and clean shutdown on SIGINT/SIGTERM.
+loop schedule that counts overruns, warnings that repeat logged with their counts, and clean
+shutdown on SIGINT/SIGTERM.
 """
 
 from __future__ import annotations
 
 import collections
-import ctypes
 import logging
-import os
 import queue
 import signal
-import socket
-import subprocess
-import sys
 import threading
 import time
 from collections.abc import Callable
@@ -39,6 +35,69 @@ def setup_logging(name: str, verbose: bool = False) -> logging.Logger:
     return logging.getLogger(f"cocarry.{name}")
 
 
+def stop_on_signals(stop: threading.Event | None = None, log: logging.Logger | None = None) -> threading.Event:
+    """Set `stop` (a new event if none) on SIGINT or SIGTERM, saying which in `log` when given;
+    returns it."""
+    event = threading.Event() if stop is None else stop
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        if log is not None:
+            log.info("received %s, shutting down", signal.Signals(signum).name)
+        event.set()
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, on_signal)
+    return event
+
+
+class RepeatedWarnings:
+    """Warnings that can repeat at tick rate, logged so that a person can read them: the first of
+    each kind at once, then at most one line per `period` [s] with how many came meanwhile, and
+    at `close` the total of every kind that repeated."""
+
+    def __init__(self, log: logging.Logger, period: float = 10.0,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        self.log = log
+        self.period = period
+        self._clock = clock
+        self._kinds: dict[str, _Kind] = {}
+
+    def warn(self, kind: str, message: str) -> None:
+        """One occurrence of `kind` (any stable name); `message` is its latest text."""
+        now = self._clock()
+        k = self._kinds.get(kind)
+        if k is None:
+            self._kinds[kind] = _Kind(message, now)
+            self.log.warning("%s", message)
+            return
+        k.total += 1
+        k.pending += 1
+        k.message = message
+        if now - k.logged_at >= self.period:
+            self.log.warning("%s (×%d in the last %.0f s)", message, k.pending, now - k.logged_at)
+            k.pending, k.logged_at = 0, now
+
+    def count(self, kind: str) -> int:
+        """How many warnings of `kind` came so far."""
+        k = self._kinds.get(kind)
+        return 0 if k is None else k.total
+
+    def close(self) -> None:
+        """Log the total of every kind that came more than once."""
+        for k in self._kinds.values():
+            if k.total > 1:
+                self.log.warning("%s (×%d in all)", k.message, k.total)
+        self._kinds.clear()
+
+
+@dataclass
+class _Kind:
+    message: str
+    logged_at: float  # [s] when a line of this kind was last logged
+    total: int = 1
+    pending: int = 0  # since the last line
+
+
 @dataclass(frozen=True)
 class Received:
     """A raw sample as a callback saw it: decoded later, in the service's loop."""
@@ -46,78 +105,6 @@ class Received:
     key: str
     payload: bytes
     wall_time: float  # [s] time.monotonic() at reception
-
-
-def die_with_parent() -> None:
-    """For `subprocess.Popen(preexec_fn=...)`: the child gets SIGTERM when its parent dies, so a
-    killed launcher, benchmark or test never leaves orphans (Linux; a no-op elsewhere)."""
-    try:
-        libc = ctypes.CDLL("libc.so.6", use_errno=True)
-        libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-    except OSError:
-        pass
-
-
-def spawn_cocarry(*args: str, quiet: bool = False, **popen_kw: Any) -> subprocess.Popen:
-    """Start `cocarry ARGS...` (this interpreter) in its own process group, dying with its parent."""
-    if quiet:
-        popen_kw.setdefault("stdout", subprocess.DEVNULL)
-        popen_kw.setdefault("stderr", subprocess.DEVNULL)
-    return subprocess.Popen([sys.executable, "-m", "services.cli", *args], start_new_session=True,
-                            preexec_fn=die_with_parent, **popen_kw)
-
-
-def interrupt(proc: subprocess.Popen, timeout: float = 15.0) -> bool:
-    """SIGINT a process group, as Ctrl-C would, and wait; after `timeout` [s] ask it for its
-    stacks (SIGUSR1) and SIGKILL it. True if it stopped on SIGINT (or had already stopped)."""
-    if proc.poll() is not None:
-        return True
-    os.killpg(proc.pid, signal.SIGINT)
-    try:
-        proc.wait(timeout=timeout)
-        return True
-    except subprocess.TimeoutExpired:
-        # `cocarry` dumps its threads' stacks on SIGUSR1 (services.cli): say where it hung
-        os.killpg(proc.pid, signal.SIGUSR1)
-        time.sleep(0.5)
-        os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait()
-        return False
-
-
-def rss_mb(pid: int | str = "self") -> float:
-    """Resident set size of a process [MiB] (Linux /proc)."""
-    try:
-        with open(f"/proc/{pid}/status") as f:
-            for line in f:
-                if line.startswith("VmRSS:"):
-                    return int(line.split()[1]) / 1024.0
-    except OSError:
-        pass
-    return float("nan")
-
-
-def free_port() -> int:
-    """A TCP port free on loopback right now (for tests and benchmarks)."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def wait_port(port: int, timeout: float = 15.0, host: str = "127.0.0.1",
-              alive: Callable[[], bool] | None = None) -> None:
-    """Block until something accepts TCP connections on host:port; raise TimeoutError after
-    `timeout` [s], or RuntimeError as soon as `alive()` (the process expected to listen) is false."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if alive is not None and not alive():
-            raise RuntimeError(f"the process that should listen on {host}:{port} has exited")
-        try:
-            with socket.create_connection((host, port), timeout=0.5):
-                return
-        except OSError:
-            time.sleep(0.05)
-    raise TimeoutError(f"nothing listening on {host}:{port} after {timeout} s")
 
 
 class LatestSlot(Generic[T]):
@@ -132,12 +119,8 @@ class LatestSlot(Generic[T]):
     def __init__(self, backlog: int = 8) -> None:
         self._queue: queue.SimpleQueue[T] = queue.SimpleQueue()
         self._backlog = backlog
-        self._value: T | None = None
-        self.count = 0
 
     def put(self, value: T) -> None:
-        self._value = value
-        self.count += 1
         q = self._queue
         q.put(value)
         if q.qsize() > self._backlog:  # nobody is taking: keep only the newest few
@@ -163,10 +146,6 @@ class LatestSlot(Generic[T]):
             return self._newest(self._queue.get_nowait())
         except queue.Empty:
             return None
-
-    def peek(self) -> T | None:
-        """The newest value put, taken or not (None before the first)."""
-        return self._value
 
     def wait(self, timeout: float) -> T | None:
         """Wait up to `timeout` [s] for a value not yet taken; take and return it (None on timeout)."""
@@ -211,16 +190,14 @@ class Schedule:
         self._clock = clock
         self.next_t = clock() + dt
         self.overruns = 0
-        self.ticks = 0
 
-    def sleep(self, stop: threading.Event | None = None) -> None:
-        """Sleep until the next tick time (or until `stop` is set)."""
-        self.ticks += 1
+    def sleep(self, stop: threading.Event | None = None) -> bool:
+        """Sleep until the next tick time (or until `stop` is set); True if this tick overran."""
         now = self._clock()
         if now > self.next_t + self.dt:
             self.overruns += 1
             self.next_t = now + self.dt
-            return
+            return True
         delay = self.next_t - now
         if delay > 0:
             if stop is not None:
@@ -228,29 +205,7 @@ class Schedule:
             else:
                 time.sleep(delay)
         self.next_t += self.dt
-
-    def reanchor(self) -> None:
-        self.next_t = self._clock() + self.dt
-
-
-class RateMeter:
-    """Counts events and reports the rate over a sliding window of wall time."""
-
-    def __init__(self, window: float = 2.0) -> None:
-        self.window = window
-        self._times: collections.deque[float] = collections.deque()
-
-    def tick(self, now: float | None = None) -> None:
-        now = time.monotonic() if now is None else now
-        self._times.append(now)
-        while self._times and self._times[0] < now - self.window:
-            self._times.popleft()
-
-    def rate(self, now: float | None = None) -> float:
-        now = time.monotonic() if now is None else now
-        while self._times and self._times[0] < now - self.window:
-            self._times.popleft()
-        return len(self._times) / self.window
+        return False
 
 
 class Service:
@@ -269,8 +224,7 @@ class Service:
         self._errors_pub = self.session.declare_publisher(
             self.keys.errors(name), congestion_control=zenoh.CongestionControl.BLOCK
         )
-        self._last_log: dict[str, float] = {}
-        self.errors_reported = 0
+        self.warnings = RepeatedWarnings(log)
 
     def announce(self) -> None:
         """Declare the liveliness token `alive/<service>`: call once the service is ready."""
@@ -304,16 +258,12 @@ class Service:
             text = f"field '{reason.field}': {reason.reason}" if reason.field else reason.reason
         else:
             text = str(reason)
-        self.errors_reported += 1
         msg = ErrorReport(t=max(0.0, float(t)), service=self.name, key=key, reason=text)
         try:
             self._errors_pub.put(encode(msg))
         except Exception as exc:  # the session may be closing
             self.log.debug("could not publish error report: %s", exc)
-        now = time.monotonic()
-        if now - self._last_log.get(key, -1e9) > 1.0:
-            self._last_log[key] = now
-            self.log.warning("errors/%s: %s: %s", self.name, key, text)
+        self.warnings.warn(f"errors/{key}", f"errors/{self.name}: {key}: {text}")
 
     def decode_or_report(self, item: Received, cls: type[T]) -> T | None:
         try:
@@ -323,12 +273,7 @@ class Service:
             return None
 
     def install_signal_handlers(self) -> None:
-        def on_signal(signum: int, _frame: Any) -> None:
-            self.log.info("received %s, shutting down", signal.Signals(signum).name)
-            self.stop.set()
-
-        signal.signal(signal.SIGINT, on_signal)
-        signal.signal(signal.SIGTERM, on_signal)
+        stop_on_signals(self.stop, self.log)
 
     def close(self) -> None:
         for obj in reversed(self._declared):
@@ -338,6 +283,7 @@ class Service:
                 pass
         self._declared.clear()
         close_session(self.session)  # one that never returns is reported by `cocarry` as it exits
+        self.warnings.close()
         self.log.info("stopped")
 
 

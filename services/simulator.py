@@ -367,9 +367,8 @@ class SimService:
             else:
                 self._step()
                 self._publish_state()
-            schedule.sleep(self.svc.stop)
-            if schedule.overruns and schedule.overruns % 200 == 1:
-                self.log.warning("%d ticks overran the %.1f ms period", schedule.overruns, 1e3 * dt)
+            if schedule.sleep(self.svc.stop):
+                self.svc.warnings.warn("overrun", f"a tick overran the {1e3 * dt:.1f} ms period")
 
     def _run_free(self) -> None:
         """Step as fast as the machine allows, publishing every state (the service's stepping

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from services.runtime import free_port, interrupt, spawn_cocarry, wait_port
+from services.processes import cocarry_argv, free_port, interrupt, spawn, wait_port
 
 __all__ = ["free_port", "wait_port"]  # re-exported for the tests
 
@@ -18,7 +18,7 @@ ARTIFACTS = REPO / "test-artifacts"
 
 def cocarry(*args: str, **kw) -> subprocess.Popen:
     """Start `cocarry ARGS...` as a subprocess in its own process group."""
-    return spawn_cocarry(*args, cwd=REPO, **kw)
+    return spawn(cocarry_argv(*args), cwd=REPO, **kw)
 
 
 def stop(proc: subprocess.Popen, timeout: float = 15.0) -> int:

@@ -14,8 +14,6 @@ import argparse
 import json
 import os
 import queue
-import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -26,6 +24,7 @@ from typing import Any
 from protocol.client import RigClient
 from protocol.keys import check_name
 from protocol.session import ZenohCfg
+from services.processes import cocarry_argv, free_port, interrupt, spawn, wait_port
 from services.runtime import setup_logging
 from tools import report as rp
 from tools.lead import Progress, format_progress, lead
@@ -50,39 +49,6 @@ def add_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--ready-timeout", type=float, default=120.0, help="[s] wait for the services")
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _wait_port(port: int, proc: subprocess.Popen, timeout: float) -> None:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if proc.poll() is not None:
-            raise RuntimeError(f"`cocarry up` exited with status {proc.returncode} before its router listened")
-        try:
-            with socket.create_connection(("127.0.0.1", port), timeout=0.5):
-                return
-        except OSError:
-            time.sleep(0.05)
-    raise RuntimeError(f"no router on 127.0.0.1:{port} after {timeout} s")
-
-
-def _stop(proc: subprocess.Popen, timeout: float = 20.0) -> int:
-    """SIGINT the process group (as Ctrl-C would), then SIGKILL if it does not stop."""
-    if proc.poll() is None:
-        try:
-            os.killpg(proc.pid, signal.SIGINT)
-            proc.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
-        except ProcessLookupError:
-            pass
-    return proc.returncode
-
-
 class Recorder:
     """A `cocarry record` subprocess; `start` returns once it has received its first message."""
 
@@ -90,10 +56,8 @@ class Recorder:
         self.out = out
         self.lines: queue.Queue[str] = queue.Queue()
         self.log: list[str] = []
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "services.cli", "record", str(out), "--rig", rig, "--connect", endpoint],
-            stderr=subprocess.PIPE, start_new_session=True,
-        )
+        self.proc = spawn(cocarry_argv("record", str(out), "--rig", rig, "--connect", endpoint),
+                          stderr=subprocess.PIPE)
         threading.Thread(target=self._pump, daemon=True).start()
 
     def _pump(self) -> None:
@@ -116,7 +80,8 @@ class Recorder:
         raise RuntimeError(f"`cocarry record` did not print {text!r} within {timeout} s: {self.log[-5:]}")
 
     def stop(self) -> int:
-        rc = _stop(self.proc)
+        interrupt(self.proc, timeout=20.0)
+        rc = self.proc.returncode
         while not self.lines.empty():
             self.log.append(self.lines.get())
         return rc
@@ -231,21 +196,23 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError("--connect needs --rig (the rig of the running services)")
         endpoint, rig = args.connect, check_name("rig", args.rig)
     else:
-        port = _free_port()
+        port = free_port()
         endpoint, rig = f"tcp/127.0.0.1:{port}", f"experiment-{os.getpid()}"
         services_log = open(out / "services.log", "wb")  # noqa: SIM115 - closed in finally
         arm = []
         if args.stiffness:
             preset = ARM_PRESETS[args.stiffness]
             arm = [f"--sim-arg=--leader-stiffness={preset.stiffness}", f"--sim-arg=--leader-damping={preset.damping}"]
-        up = subprocess.Popen([sys.executable, "-m", "services.cli", "up", "--headless", "--lockstep",
-                               "--rig", rig, "--listen", endpoint, *arm],
-                              stdout=services_log, stderr=subprocess.STDOUT, start_new_session=True)
+        up = spawn(cocarry_argv("up", "--headless", "--lockstep", "--rig", rig, "--listen", endpoint, *arm),
+                   stdout=services_log, stderr=subprocess.STDOUT)
         log.info("starting the services (lockstep) on %s, rig '%s'; their log: %s", endpoint, rig,
                  out / "services.log")
     try:
         if up is not None:
-            _wait_port(port, up, 30.0)
+            try:
+                wait_port(port, 30.0, alive=lambda: up.poll() is None)
+            except (TimeoutError, RuntimeError) as exc:
+                raise RuntimeError(f"`cocarry up` (status {up.poll()}): {exc}") from None
         with RigClient(rig, ZenohCfg(connect=(endpoint,))) as client:
             client.wait_alive(["sim", "controller"], timeout=args.ready_timeout)
             metrics = {mode: run_one(client, endpoint, mode, out, args.short, log) for mode in FOLLOWERS}
@@ -263,6 +230,7 @@ def run(args: argparse.Namespace) -> int:
         return 1
     finally:
         if up is not None:
-            rc = _stop(up)
+            interrupt(up, timeout=20.0)
+            rc = up.returncode
             services_log.close()
             log.info("services stopped (status %s)", rc)

@@ -17,10 +17,8 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import signal
 import struct
 import sys
-import threading
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -39,7 +37,7 @@ from protocol.codec import PROTOCOL_VERSION, ProtocolError, Spec, decode
 from protocol.keys import ALIVE, DEFAULT_RIG, ROOT, RigKeys
 from protocol.messages import message_class_for
 from protocol.session import add_zenoh_args, close_session, open_session, zenoh_cfg_from_args
-from services.runtime import Inbox
+from services.runtime import Inbox, stop_on_signals
 
 MESSAGE_ENCODING = "msgpack"
 SCHEMA_ENCODING = "jsonschema"
@@ -272,13 +270,6 @@ class _Status:
             print(file=sys.stderr)
 
 
-def _stop_on_signals() -> threading.Event:
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
-    return stop
-
-
 def run_record(args: argparse.Namespace) -> int:
     keys = RigKeys(args.rig)
     if args.chunk_size < 1:
@@ -288,7 +279,7 @@ def run_record(args: argparse.Namespace) -> int:
     if args.out.parent and not args.out.parent.exists():
         raise ValueError(f"{args.out}: directory {str(args.out.parent)!r} does not exist")
     zcfg = zenoh_cfg_from_args(args)
-    stop = _stop_on_signals()
+    stop = stop_on_signals()
     inbox: Inbox[tuple[str, bytes, int]] = Inbox(maxlen=2_000_000)
     alive_prefix = keys.key(ALIVE + "/")
 
@@ -386,7 +377,7 @@ def run_replay(args: argparse.Namespace) -> int:
         if "sim" in up and not args.force:
             raise ValueError(f"rig '{rig}' has a live simulator: replaying would mix the recording with "
                              "live messages; stop it, replay into another --rig, or pass --force")
-        stop = _stop_on_signals()
+        stop = stop_on_signals()
         pubs: dict[str, zenoh.Publisher] = {}
         schedule = replay_schedule(messages, args.speed)
         status = _Status(args.quiet)

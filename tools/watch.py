@@ -5,9 +5,7 @@ from __future__ import annotations
 
 import argparse
 import collections
-import signal
 import sys
-import threading
 import time
 from typing import Any
 
@@ -15,7 +13,7 @@ from protocol.codec import ProtocolError, decode, to_map
 from protocol.keys import ROOT, RigKeys
 from protocol.messages import message_class_for
 from protocol.session import add_zenoh_args, close_session, open_session, zenoh_cfg_from_args
-from services.runtime import Inbox, Received
+from services.runtime import Inbox, Received, stop_on_signals
 
 
 def add_args(parser: argparse.ArgumentParser) -> None:
@@ -69,9 +67,7 @@ def run(args: argparse.Namespace) -> int:
     sub = session.declare_subscriber(
         expr, lambda s: inbox.put(Received(str(s.key_expr), s.payload.to_bytes(), time.monotonic()))
     )
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+    stop = stop_on_signals()
     counts: collections.Counter[str] = collections.Counter()
     window: collections.Counter[str] = collections.Counter()
     t_start = t_window = time.monotonic()

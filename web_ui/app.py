@@ -35,7 +35,8 @@ from protocol.keys import DEFAULT_RIG, check_name
 from protocol.messages import ControllerTelemetry, ErrorReport, SimModel, SimState
 from protocol.session import ZenohCfg, add_zenoh_args, zenoh_cfg_from_args
 from robot.description import load_description
-from services.runtime import Inbox, Schedule, Service, rss_mb, setup_logging
+from services.processes import rss_mb
+from services.runtime import Inbox, Schedule, Service, setup_logging
 from web_ui.health import Health
 from web_ui.history import FIGURES, History
 from web_ui.leader import HandleArbiter, MoveGizmo, Publish, Refuse

@@ -15,6 +15,7 @@ from conftest import REPO, cocarry, free_port, stop, wait_port
 
 from protocol.client import RigClient
 from protocol.session import ZenohCfg
+from services.processes import cocarry_argv
 from tools.record import decode_messages
 
 pytestmark = pytest.mark.e2e
@@ -104,7 +105,7 @@ def test_lead_record_and_report_from_the_command_line(rig, tmp_path):
     suffixes = {s for s, _, _ in decode_messages(mcap)}
     assert {"sim/state", "controller/telemetry", "leader/hand", "robot/command"} <= suffixes
     report_dir = tmp_path / "report"
-    out = subprocess.run([sys.executable, "-m", "services.cli", "report", str(mcap), "--out", str(report_dir)],
+    out = subprocess.run(cocarry_argv("report", str(mcap), "--out", str(report_dir)),
                          cwd=REPO, capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     m = json.loads((report_dir / "metrics.json").read_text())

@@ -8,17 +8,18 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
 
 import pytest
 from conftest import REPO
+
+from services.processes import cocarry_argv
 
 pytestmark = pytest.mark.e2e
 
 
 def test_experiment_paper_short_writes_reports_and_comparison(tmp_path):
     out = tmp_path / "exp"
-    proc = subprocess.run([sys.executable, "-m", "services.cli", "experiment", "paper", "--short", "--out", str(out)],
+    proc = subprocess.run(cocarry_argv("experiment", "paper", "--short", "--out", str(out)),
                           cwd=REPO, capture_output=True, text=True, timeout=420)
     assert proc.returncode == 0, proc.stderr[-4000:] + (out / "services.log").read_text()[-4000:]
     assert "proactive vs passive follower" in proc.stdout

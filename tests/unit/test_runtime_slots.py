@@ -10,12 +10,11 @@ from services.runtime import Inbox, LatestSlot
 
 def test_latest_slot_gives_the_newest_value_once() -> None:
     slot: LatestSlot[int] = LatestSlot()
-    assert slot.take() is None and slot.peek() is None
+    assert slot.take() is None
     for v in (1, 2, 3):
         slot.put(v)
     assert slot.take() == 3
     assert slot.take() is None  # taken: nothing newer yet
-    assert slot.peek() == 3 and slot.count == 3
 
 
 def test_latest_slot_wait_wakes_on_a_put_from_another_thread_and_times_out_otherwise() -> None:

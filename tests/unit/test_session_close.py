@@ -77,7 +77,7 @@ def test_interrupt_asks_a_process_that_ignores_sigint_for_its_stacks_before_kill
     import subprocess
     import sys
 
-    from services.runtime import interrupt
+    from services.processes import interrupt, spawn
 
     code = ("import faulthandler, signal, sys, time\n"
             "faulthandler.register(signal.SIGUSR1, all_threads=True)\n"
@@ -86,8 +86,7 @@ def test_interrupt_asks_a_process_that_ignores_sigint_for_its_stacks_before_kill
             "def stuck_in_close():\n"
             "    time.sleep(60)\n"
             "stuck_in_close()\n")
-    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            start_new_session=True)
+    proc = spawn([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     assert proc.stdout is not None and proc.stderr is not None
     assert proc.stdout.readline() == b"ready\n"
     assert interrupt(proc, timeout=0.3) is False
