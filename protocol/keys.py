@@ -39,6 +39,15 @@ def check_name(kind: str, name: str) -> str:
     return name
 
 
+def split_key(key: str) -> tuple[str, str] | None:
+    """(rig, suffix) of a protocol key `cocarry/<rig>/<suffix>`; None for any other key."""
+    root, _, rest = key.partition("/")
+    rig, sep, suffix = rest.partition("/")
+    if root != ROOT or not sep or not rig:
+        return None
+    return rig, suffix
+
+
 @dataclass(frozen=True)
 class RigKeys:
     """The key expressions of one rig."""
@@ -98,14 +107,10 @@ class RigKeys:
     def errors(self, service: str = "*") -> str:
         return self.key(f"{ERRORS}/{service}")
 
-    @property
-    def all_errors(self) -> str:
-        return self.key(f"{ERRORS}/**")
-
     def alive(self, service: str = "*") -> str:
         return self.key(f"{ALIVE}/{service}")
 
     def suffix_of(self, key: str) -> str:
         """The part of a full key after `cocarry/<rig>/` (the key unchanged if not of this rig)."""
-        prefix = f"{ROOT}/{self.rig}/"
-        return key[len(prefix) :] if key.startswith(prefix) else key
+        parts = split_key(key)
+        return parts[1] if parts is not None and parts[0] == self.rig else key

@@ -34,7 +34,7 @@ from mcap.writer import MCAP0_MAGIC, CompressionType, Writer
 
 from protocol.client import QueryFailed, RigClient
 from protocol.codec import PROTOCOL_VERSION, ProtocolError, Spec, decode
-from protocol.keys import ALIVE, DEFAULT_RIG, ROOT, RigKeys
+from protocol.keys import ALIVE, DEFAULT_RIG, RigKeys, split_key
 from protocol.messages import message_class_for
 from protocol.session import add_zenoh_args, close_session, open_session, zenoh_cfg_from_args
 from services.runtime import Inbox, stop_on_signals
@@ -220,14 +220,15 @@ def decode_messages(path: str | Path) -> Iterator[tuple[str, Any, Recorded]]:
     """(suffix, decoded message, raw) for every recorded message of a protocol key; payloads the
     protocol refuses are skipped."""
     for rec in read_messages(path):
-        parts = rec.key.split("/", 2)
-        if len(parts) != 3 or parts[0] != ROOT:
+        parts = split_key(rec.key)
+        if parts is None:
             continue
-        cls = message_class_for(parts[2])
+        suffix = parts[1]
+        cls = message_class_for(suffix)
         if cls is None:
             continue
         try:
-            yield parts[2], decode(rec.key, cls, rec.payload), rec
+            yield suffix, decode(rec.key, cls, rec.payload), rec
         except ProtocolError:
             continue
 
@@ -350,10 +351,8 @@ def replay_schedule(messages: list[Recorded], speed: float) -> list[float]:
 
 
 def _retarget(key: str, rig: str) -> str | None:
-    parts = key.split("/", 2)
-    if len(parts) != 3 or parts[0] != ROOT:
-        return None
-    return RigKeys(rig).key(parts[2])
+    parts = split_key(key)
+    return None if parts is None else RigKeys(rig).key(parts[1])
 
 
 def run_replay(args: argparse.Namespace) -> int:
@@ -364,8 +363,10 @@ def run_replay(args: argparse.Namespace) -> int:
     messages = sorted(read_messages(args.recording), key=lambda m: m.log_time)
     if not messages:
         raise ValueError(f"{args.recording}: no messages recorded")
-    recorded_rig = messages[0].key.split("/")[1]
-    rig = args.rig or recorded_rig
+    recorded = split_key(messages[0].key)
+    if recorded is None:
+        raise ValueError(f"{args.recording}: {messages[0].key!r} is not a cocarry key")
+    rig = args.rig or recorded[0]
     RigKeys(rig)
     session = open_session(zenoh_cfg_from_args(args))
     try:

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from protocol.codec import ProtocolError, decode
-from protocol.keys import ROOT
+from protocol.keys import split_key
 from protocol.messages import ControllerTelemetry, SimState
 from tools import metrics as mt
 from tools.record import read_messages
@@ -83,12 +83,13 @@ def load_run(path: str | Path) -> Run:
     wanted: dict[str, tuple[type, list[Any]]] = {"sim/state": (SimState, states),
                                                  "controller/telemetry": (ControllerTelemetry, tels)}
     for rec in read_messages(path):
-        parts = rec.key.split("/", 2)
-        if len(parts) != 3 or parts[0] != ROOT:
+        parts = split_key(rec.key)
+        if parts is None:
             continue
-        counts[parts[2]] += 1
-        if parts[2] in wanted:  # only what the analysis uses is decoded (and validated)
-            cls, into = wanted[parts[2]]
+        suffix = parts[1]
+        counts[suffix] += 1
+        if suffix in wanted:  # only what the analysis uses is decoded (and validated)
+            cls, into = wanted[suffix]
             try:
                 into.append(decode(rec.key, cls, rec.payload))
             except ProtocolError:

@@ -10,7 +10,7 @@ import time
 from typing import Any
 
 from protocol.codec import ProtocolError, decode, to_map
-from protocol.keys import ROOT, RigKeys
+from protocol.keys import ROOT, RigKeys, split_key
 from protocol.messages import message_class_for
 from protocol.session import add_zenoh_args, close_session, open_session, zenoh_cfg_from_args
 from services.runtime import Inbox, Received, stop_on_signals
@@ -42,8 +42,8 @@ def _short(value: Any, width: int) -> str:
 
 def format_sample(key: str, payload: bytes, width: int = 8) -> str:
     """One line: the key and its decoded fields (or why it was refused)."""
-    parts = key.split("/", 2)
-    suffix = parts[2] if len(parts) == 3 and parts[0] == ROOT else key
+    parts = split_key(key)
+    suffix = key if parts is None else parts[1]
     cls = message_class_for(suffix)
     if cls is None:
         return f"{key}: <{len(payload)} bytes, no protocol message for this key>"
