@@ -26,16 +26,17 @@ pickle) and would duplicate the robot model. Measured by tests/unit/test_walking
 from __future__ import annotations
 
 import time
-import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import mujoco
 import numpy as np
 import placo
 
 from control.walk_config import WalkCfg
+from robot.description import urdf_joints
 
 __all__ = [
     "Footprint",
@@ -46,7 +47,6 @@ __all__ = [
     "WalkCommand",
     "WalkingController",
     "clamp_reach",
-    "urdf_joint_names",
     "walk_velocity",
 ]
 
@@ -119,23 +119,6 @@ def clamp_reach(x_hand: float, x_trunk: float, reach: ReachLimits) -> tuple[floa
     return clamped, clamped != x_hand
 
 
-def urdf_joint_names(urdf_path: str | Path) -> list[str]:
-    """The actuated (revolute/continuous) joints of a URDF, in file order."""
-    root = ET.parse(urdf_path).getroot()
-    return [j.get("name", "") for j in root.findall("joint") if j.get("type") in ("revolute", "continuous")]
-
-
-def _quat_wxyz_to_R(quat: np.ndarray) -> np.ndarray:
-    w, x, y, z = np.asarray(quat, dtype=float) / np.linalg.norm(quat)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
 def _R_z(yaw: float) -> np.ndarray:
     c, s = np.cos(yaw), np.sin(yaw)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
@@ -182,7 +165,8 @@ class WalkingController:
         URDF's revolute joints in file order; MuJoCo's order from the same URDF differs).
         """
         self.cfg = cfg
-        self.joint_names = list(joint_names) if joint_names is not None else urdf_joint_names(urdf_path)
+        self.joint_names = (list(joint_names) if joint_names is not None
+                            else [j.name for j in urdf_joints(urdf_path)])
         self.robot = placo.HumanoidRobot(str(urdf_path), placo.Flags.ignore_collisions)
         self._q_index = np.array([self.robot.get_joint_offset(n) for n in self.joint_names])
         self._set_state(state)
@@ -227,8 +211,11 @@ class WalkingController:
         q = np.asarray(state.q, dtype=float)
         if q.shape != (len(self.joint_names),):
             raise ValueError(f"RobotState.q: expected {len(self.joint_names)} joints, got shape {q.shape}")
+        quat = np.asarray(state.quat_world_base, dtype=float)
+        R_world_base = np.empty(9)
+        mujoco.mju_quat2Mat(R_world_base, quat / np.linalg.norm(quat))
         T = np.eye(4)
-        T[:3, :3] = _quat_wxyz_to_R(state.quat_world_base)
+        T[:3, :3] = R_world_base.reshape(3, 3)
         T[:3, 3] = state.p_world_base
         self.robot.set_T_world_fbase(T)
         for name, value in zip(self.joint_names, q, strict=True):

@@ -50,12 +50,6 @@ class RobotDescription:
     urdf_path: Path  # the cocarry URDF (absolute mesh paths, extra frames)
     share_dir: Path  # `<site-packages>/cmeel.prefix/share`, the root of `package://` paths
 
-    def resolve_package_path(self, uri: str) -> str:
-        """Map a `package://X` URI (or an absolute path) to a file on disk."""
-        if uri.startswith("package://"):
-            return str(self.share_dir / uri[len("package://") :])
-        return uri
-
 
 @dataclass(frozen=True)
 class UrdfJoint:
@@ -68,9 +62,9 @@ class UrdfJoint:
     velocity: float  # [rad/s]
 
 
-def urdf_joints(description: RobotDescription) -> tuple[UrdfJoint, ...]:
+def urdf_joints(urdf_path: str | Path) -> tuple[UrdfJoint, ...]:
     """The actuated (non-fixed) joints in the URDF's order: the joint order of the whole project."""
-    root = ET.parse(description.urdf_path).getroot()
+    root = ET.parse(urdf_path).getroot()
     joints = []
     for joint in root.findall("joint"):  # not <transmission><joint>
         if joint.get("type") in ("fixed", "floating", "planar"):

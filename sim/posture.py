@@ -101,7 +101,7 @@ def solve_standing_posture(description: RobotDescription, cfg: PostureCfg) -> St
         solver.solve(True)
     robot.update_kinematics()
 
-    names = tuple(j.name for j in urdf_joints(description))  # the project's joint order
+    names = tuple(j.name for j in urdf_joints(description.urdf_path))  # the project's joint order
     q_fb = np.asarray(robot.state.q, dtype=float)  # [x y z qx qy qz qw, joints]
     return StandingPosture(
         joint_names=names,

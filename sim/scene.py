@@ -207,7 +207,7 @@ def build_scene(
     The welds are made where the hands are in `posture`, so the initial state has no constraint
     violation (no jump at t = 0).
     """
-    joints = urdf_joints(description)
+    joints = urdf_joints(description.urdf_path)
     spec = _robot_spec(description, cfg, joints)
     _add_world(spec, cfg)
     # Where the hands are in the posture, by MuJoCo's own kinematics (no placo/MuJoCo mismatch).

@@ -339,17 +339,13 @@ class Simulator:
             fa, ta, pa, qa, ca, sa = self._sensor_adr[side]
             fx, fy, fz = sd[fa : fa + 3]
             tx, ty, tz = sd[ta : ta + 3]
-            qw, qx, qy, qz = sd[qa : qa + 4]
             px, py, pz = sd[pa : pa + 3]
             cx, cy, _ = sd[ca : ca + 3]
             ft_pos.append([px, py, pz])
             touch.append(sd[sa])
-            # rotation matrix of the site's unit quaternion (site frame -> world)
-            xx, yy, zz, xy, xz, yz = qx * qx, qy * qy, qz * qz, qx * qy, qx * qz, qy * qz
-            wx, wy, wz = qw * qx, qw * qy, qw * qz
-            r0, r1, r2 = 1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy)
-            r3, r4, r5 = 2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx)
-            r6, r7, r8 = 2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy)
+            R = np.empty(9)
+            mujoco.mju_quat2Mat(R, sd[qa : qa + 4])  # site frame -> world
+            r0, r1, r2, r3, r4, r5, r6, r7, r8 = R.tolist()
             mg = self._ft_weight[side]
             # (c - p) x (0, 0, -m g) = (-m g (c_y - p_y), m g (c_x - p_x), 0)
             w += (
@@ -363,13 +359,11 @@ class Simulator:
         if raw.noise is not None:
             w = (np.array(w) + (self._bias + self._noise_std * raw.noise).ravel()).tolist()
         n = self._n_joints
-        # the beam's angular velocity, beam frame -> world: v + 2w (u x v) + 2 u x (u x v)
+        w_world_beam = np.empty(3)  # the beam's angular velocity, beam frame -> world
+        mujoco.mju_rotVecQuat(w_world_beam, raw.qvel[n + 3 : n + 6], raw.qpos[n + 10 : n + 14])
+        wbx, wby, wbz = w_world_beam.tolist()
+        w_beam = (wbx, wby, wbz)
         z, _, x, y = raw.qpos[2:6].tolist()
-        qw, ux, uy, uz = raw.qpos[n + 10 : n + 14].tolist()
-        vx, vy, vz = raw.qvel[n + 3 : n + 6].tolist()
-        tx, ty, tz = 2.0 * (uy * vz - uz * vy), 2.0 * (uz * vx - ux * vz), 2.0 * (ux * vy - uy * vx)
-        w_beam = (vx + qw * tx + uy * tz - uz * ty, vy + qw * ty + uz * tx - ux * tz,
-                  vz + qw * tz + ux * ty - uy * tx)
         cos_tilt = 1.0 - 2.0 * (x * x + y * y)  # world z . base z (unit quaternion)
         fallen = z < self._fallen_height or cos_tilt < self._cos_fallen_tilt
         peak = float((raw.peak_tau * self._inv_effort).max())
@@ -423,15 +417,12 @@ def _handle_of(
     angular in the beam frame) and the handle's offset in the beam frame. Written out in
     floats: this runs every tick, numpy is slower on 3-vectors.
     """
-    px, py, pz, w, x, y, z = beam_q
+    px, py, pz = beam_q[:3]
     vx, vy, vz, wx, wy, wz = beam_v
-    # Rotation matrix of the unit quaternion, then r = R r_local and v = v_c + R (w_local x r_local).
-    xx, yy, zz, xy, xz, yz, wx_, wy_, wz_ = x * x, y * y, z * z, x * y, x * z, y * z, w * x, w * y, w * z
-    R = (
-        1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz_), 2.0 * (xz + wy_),
-        2.0 * (xy + wz_), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx_),
-        2.0 * (xz - wy_), 2.0 * (yz + wx_), 1.0 - 2.0 * (xx + yy),
-    )  # fmt: skip
+    # the rotation matrix of the beam, then r = R r_local and v = v_c + R (w_local x r_local)
+    R_beam = np.empty(9)
+    mujoco.mju_quat2Mat(R_beam, beam_q[3:7])
+    R = R_beam.tolist()
     a, b, c = r_local
     r = [R[0] * a + R[1] * b + R[2] * c, R[3] * a + R[4] * b + R[5] * c, R[6] * a + R[7] * b + R[8] * c]
     ux, uy, uz = wy * c - wz * b, wz * a - wx * c, wx * b - wy * a

@@ -1,9 +1,9 @@
 """Forward kinematics of the URDF for the 3D view: per-joint local rotations and link poses.
 
-Pure numpy. `viser.extras.ViserUrdf.update_cfg` recomputes and re-sends all 59 joint frames
-(fixed ones included, ~10 ms a frame); the view only needs the rotations of the revolute joints,
-whose local translation never changes, plus the world pose of a few links (the wrists, for the
-force arrows).
+Pure numpy, with MuJoCo's quaternion functions. `viser.extras.ViserUrdf.update_cfg`
+recomputes and re-sends all 59 joint frames (fixed ones included, ~10 ms a frame); the view only
+needs the rotations of the revolute joints, whose local translation never changes, plus the world
+pose of a few links (the wrists, for the force arrows).
 """
 
 from __future__ import annotations
@@ -11,49 +11,16 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
 
 
-def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product of quaternions (w, x, y, z), row-wise for (N, 4) arrays."""
-    aw, ax, ay, az = np.moveaxis(np.asarray(a, dtype=float), -1, 0)
-    bw, bx, by, bz = np.moveaxis(np.asarray(b, dtype=float), -1, 0)
-    return np.stack([
-        aw * bw - ax * bx - ay * by - az * bz,
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-    ], axis=-1)
-
-
 def quat_to_matrix(q: Sequence[float]) -> np.ndarray:
-    """Rotation matrix of a unit quaternion (w, x, y, z) (normalised first)."""
-    w, x, y, z = np.asarray(q, dtype=float) / max(float(np.linalg.norm(q)), 1e-12)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
-
-
-def matrix_to_quat(R: np.ndarray) -> np.ndarray:
-    """Unit quaternion (w, x, y, z) of a rotation matrix (Shepperd's method)."""
-    m = np.asarray(R, dtype=float)
-    tr = m[0, 0] + m[1, 1] + m[2, 2]
-    if tr > 0:
-        s = 2.0 * np.sqrt(tr + 1.0)
-        wxyz = [0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s]
-    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
-        s = 2.0 * np.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
-        wxyz = [(m[2, 1] - m[1, 2]) / s, 0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s]
-    elif m[1, 1] > m[2, 2]:
-        s = 2.0 * np.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
-        wxyz = [(m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s]
-    else:
-        s = 2.0 * np.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
-        wxyz = [(m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s]
-    q = np.asarray(wxyz)
-    return q / np.linalg.norm(q)
+    """Rotation matrix of a quaternion (w, x, y, z), normalised first."""
+    q_unit = np.asarray(q, dtype=float) / max(float(np.linalg.norm(q)), 1e-12)
+    R = np.empty(9)
+    mujoco.mju_quat2Mat(R, q_unit)
+    return R.reshape(3, 3)
 
 
 def _rodrigues(axis: np.ndarray, angle: float) -> np.ndarray:
@@ -98,7 +65,9 @@ class Kinematics:
         revolute = [j for j in self.joints if j.kind in ("revolute", "continuous")]
         self.revolute = tuple(revolute)
         self._rev_index = np.array([index.get(j.name, -1) for j in revolute], dtype=int)
-        self._rev_origin_quat = np.array([matrix_to_quat(j.origin[:3, :3]) for j in revolute]).reshape(-1, 4)
+        self._rev_origin_quat = np.zeros((len(revolute), 4))
+        for quat, j in zip(self._rev_origin_quat, revolute, strict=True):
+            mujoco.mju_mat2Quat(quat, j.origin[:3, :3].flatten())
         axes = np.array([j.axis / max(np.linalg.norm(j.axis), 1e-12) for j in revolute]).reshape(-1, 3)
         self._rev_axis = axes
         self._index = index
@@ -120,7 +89,10 @@ class Kinematics:
         qv[:n] = np.asarray(q, dtype=float)[:n]
         half = 0.5 * qv[self._rev_index]
         q_axis = np.concatenate([np.cos(half)[:, None], self._rev_axis * np.sin(half)[:, None]], axis=1)
-        return quat_mul(self._rev_origin_quat, q_axis)
+        out = np.empty_like(q_axis)
+        for res, origin, turn in zip(out, self._rev_origin_quat, q_axis, strict=True):
+            mujoco.mju_mulQuat(res, origin, turn)
+        return out
 
     def link_pose(self, link: str, q: Sequence[float] | np.ndarray) -> np.ndarray:
         """T_root_link (4, 4) at joint positions `q` (`joint_order`)."""

@@ -9,12 +9,13 @@ from collections.abc import Sequence
 from functools import partial
 from pathlib import Path
 
+import mujoco
 import numpy as np
 import viser
 from viser.extras import ViserUrdf
 
 from protocol.messages import ControllerTelemetry, SimModel, SimState
-from web_ui.kinematics import Kinematics, matrix_to_quat, quat_to_matrix, world_point
+from web_ui.kinematics import Kinematics, quat_to_matrix, world_point
 
 GIZMO_NAME = "/leader/handle"
 FORCE_SCALE = 0.01  # [m/N] arrow length per newton
@@ -194,8 +195,9 @@ class Scene:
             if i < len(key):
                 x, y, yaw, _side = key[i]
                 box.position = (x, y, SOLE[2] / 2 + 0.001)
-                box.wxyz = tuple(matrix_to_quat(np.array([[math.cos(yaw), -math.sin(yaw), 0],
-                                                          [math.sin(yaw), math.cos(yaw), 0], [0, 0, 1]])))
+                wxyz = np.empty(4)
+                mujoco.mju_axisAngle2Quat(wxyz, np.array([0.0, 0.0, 1.0]), yaw)
+                box.wxyz = wxyz
                 box.visible = True
             else:
                 box.visible = False

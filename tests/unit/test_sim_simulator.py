@@ -47,7 +47,7 @@ def robot_force(state) -> np.ndarray:
 
 def test_joint_order_and_limits_are_the_urdfs(sim: Simulator):
     info = sim.model_info()
-    joints = urdf_joints(load_description())
+    joints = urdf_joints(load_description().urdf_path)
     assert info.joint_names == tuple(j.name for j in joints)
     assert len(info.joint_names) == 32
     assert info.joint_lower == tuple(j.lower for j in joints)

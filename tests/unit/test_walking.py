@@ -17,10 +17,9 @@ from control.walking import (
     WalkCommand,
     WalkingController,
     clamp_reach,
-    urdf_joint_names,
     walk_velocity,
 )
-from robot.description import load_description
+from robot.description import load_description, urdf_joints
 from sim.config import PostureCfg
 from sim.posture import standing_posture
 
@@ -35,7 +34,7 @@ def description():
 @pytest.fixture(scope="module")
 def standing(description) -> RobotState:
     posture = standing_posture(description, PostureCfg())
-    names = urdf_joint_names(description.urdf_path)
+    names = [j.name for j in urdf_joints(description.urdf_path)]
     return RobotState(posture.q_in(names), np.array(posture.base_pos), np.array(posture.base_quat))
 
 
@@ -188,7 +187,7 @@ def test_a_plan_requested_at_tick_k_is_applied_at_tick_k_plus_d(description, sta
 
 
 def test_joint_order_is_the_callers(description, standing):
-    names = urdf_joint_names(description.urdf_path)
+    names = [j.name for j in urdf_joints(description.urdf_path)]
     order = list(reversed(names))
     perm = [names.index(n) for n in order]
     state = RobotState(standing.q[perm], standing.p_world_base, standing.quat_world_base)
