@@ -61,10 +61,6 @@ class ZenohCfg:
         conf.insert_json5("scouting/multicast/enabled", json.dumps(self.multicast_scouting))
         return conf
 
-    def with_(self, **changes) -> ZenohCfg:
-        values = {**self.__dict__, **changes}
-        return ZenohCfg(**values)
-
 
 def add_zenoh_args(parser: argparse.ArgumentParser, default_mode: str = "client") -> None:
     g = parser.add_argument_group("zenoh")
@@ -90,22 +86,24 @@ def zenoh_cfg_from_args(args: argparse.Namespace) -> ZenohCfg:
     )
 
 
-def zenoh_cli_args(cfg: ZenohCfg) -> list[str]:
-    """The command-line flags that reproduce `cfg` in a child process."""
-    out = ["--mode", cfg.mode]
-    for e in cfg.connect:
-        out += ["--connect", e]
-    for e in cfg.listen:
-        out += ["--listen", e]
-    if cfg.config_file is not None:
-        out += ["--zenoh-config", str(cfg.config_file)]
-    if cfg.multicast_scouting:
-        out.append("--multicast-scouting")
-    return out
+class Unreachable(ConnectionError):
+    """No zenoh node answered at any of the endpoints a session had to connect to."""
+
+    def __init__(self, endpoints: tuple[str, ...], reason: str) -> None:
+        super().__init__(f"no zenoh router answers at {', '.join(endpoints) or '(no endpoint)'}")
+        self.endpoints = endpoints
+        self.reason = reason  # zenoh's own words
 
 
 def open_session(cfg: ZenohCfg) -> zenoh.Session:
-    return zenoh.open(cfg.to_zenoh())
+    """Open a session as `cfg` says; raise `Unreachable` when a client finds none of its
+    `connect` endpoints (zenoh tries each once, then gives up)."""
+    try:
+        return zenoh.open(cfg.to_zenoh())
+    except zenoh.ZError as exc:
+        if "Unable to connect" not in str(exc):
+            raise
+        raise Unreachable(cfg.connect, str(exc)) from None
 
 
 CLOSE_TIMEOUT_S = 5.0

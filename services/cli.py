@@ -10,21 +10,35 @@ import os
 import signal
 import sys
 import threading
+from dataclasses import dataclass
 
-# sub-command -> (module, one-line help); each module has `add_args(parser)` and `run(args) -> int`
-COMMANDS: dict[str, tuple[str, str]] = {
-    "up": ("services.launcher", "start the router, simulator, controller and web UI; print the UI address"),
-    "router": ("services.router", "run a zenoh router (a Python session in router mode)"),
-    "sim": ("services.simulator", "run the MuJoCo simulator service"),
-    "controller": ("services.controller", "run the controller service (admittance + FSM + walking)"),
-    "ui": ("web_ui.app", "run the viser web UI"),
-    "watch": ("tools.watch", "print live decoded messages and per-key rates"),
-    "lead": ("tools.lead", "lead the robot from a scripted profile"),
-    "record": ("tools.record", "record every message of a rig into an MCAP file"),
-    "replay": ("tools.record", "republish a recording"),
-    "report": ("tools.report", "figures and metrics from a recording"),
-    "experiment": ("tools.experiment", "run the paper's experiment and write its report"),
-    "bench": ("benchmarks.bench", "run the benchmarks; --json prints one JSON object"),
+from protocol.session import Unreachable
+
+
+@dataclass(frozen=True)
+class Command:
+    """A sub-command: its module and the names of that module's two functions."""
+
+    module: str
+    help: str
+    add_args: str = "add_args"  # add_args(parser): the sub-command's flags
+    run: str = "run"  # run(args) -> exit status
+
+
+COMMANDS: dict[str, Command] = {
+    "up": Command("services.launcher", "start the router, simulator, controller and web UI; print the UI address"),
+    "router": Command("services.router", "run a zenoh router (a Python session in router mode)"),
+    "sim": Command("services.simulator", "run the MuJoCo simulator service"),
+    "controller": Command("services.controller", "run the controller service (admittance + FSM + walking)"),
+    "ui": Command("web_ui.app", "run the viser web UI"),
+    "watch": Command("tools.watch", "print live decoded messages and per-key rates"),
+    "lead": Command("tools.lead", "lead the robot from a scripted profile"),
+    "record": Command("tools.record", "record every message of a rig into an MCAP file",
+                      add_args="add_record_args", run="run_record"),
+    "replay": Command("tools.record", "republish a recording", add_args="add_replay_args", run="run_replay"),
+    "report": Command("tools.report", "figures and metrics from a recording"),
+    "experiment": Command("tools.experiment", "run the paper's experiment and write its report"),
+    "bench": Command("benchmarks.bench", "run the benchmarks; --json prints one JSON object"),
 }
 
 
@@ -35,8 +49,8 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.Argument
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     subparsers = {}
-    for name, (_module, help_text) in COMMANDS.items():
-        subparsers[name] = sub.add_parser(name, help=help_text, description=help_text)
+    for name, command in COMMANDS.items():
+        subparsers[name] = sub.add_parser(name, help=command.help, description=command.help)
     return parser, subparsers
 
 
@@ -94,20 +108,20 @@ def run_command(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 0 if argv else 2
     name = argv[0]
-    module = importlib.import_module(COMMANDS[name][0])
+    command = COMMANDS[name]
+    module = importlib.import_module(command.module)
     sp = subparsers[name]
-    if hasattr(module, f"add_{name}_args"):
-        getattr(module, f"add_{name}_args")(sp)
-        runner = getattr(module, f"run_{name}")
-    else:
-        module.add_args(sp)
-        runner = module.run
+    getattr(module, command.add_args)(sp)
     args = sp.parse_args(argv[1:])
     try:
-        return int(runner(args) or 0)
+        return int(getattr(module, command.run)(args) or 0)
     except ValueError as exc:  # configuration and argument errors: a clear line, no traceback
         print(f"cocarry {name}: error: {exc}", file=sys.stderr)
         return 2
+    except Unreachable as exc:
+        print(f"cocarry {name}: {exc}: start one with `make up` (or `cocarry up`), or pass --connect ENDPOINT",
+              file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         return 130
 

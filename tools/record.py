@@ -290,10 +290,10 @@ def run_record(args: argparse.Namespace) -> int:
             inbox.put((key, sample.payload.to_bytes(), time.time_ns()))
 
     status = _Status(args.quiet)
+    session = open_session(zcfg)  # first: with no router to reach, no empty recording is left behind
     with open(args.out, "wb") as f:
         sink = McapSink(f, args.rig, chunk_size=args.chunk_size * 1024)
         sink.flush()
-        session = open_session(zcfg)
         sub = session.declare_subscriber(keys.all, on_sample)
         print(f"record: recording {keys.all} into {args.out} (Ctrl-C to stop)", file=sys.stderr, flush=True)
         t0 = last_flush = time.monotonic()
