@@ -35,7 +35,7 @@ from protocol.messages import (
     SimModel,
     SimState,
 )
-from protocol.session import ZenohCfg, close_session, open_session
+from protocol.session import ZenohCfg, close_session, open_session, undeclare_all
 
 M = TypeVar("M")
 
@@ -70,12 +70,7 @@ class RigClient:
 
     # -- lifetime ---------------------------------------------------------------------------
     def close(self) -> None:
-        for obj in reversed(self._declared):
-            try:
-                obj.undeclare()
-            except Exception:
-                pass
-        self._declared.clear()
+        undeclare_all(self._declared)
         if self._own_session:
             close_session(self.session)
 

@@ -10,6 +10,7 @@ import re
 import threading
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import zenoh
 
@@ -104,6 +105,17 @@ def open_session(cfg: ZenohCfg) -> zenoh.Session:
         if "Unable to connect" not in str(exc):
             raise
         raise Unreachable(cfg.connect, str(exc)) from None
+
+
+def undeclare_all(declared: list[Any]) -> None:
+    """Undeclare zenoh entities (publishers, subscribers, tokens), newest first, and empty the
+    list; one already gone (its session closing) is skipped."""
+    for obj in reversed(declared):
+        try:
+            obj.undeclare()
+        except Exception:
+            pass
+    declared.clear()
 
 
 CLOSE_TIMEOUT_S = 5.0

@@ -21,7 +21,7 @@ import zenoh
 from protocol.codec import ProtocolError, decode, encode
 from protocol.keys import RigKeys, check_name
 from protocol.messages import ErrorReport
-from protocol.session import ZenohCfg, close_session, open_session
+from protocol.session import ZenohCfg, close_session, open_session, undeclare_all
 
 T = TypeVar("T")
 
@@ -276,12 +276,7 @@ class Service:
         stop_on_signals(self.stop, self.log)
 
     def close(self) -> None:
-        for obj in reversed(self._declared):
-            try:
-                obj.undeclare()
-            except Exception:
-                pass
-        self._declared.clear()
+        undeclare_all(self._declared)
         close_session(self.session)  # one that never returns is reported by `cocarry` as it exits
         self.warnings.close()
         self.log.info("stopped")
