@@ -201,7 +201,7 @@ class ControllerService:
             failed = self.core.walker.n_failed_plans
             self.core.do_pending_work()
             if self.core.walker.n_failed_plans != failed:
-                self.svc.warnings.warn("replan", f"walking replan refused by placo at t = {state.t:.3f} s "
+                self.svc.repeated.warning("replan", f"walking replan refused by placo at t = {state.t:.3f} s "
                                        f"({self.core.walker.last_plan_error or 'no reason given'}); walking on")
 
     def close(self) -> None:

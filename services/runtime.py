@@ -50,10 +50,11 @@ def stop_on_signals(stop: threading.Event | None = None, log: logging.Logger | N
     return event
 
 
-class RepeatedWarnings:
-    """Warnings that can repeat at tick rate, logged so that a person can read them: the first of
-    each kind at once, then at most one line per `period` [s] with how many came meanwhile, and
-    at `close` the total of every kind that repeated."""
+class RepeatedLog:
+    """Log lines that can repeat at tick rate (overruns, the command watchdog, refused inputs),
+    logged so that a person can read them: the first of each kind at once, then at most one line
+    per `period` [s] with how many came meanwhile, and at `close` the total of every kind that
+    repeated."""
 
     def __init__(self, log: logging.Logger, period: float = 10.0,
                  clock: Callable[[], float] = time.monotonic) -> None:
@@ -62,19 +63,26 @@ class RepeatedWarnings:
         self._clock = clock
         self._kinds: dict[str, _Kind] = {}
 
-    def warn(self, kind: str, message: str) -> None:
-        """One occurrence of `kind` (any stable name); `message` is its latest text."""
+    def warning(self, kind: str, message: str) -> None:
+        """One occurrence of `kind` (any stable name), at WARNING; `message` is its latest text."""
+        self._count(kind, message, logging.WARNING)
+
+    def info(self, kind: str, message: str) -> None:
+        """As `warning`, at INFO."""
+        self._count(kind, message, logging.INFO)
+
+    def _count(self, kind: str, message: str, level: int) -> None:
         now = self._clock()
         k = self._kinds.get(kind)
         if k is None:
-            self._kinds[kind] = _Kind(message, now)
-            self.log.warning("%s", message)
+            self._kinds[kind] = _Kind(message, level, now)
+            self.log.log(level, "%s", message)
             return
         k.total += 1
         k.pending += 1
         k.message = message
         if now - k.logged_at >= self.period:
-            self.log.warning("%s (×%d in the last %.0f s)", message, k.pending, now - k.logged_at)
+            self.log.log(level, "%s (×%d in the last %.0f s)", message, k.pending, now - k.logged_at)
             k.pending, k.logged_at = 0, now
 
     def count(self, kind: str) -> int:
@@ -86,13 +94,14 @@ class RepeatedWarnings:
         """Log the total of every kind that came more than once."""
         for k in self._kinds.values():
             if k.total > 1:
-                self.log.warning("%s (×%d in all)", k.message, k.total)
+                self.log.log(k.level, "%s (×%d in all)", k.message, k.total)
         self._kinds.clear()
 
 
 @dataclass
 class _Kind:
     message: str
+    level: int
     logged_at: float  # [s] when a line of this kind was last logged
     total: int = 1
     pending: int = 0  # since the last line
@@ -224,7 +233,7 @@ class Service:
         self._errors_pub = self.session.declare_publisher(
             self.keys.errors(name), congestion_control=zenoh.CongestionControl.BLOCK
         )
-        self.warnings = RepeatedWarnings(log)
+        self.repeated = RepeatedLog(log)
 
     def announce(self) -> None:
         """Declare the liveliness token `alive/<service>`: call once the service is ready."""
@@ -263,7 +272,7 @@ class Service:
             self._errors_pub.put(encode(msg))
         except Exception as exc:  # the session may be closing
             self.log.debug("could not publish error report: %s", exc)
-        self.warnings.warn(f"errors/{key}", f"errors/{self.name}: {key}: {text}")
+        self.repeated.warning(f"errors/{key}", f"errors/{self.name}: {key}: {text}")
 
     def decode_or_report(self, item: Received, cls: type[T]) -> T | None:
         try:
@@ -278,7 +287,7 @@ class Service:
     def close(self) -> None:
         undeclare_all(self._declared)
         close_session(self.session)  # one that never returns is reported by `cocarry` as it exits
-        self.warnings.close()
+        self.repeated.close()
         self.log.info("stopped")
 
 

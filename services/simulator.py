@@ -277,7 +277,7 @@ class SimService:
             return False
         self.command_last_wall = item.wall_time
         if self.holding:
-            self.log.info("commands resumed at tick %d", cmd.tick)
+            self.svc.repeated.info("resumed", f"commands resumed at tick {cmd.tick}")
             self.holding = False
         return True
 
@@ -368,7 +368,7 @@ class SimService:
                 self._step()
                 self._publish_state()
             if schedule.sleep(self.svc.stop):
-                self.svc.warnings.warn("overrun", f"a tick overran the {1e3 * dt:.1f} ms period")
+                self.svc.repeated.warning("overrun", f"a tick overran the {1e3 * dt:.1f} ms period")
 
     def _run_free(self) -> None:
         """Step as fast as the machine allows, publishing every state (the service's stepping

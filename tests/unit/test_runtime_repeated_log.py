@@ -1,11 +1,11 @@
-"""Warnings that can repeat at tick rate stay readable: the first of a kind at once, then one line
+"""Log lines that can repeat at tick rate stay readable: the first of a kind at once, then one line
 per period with the count, and the total at shutdown; an overrunning tick says so."""
 
 from __future__ import annotations
 
 import logging
 
-from services.runtime import RepeatedWarnings, Schedule
+from services.runtime import RepeatedLog, Schedule
 
 
 class Clock:
@@ -19,13 +19,14 @@ class Clock:
 def test_a_warning_repeated_every_tick_logs_one_line_per_period_with_its_count(caplog) -> None:
     clock = Clock()
     log = logging.getLogger("test.warnings")
-    warnings = RepeatedWarnings(log, period=10.0, clock=clock)
+    repeated = RepeatedLog(log, period=10.0, clock=clock)
     with caplog.at_level(logging.WARNING, logger="test.warnings"):
         for tick in range(5000):  # 25 s of 5 ms ticks, every one overrunning
             clock.t = 0.005 * tick
-            warnings.warn("overrun", "a tick overran the 5.0 ms period")
-        warnings.warn("replan", "walking replan refused")
-        warnings.close()
+            repeated.warning("overrun", "a tick overran the 5.0 ms period")
+        repeated.warning("replan", "walking replan refused")
+        repeated.info("resumed", "commands resumed at tick 3")  # below the level captured
+        repeated.close()
     lines = [r.getMessage() for r in caplog.records]
     assert lines == [
         "a tick overran the 5.0 ms period",
@@ -34,20 +35,21 @@ def test_a_warning_repeated_every_tick_logs_one_line_per_period_with_its_count(c
         "walking replan refused",
         "a tick overran the 5.0 ms period (×5000 in all)",
     ]
-    assert warnings.count("overrun") == 0  # closed: counting starts again
+    assert repeated.count("overrun") == 0  # closed: counting starts again
 
 
 def test_kinds_are_counted_apart_and_the_latest_text_is_kept(caplog) -> None:
     clock = Clock()
-    warnings = RepeatedWarnings(logging.getLogger("test.kinds"), period=1.0, clock=clock)
-    with caplog.at_level(logging.WARNING, logger="test.kinds"):
-        warnings.warn("a", "a 1")
-        warnings.warn("b", "b 1")
-        warnings.warn("a", "a 2")
+    repeated = RepeatedLog(logging.getLogger("test.kinds"), period=1.0, clock=clock)
+    with caplog.at_level(logging.INFO, logger="test.kinds"):
+        repeated.warning("a", "a 1")
+        repeated.info("b", "b 1")
+        repeated.warning("a", "a 2")
         clock.t = 1.5
-        warnings.warn("a", "a 3")
-    assert [r.getMessage() for r in caplog.records] == ["a 1", "b 1", "a 3 (×2 in the last 2 s)"]
-    assert (warnings.count("a"), warnings.count("b"), warnings.count("c")) == (3, 1, 0)
+        repeated.warning("a", "a 3")
+    assert [(r.levelname, r.getMessage()) for r in caplog.records] == [
+        ("WARNING", "a 1"), ("INFO", "b 1"), ("WARNING", "a 3 (×2 in the last 2 s)")]
+    assert (repeated.count("a"), repeated.count("b"), repeated.count("c")) == (3, 1, 0)
 
 
 def test_a_schedule_says_when_a_tick_overran_and_re_anchors() -> None:
