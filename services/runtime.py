@@ -1,7 +1,7 @@
 """The thin shell every cocarry service shares: a zenoh session on one rig, a liveliness token,
 error reports on `errors/<service>`, inboxes that zenoh callbacks only fill, an absolute-time
-loop schedule that counts overruns, warnings that repeat logged with their counts, and clean
-shutdown on SIGINT/SIGTERM.
+loop schedule that counts overruns, log lines that repeat at tick rate logged with their counts,
+and clean shutdown on SIGINT/SIGTERM.
 """
 
 from __future__ import annotations
@@ -84,11 +84,6 @@ class RepeatedLog:
         if now - k.logged_at >= self.period:
             self.log.log(level, "%s (×%d in the last %.0f s)", message, k.pending, now - k.logged_at)
             k.pending, k.logged_at = 0, now
-
-    def count(self, kind: str) -> int:
-        """How many warnings of `kind` came so far."""
-        k = self._kinds.get(kind)
-        return 0 if k is None else k.total
 
     def close(self) -> None:
         """Log the total of every kind that came more than once."""

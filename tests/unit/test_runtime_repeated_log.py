@@ -35,7 +35,6 @@ def test_a_warning_repeated_every_tick_logs_one_line_per_period_with_its_count(c
         "walking replan refused",
         "a tick overran the 5.0 ms period (×5000 in all)",
     ]
-    assert repeated.count("overrun") == 0  # closed: counting starts again
 
 
 def test_kinds_are_counted_apart_and_the_latest_text_is_kept(caplog) -> None:
@@ -47,9 +46,9 @@ def test_kinds_are_counted_apart_and_the_latest_text_is_kept(caplog) -> None:
         repeated.warning("a", "a 2")
         clock.t = 1.5
         repeated.warning("a", "a 3")
+        repeated.close()
     assert [(r.levelname, r.getMessage()) for r in caplog.records] == [
-        ("WARNING", "a 1"), ("INFO", "b 1"), ("WARNING", "a 3 (×2 in the last 2 s)")]
-    assert (repeated.count("a"), repeated.count("b"), repeated.count("c")) == (3, 1, 0)
+        ("WARNING", "a 1"), ("INFO", "b 1"), ("WARNING", "a 3 (×2 in the last 2 s)"), ("WARNING", "a 3 (×3 in all)")]
 
 
 def test_a_schedule_says_when_a_tick_overran_and_re_anchors() -> None:
