@@ -212,7 +212,7 @@ def run(args: argparse.Namespace) -> int:
             try:
                 wait_port(port, 30.0, alive=lambda: up.poll() is None)
             except (TimeoutError, RuntimeError) as exc:
-                raise RuntimeError(f"`cocarry up` (status {up.poll()}): {exc}") from None
+                raise RuntimeError(f"`cocarry up`: {exc}") from None
         with RigClient(rig, ZenohCfg(connect=(endpoint,))) as client:
             client.wait_alive(["sim", "controller"], timeout=args.ready_timeout)
             metrics = {mode: run_one(client, endpoint, mode, out, args.short, log) for mode in FOLLOWERS}
