@@ -251,7 +251,7 @@ class SimService:
             return False
         self.command_last_wall = item.wall_time
         if self.holding:
-            self.log.info("commands resumed at tick %d", cmd.tick)
+            self.svc.repeated.info("resumed", f"commands resumed at tick {cmd.tick}")
             self.holding = False
         return True
 
@@ -341,9 +341,8 @@ class SimService:
             else:
                 self._step()
                 self._publish_state()
-            schedule.sleep(self.svc.stop)
-            if schedule.overruns and schedule.overruns % 200 == 1:
-                self.log.warning("%d ticks overran the %.1f ms period", schedule.overruns, 1e3 * dt)
+            if schedule.sleep(self.svc.stop):
+                self.svc.repeated.warning("overrun", f"a tick overran the {1e3 * dt:.1f} ms period")
 
     def _run_free(self) -> None:
         """Step as fast as the machine allows, publishing every state (the service's stepping

@@ -17,10 +17,8 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import signal
 import struct
 import sys
-import threading
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -36,10 +34,10 @@ from mcap.writer import MCAP0_MAGIC, CompressionType, Writer
 
 from protocol.client import QueryFailed, RigClient
 from protocol.codec import PROTOCOL_VERSION, ProtocolError, Spec, decode
-from protocol.keys import ALIVE, DEFAULT_RIG, ROOT, RigKeys
+from protocol.keys import ALIVE, DEFAULT_RIG, RigKeys, split_key
 from protocol.messages import message_class_for
 from protocol.session import add_zenoh_args, close_session, open_session, zenoh_cfg_from_args
-from services.runtime import Inbox
+from services.runtime import Inbox, stop_on_signals
 
 MESSAGE_ENCODING = "msgpack"
 SCHEMA_ENCODING = "jsonschema"
@@ -222,14 +220,15 @@ def decode_messages(path: str | Path) -> Iterator[tuple[str, Any, Recorded]]:
     """(suffix, decoded message, raw) for every recorded message of a protocol key; payloads the
     protocol refuses are skipped."""
     for rec in read_messages(path):
-        parts = rec.key.split("/", 2)
-        if len(parts) != 3 or parts[0] != ROOT:
+        parts = split_key(rec.key)
+        if parts is None:
             continue
-        cls = message_class_for(parts[2])
+        suffix = parts[1]
+        cls = message_class_for(suffix)
         if cls is None:
             continue
         try:
-            yield parts[2], decode(rec.key, cls, rec.payload), rec
+            yield suffix, decode(rec.key, cls, rec.payload), rec
         except ProtocolError:
             continue
 
@@ -272,13 +271,6 @@ class _Status:
             print(file=sys.stderr)
 
 
-def _stop_on_signals() -> threading.Event:
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
-    return stop
-
-
 def run_record(args: argparse.Namespace) -> int:
     keys = RigKeys(args.rig)
     if args.chunk_size < 1:
@@ -288,7 +280,7 @@ def run_record(args: argparse.Namespace) -> int:
     if args.out.parent and not args.out.parent.exists():
         raise ValueError(f"{args.out}: directory {str(args.out.parent)!r} does not exist")
     zcfg = zenoh_cfg_from_args(args)
-    stop = _stop_on_signals()
+    stop = stop_on_signals()
     inbox: Inbox[tuple[str, bytes, int]] = Inbox(maxlen=2_000_000)
     alive_prefix = keys.key(ALIVE + "/")
 
@@ -298,10 +290,10 @@ def run_record(args: argparse.Namespace) -> int:
             inbox.put((key, sample.payload.to_bytes(), time.time_ns()))
 
     status = _Status(args.quiet)
+    session = open_session(zcfg)  # first: with no router to reach, no empty recording is left behind
     with open(args.out, "wb") as f:
         sink = McapSink(f, args.rig, chunk_size=args.chunk_size * 1024)
         sink.flush()
-        session = open_session(zcfg)
         sub = session.declare_subscriber(keys.all, on_sample)
         print(f"record: recording {keys.all} into {args.out} (Ctrl-C to stop)", file=sys.stderr, flush=True)
         t0 = last_flush = time.monotonic()
@@ -359,10 +351,8 @@ def replay_schedule(messages: list[Recorded], speed: float) -> list[float]:
 
 
 def _retarget(key: str, rig: str) -> str | None:
-    parts = key.split("/", 2)
-    if len(parts) != 3 or parts[0] != ROOT:
-        return None
-    return RigKeys(rig).key(parts[2])
+    parts = split_key(key)
+    return None if parts is None else RigKeys(rig).key(parts[1])
 
 
 def run_replay(args: argparse.Namespace) -> int:
@@ -373,8 +363,10 @@ def run_replay(args: argparse.Namespace) -> int:
     messages = sorted(read_messages(args.recording), key=lambda m: m.log_time)
     if not messages:
         raise ValueError(f"{args.recording}: no messages recorded")
-    recorded_rig = messages[0].key.split("/")[1]
-    rig = args.rig or recorded_rig
+    recorded = split_key(messages[0].key)
+    if recorded is None:
+        raise ValueError(f"{args.recording}: {messages[0].key!r} is not a cocarry key")
+    rig = args.rig or recorded[0]
     RigKeys(rig)
     session = open_session(zenoh_cfg_from_args(args))
     try:
@@ -386,7 +378,7 @@ def run_replay(args: argparse.Namespace) -> int:
         if "sim" in up and not args.force:
             raise ValueError(f"rig '{rig}' has a live simulator: replaying would mix the recording with "
                              "live messages; stop it, replay into another --rig, or pass --force")
-        stop = _stop_on_signals()
+        stop = stop_on_signals()
         pubs: dict[str, zenoh.Publisher] = {}
         schedule = replay_schedule(messages, args.speed)
         status = _Status(args.quiet)

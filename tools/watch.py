@@ -5,17 +5,15 @@ from __future__ import annotations
 
 import argparse
 import collections
-import signal
 import sys
-import threading
 import time
 from typing import Any
 
 from protocol.codec import ProtocolError, decode, to_map
-from protocol.keys import ROOT, RigKeys
+from protocol.keys import ROOT, RigKeys, split_key
 from protocol.messages import message_class_for
 from protocol.session import add_zenoh_args, close_session, open_session, zenoh_cfg_from_args
-from services.runtime import Inbox, Received
+from services.runtime import Inbox, Received, stop_on_signals
 
 
 def add_args(parser: argparse.ArgumentParser) -> None:
@@ -44,8 +42,8 @@ def _short(value: Any, width: int) -> str:
 
 def format_sample(key: str, payload: bytes, width: int = 8) -> str:
     """One line: the key and its decoded fields (or why it was refused)."""
-    parts = key.split("/", 2)
-    suffix = parts[2] if len(parts) == 3 and parts[0] == ROOT else key
+    parts = split_key(key)
+    suffix = key if parts is None else parts[1]
     cls = message_class_for(suffix)
     if cls is None:
         return f"{key}: <{len(payload)} bytes, no protocol message for this key>"
@@ -69,9 +67,7 @@ def run(args: argparse.Namespace) -> int:
     sub = session.declare_subscriber(
         expr, lambda s: inbox.put(Received(str(s.key_expr), s.payload.to_bytes(), time.monotonic()))
     )
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+    stop = stop_on_signals()
     counts: collections.Counter[str] = collections.Counter()
     window: collections.Counter[str] = collections.Counter()
     t_start = t_window = time.monotonic()
