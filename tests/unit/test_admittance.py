@@ -61,10 +61,13 @@ def test_standalone_error_follows_the_analytic_decay_of_eq4(m, k, b, dt, e0, de0
     xs = run_free(adm, equilibrium_trajectory(x_d, 0.0, 0.0, m, cfg.k_xy, cfg.b_xy), m, dt, n)
     t = dt * np.arange(1, n + 1)
     expected = free_decay(t, e0, de0, m, k, b)
-    # Exact discretisation: only rounding, which the decay keeps from accumulating.
+    # Exact discretisation: only rounding. Relative to the error's own scale it stays ~1e-9; in
+    # absolute terms x itself (|x| <= 1 m) is rounded at each step (eps ~2e-16), and a heavily
+    # overdamped slow pole barely decays in n = 1000 steps, so up to n·eps·|x| ~ 2e-13 m adds up
+    # (the 1e-11 m floor leaves a margin over that).
     scale = abs(e0) + abs(de0) * m / b + 1e-3
     for axis in range(3):
-        np.testing.assert_allclose(xs[:, axis] - x_d[axis], expected, rtol=0, atol=1e-9 * scale)
+        np.testing.assert_allclose(xs[:, axis] - x_d[axis], expected, rtol=0, atol=1e-9 * scale + 1e-11)
 
 
 def test_critically_damped_decay():
