@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
+from pathlib import Path
 
 import msgpack
 import numpy as np
@@ -97,6 +99,75 @@ def test_leader_hand_bytes_match_the_documented_example() -> None:
     )
     assert encode(msg) == expected
     assert msgpack.unpackb(expected) == {"v": 1, "t": 1.5, "pos": [1.0, 0.0, 0.9], "grip": True}
+
+
+# Protocol v1's bytes, pinned: a representative message of every class (numpy-filled vectors, ints
+# and numpy scalars given for floats, defaults left out) and the exact bytes v1 puts on the wire
+# for it. A change to these bytes is a change of the protocol.
+V1_BYTES: dict[str, str] = json.loads(Path(__file__).with_name("protocol_v1_bytes.json").read_text())
+
+
+def representative_messages() -> list[tuple[str, object]]:
+    q = [0.1 * i - 0.7 for i in range(17)]
+    sup = [m.Support(x=0.0, y=0.1, yaw=-0.25, side="left"), m.Support(x=0.3, y=-0.1, yaw=0.0, side="right"),
+           m.Support(x=0.15, y=0.0, yaw=3.14159, side="both")]
+    return [
+        ("SimState", m.SimState(
+            t=12.345, tick=2469, base_pos=(0.01, -0.02, 1.02), base_quat=(1.0, 0.0, -0.0, 1e-9),
+            q=tuple(q), dq=tuple(-x for x in q), beam_pos=(0.9, 0.0, 0.95), beam_quat=(0.7071, 0.0, 0.0, 0.7071),
+            beam_vel=(0.1, 0.0, 0.0, 0.0, 0.0, 0.001), wrench_left=(1.5, -2.5, 30.0, 0.1, 0.2, 0.3),
+            wrench_right=(-1.5, 2.5, 30.0, -0.1, -0.2, -0.3), leader_force=(10.0, 0.0, -5.0),
+            leader_target=(1.2, 0.0, 0.9), leader_active=True, feet_contact=(True, False), fallen=False,
+            leader_stamp=1.7e9, peak_torque_ratio=0.42, paused=False, lockstep=True)),
+        ("SimState_defaults_numpy", m.SimState(
+            t=0.005, tick=1, base_pos=np.array([0.0, 0.0, 1.0]), base_quat=np.array([1.0, 0.0, 0.0, 0.0]),
+            q=np.linspace(-1.0, 1.0, 17), dq=np.zeros(17), beam_pos=np.array([0.9, 0.0, 0.95]),
+            beam_quat=np.array([1.0, 0.0, 0.0, 0.0]), beam_vel=np.zeros(6), wrench_left=np.arange(6.0),
+            wrench_right=-np.arange(6.0), leader_force=np.zeros(3), leader_target=np.array([1.5, 0.0, 0.9]),
+            leader_active=False, feet_contact=(True, True), fallen=False)),
+        ("SimModel", m.SimModel(
+            t=0.0, robot="talos", joint_names=tuple(f"joint_{i}" for i in range(17)) + ("épaule",),
+            joint_lower=tuple(-1.0 - 0.01 * i for i in range(18)), joint_upper=tuple(1.0 + 0.01 * i for i in range(18)),
+            dt_physics=0.001, dt_control=0.005, beam_mass=10.0, beam_length=1.6, leader_handle_pos=(1.7, 0.0, 0.9),
+            robot_handle_left=(0.35, 0.25, 0.9), robot_handle_right=(0.35, -0.25, 0.9), standing_q=tuple(q) + (0.0,),
+            standing_base_pos=(0.0, 0.0, 1.02), standing_base_quat=(1.0, 0.0, 0.0, 0.0), lockstep=False)),
+        ("SimModel_rig", m.SimModel(
+            t=3.0, robot="r" * 40, joint_names=(), joint_lower=(), joint_upper=(), dt_physics=0.002, dt_control=0.01,
+            beam_mass=0.0, beam_length=20.0, leader_handle_pos=(0.0, 0.0, 0.0), robot_handle_left=(0.0, 0.0, 0.0),
+            robot_handle_right=(0.0, 0.0, 0.0), standing_q=(), standing_base_pos=(0.0, 0.0, 0.0),
+            standing_base_quat=(0.0, 0.0, 0.0, 1.0), lockstep=True, rig="lab-2")),
+        ("ResetReply", m.ResetReply(t=1.0, ok=True)),
+        ("PauseReply", m.PauseReply(t=2.5, paused=False)),
+        ("RobotCommand", m.RobotCommand(t=12.345, tick=2469, q=tuple(q))),
+        ("RobotCommand_numpy", m.RobotCommand(t=0.01, tick=2, q=np.linspace(0.0, 0.5, 17))),
+        ("RobotCommand_ints", m.RobotCommand(t=np.float64(1.0), tick=np.int64(3), q=[1, 2.5, np.float32(0.5)])),
+        ("LeaderHand", m.LeaderHand(t=1.5, pos=(1.0, 0.0, 0.9), grip=True)),
+        ("LeaderHand_int_t", m.LeaderHand(t=1700000000, pos=(-100.0, 100, 0.0), grip=False)),
+        ("ControllerTelemetry", m.ControllerTelemetry(
+            t=12.345, tick=2469, mode="follower", fsm="TV", x=0.01, x_d=0.02, x_0=0.03, X=0.04, xdot=-0.1,
+            v_d=0.2, V=0.25, F=-12.5, F_passive=3.0, cycle_ms=0.8, walking=True, walk_vx=0.15,
+            hands_pos=(0.35, 0.0, 0.9), supports=tuple(sup) * 3)),
+        ("ControllerTelemetry_defaults", m.ControllerTelemetry(
+            t=0, tick=0, mode="passive", fsm="0", x=0, x_d=0, x_0=0, X=0, xdot=0, v_d=0, V=0, F=0, F_passive=0,
+            cycle_ms=0)),
+        ("ModeReply", m.ModeReply(t=4.0, mode="standalone")),
+        ("ConfigReply", m.ConfigReply(t=5.0, params={"k_xy": 40.0, "b_xy": 60, "follower.T": 0.5, "V_default": -0.2})),
+        ("ConfigReply_empty", m.ConfigReply(t=5.0, params={})),
+        ("Plan", m.Plan(t=6.0, primitives=(m.Primitive("change", 0.2, 1.0), m.Primitive("stay", 0.2, 5.0),
+                                            m.Primitive("change", 0, 2)))),
+        ("Plan_no_start", m.Plan(t=6.0, primitives=(), start=False)),
+        ("PlanReply", m.PlanReply(t=6.5, ok=True, n=3, duration=8.0)),
+        ("ErrorReport", m.ErrorReport(t=7.0, service="sim", key="cocarry/default/robot/command",
+                                      reason="field 'q': expected 32 elements, got 31 " + "·" * 20)),
+    ]
+
+
+def test_every_message_class_keeps_its_v1_bytes() -> None:
+    built = representative_messages()
+    assert {type(msg) for _, msg in built} >= set(ALL_MESSAGES)
+    assert [label for label, _ in built] == list(V1_BYTES)
+    for label, msg in built:
+        assert encode(msg).hex() == V1_BYTES[label], label
 
 
 def _hand(**override) -> bytes:
