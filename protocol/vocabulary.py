@@ -2,8 +2,9 @@
 (Section IV-B), motion-primitive kinds (Section IV-A) and foot sides.
 
 Each is a `str` enum: inside the program it is a type (`FsmState.TV is not "TV"` to a type
-checker), on the wire its value is the string the protocol documents. Defined here, below both
-`protocol.messages` and `control`, so that neither spells a name of the other.
+checker), on the wire its value is the string the protocol documents, and `str()` or an f-string
+gives that string too. Defined here, below both `protocol.messages` and `control`, so that neither
+spells a name of the other.
 """
 
 from __future__ import annotations
@@ -11,7 +12,14 @@ from __future__ import annotations
 from enum import Enum
 
 
-class Mode(str, Enum):
+class WireName(str, Enum):
+    """A name whose text, printed or sent, is its wire string."""
+
+    def __str__(self) -> str:
+        return str(self.value)
+
+
+class Mode(WireName):
     """The controller's planner; the control law is the same in every mode (Section III-C)."""
 
     FOLLOWER = "follower"  # the FSM of Section IV-B plans from the measured object velocity
@@ -20,7 +28,7 @@ class Mode(str, Enum):
     PASSIVE = "passive"  # x_0 = x: a pure damper, F = -b v
 
 
-class FsmState(str, Enum):
+class FsmState(WireName):
     """The follower FSM's four states (Section IV-B)."""
 
     ZERO = "0"  # zero CVP, V = 0
@@ -29,14 +37,14 @@ class FsmState(str, Enum):
     T0 = "T0"  # braking to V = 0
 
 
-class PrimitiveKind(str, Enum):
+class PrimitiveKind(WireName):
     """A CVP motion primitive (Section IV-A)."""
 
     CHANGE = "change"  # change to V within T
     STAY = "stay"  # stay at V for T
 
 
-class FootSide(str, Enum):
+class FootSide(WireName):
     """Which foot a support is under."""
 
     LEFT = "left"
