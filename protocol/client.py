@@ -36,6 +36,7 @@ from protocol.messages import (
     SimState,
 )
 from protocol.session import ZenohCfg, close_session, open_session
+from protocol.vocabulary import PrimitiveKind
 
 M = TypeVar("M")
 
@@ -130,7 +131,7 @@ class RigClient:
 
     def send_plan(self, primitives: Iterable[Primitive | tuple[str, float, float]], start: bool = True,
                   timeout: float = 5.0) -> PlanReply:
-        prims = tuple(p if isinstance(p, Primitive) else Primitive(*p) for p in primitives)
+        prims = tuple(p if isinstance(p, Primitive) else Primitive(PrimitiveKind(p[0]), p[1], p[2]) for p in primitives)
         payload = encode(Plan(t=time.time(), primitives=prims, start=start))
         return self._query(self.keys.controller_plan, PlanReply, payload=payload, timeout=timeout)
 

@@ -1,197 +1,228 @@
-"""Every message of protocol v1: one frozen dataclass per key (see protocol/README.md).
+"""Every message of protocol v1: one frozen msgspec Struct per key (see protocol/README.md).
 
-Each field declares its wire shape (`protocol.codec` spec helpers); vectors are tuples of floats
-when decoded (a sender may fill them with float numpy arrays, which encode faster),
-quaternions `(w, x, y, z)`, frames are world unless said otherwise, SI units. `t` is seconds:
-simulation time for what the simulator and controller publish, wall-clock time for clients.
+A field's annotation is its wire shape: the aliases below (`Float`, `Vec3`, `Quat`, ...) carry
+ranges and lengths as `msgspec.Meta`, string choices are the enums of `protocol.vocabulary`, and
+`protocol.codec` validates every payload against them. A float is always finite: a float with no
+range of its own is bounded by the largest finite double, which refuses infinities, and msgspec
+refuses NaN against any bound. Vectors are tuples of floats, quaternions `(w, x, y, z)`, frames
+are world unless said otherwise, SI units. `t` is seconds: simulation time for what the simulator
+and controller publish, wall-clock time for clients.
+
+A message holds exactly what goes on the wire: building one converts what a sender may hand over
+(numpy arrays and scalars, lists, ints for floats, strings for enums) into the declared types, so
+that a float is always written as a float and two equal messages encode alike. msgspec runs the
+same `__post_init__` after decoding, where it finds nothing to convert.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import sys
+from collections.abc import Callable
+from typing import Annotated, Any
 
-from protocol.codec import boolean, bools, floatmap, flt, integer, items, string, strings, vec
+import msgspec
+import numpy as np
+from msgspec import Meta
+from msgspec.structs import astuple, force_setattr
 
-MODES = ("follower", "leader", "standalone", "passive")
-FSM_STATES = ("0", "TV", "V", "T0")
-PRIMITIVE_KINDS = ("change", "stay")
-MAX_JOINTS = 128
+from protocol.vocabulary import FootSide, FsmState, Mode, PrimitiveKind, values
+
+PROTOCOL_VERSION = 1  # the `v` of every message, written first
+MAX_VECTOR_LEN = 512
+MAX_STRING_LEN = 4096
+MAX_LIST_LEN = 256  # nested items of a list, entries of a map
 MAX_T = 1e10  # [s] time stamps past the year 2286 (wall clock) are refused as nonsense
+MODES = values(Mode)
+FSM_STATES = values(FsmState)
+PRIMITIVE_KINDS = values(PrimitiveKind)
+
+_DBL_MAX = sys.float_info.max
+Float = Annotated[float, Meta(ge=-_DBL_MAX, le=_DBL_MAX)]  # any finite float
+NonNegative = Annotated[float, Meta(ge=0.0, le=_DBL_MAX)]
+Time = Annotated[float, Meta(ge=0.0, le=MAX_T)]  # [s]
+Count = Annotated[int, Meta(ge=0)]
+Text = Annotated[str, Meta(max_length=MAX_STRING_LEN)]
+Vec = Annotated[tuple[Float, ...], Meta(max_length=MAX_VECTOR_LEN)]
+Vec3 = Annotated[tuple[Float, ...], Meta(min_length=3, max_length=3)]
+Vec6 = Annotated[tuple[Float, ...], Meta(min_length=6, max_length=6)]
+Quat = Annotated[tuple[Annotated[float, Meta(ge=-1.0, le=1.0)], ...], Meta(min_length=4, max_length=4)]
+Texts = Annotated[tuple[Text, ...], Meta(max_length=MAX_VECTOR_LEN)]
 
 
-@dataclass(frozen=True)
-class SimState:
+class Item(msgspec.Struct, frozen=True):
+    """A frozen map nested in a message (no `v`); building one converts its fields to their wire types."""
+
+    def __post_init__(self) -> None:
+        for (name, scalar, to_wire), value in zip(_conversions(type(self)), astuple(self), strict=True):
+            if value.__class__ is not scalar:
+                wire = to_wire(value)
+                if wire is not value:
+                    force_setattr(self, name, wire)
+
+
+class Message(Item, frozen=True, tag_field="v", tag=PROTOCOL_VERSION):
+    """A frozen message of protocol v1: a map whose first entry is `"v": 1`, then its fields in order."""
+
+
+class SimState(Message, frozen=True):
     """`sim/state`: the simulated world after control tick `tick` (world frame)."""
 
-    t: float = flt(0.0, MAX_T)  # [s] simulation time
-    tick: int = integer(0)
-    base_pos: tuple[float, ...] = vec(3)  # [m]
-    base_quat: tuple[float, ...] = vec(4, -1.0, 1.0)  # (w, x, y, z)
-    q: tuple[float, ...] = vec()  # [rad] joint positions, order of `sim/model` joint_names
-    dq: tuple[float, ...] = vec()  # [rad/s]
-    beam_pos: tuple[float, ...] = vec(3)  # [m] beam centre
-    beam_quat: tuple[float, ...] = vec(4, -1.0, 1.0)
-    beam_vel: tuple[float, ...] = vec(6)  # [m/s, rad/s] linear then angular, world
-    wrench_left: tuple[float, ...] = vec(6)  # [N, N·m] applied BY the left hand ON the beam
-    wrench_right: tuple[float, ...] = vec(6)  # [N, N·m] applied BY the right hand ON the beam
-    leader_force: tuple[float, ...] = vec(3)  # [N] applied by the leader on the beam
-    leader_target: tuple[float, ...] = vec(3)  # [m] the leader hand's (smoothed) target
-    leader_active: bool = boolean()  # a fresh leader/hand target drives the leader
-    feet_contact: tuple[bool, ...] = bools(2)  # (left, right) sole touches the floor
-    fallen: bool = boolean()
-    leader_stamp: float = flt(0.0, MAX_T, default=0.0)  # [s] `t` of the last leader/hand applied
-    peak_torque_ratio: float = flt(0.0, default=0.0)  # max |tau| / URDF effort limit since reset
-    paused: bool = boolean(default=False)
-    lockstep: bool = boolean(default=False)
+    t: Time  # [s] simulation time
+    tick: Count
+    base_pos: Vec3  # [m]
+    base_quat: Quat  # (w, x, y, z)
+    q: Vec  # [rad] joint positions, order of `sim/model` joint_names
+    dq: Vec  # [rad/s]
+    beam_pos: Vec3  # [m] beam centre
+    beam_quat: Quat
+    beam_vel: Vec6  # [m/s, rad/s] linear then angular, world
+    wrench_left: Vec6  # [N, N·m] applied BY the left hand ON the beam
+    wrench_right: Vec6  # [N, N·m] applied BY the right hand ON the beam
+    leader_force: Vec3  # [N] applied by the leader on the beam
+    leader_target: Vec3  # [m] the leader hand's (smoothed) target
+    leader_active: bool  # a fresh leader/hand target drives the leader
+    feet_contact: Annotated[tuple[bool, ...], Meta(min_length=2, max_length=2)]  # (left, right) sole touches the floor
+    fallen: bool
+    leader_stamp: Time = 0.0  # [s] `t` of the last leader/hand applied
+    peak_torque_ratio: NonNegative = 0.0  # max |tau| / URDF effort limit since reset
+    paused: bool = False
+    lockstep: bool = False
 
 
-@dataclass(frozen=True)
-class SimModel:
+class SimModel(Message, frozen=True):
     """`sim/model` reply: what a client needs to interpret `sim/state`."""
 
-    t: float = flt(0.0, MAX_T)
-    robot: str = string()
-    joint_names: tuple[str, ...] = strings()
-    joint_lower: tuple[float, ...] = vec()  # [rad]
-    joint_upper: tuple[float, ...] = vec()  # [rad]
-    dt_physics: float = flt(1e-5, 0.1)  # [s]
-    dt_control: float = flt(1e-4, 0.1)  # [s]
-    beam_mass: float = flt(0.0, 1000.0)  # [kg]
-    beam_length: float = flt(0.0, 20.0)  # [m]
-    leader_handle_pos: tuple[float, ...] = vec(3)  # [m] where the leader's hand starts
-    robot_handle_left: tuple[float, ...] = vec(3)  # [m] initial left robot handle
-    robot_handle_right: tuple[float, ...] = vec(3)  # [m] initial right robot handle
-    standing_q: tuple[float, ...] = vec()  # [rad] the initial posture (joint order above)
-    standing_base_pos: tuple[float, ...] = vec(3)
-    standing_base_quat: tuple[float, ...] = vec(4, -1.0, 1.0)
-    lockstep: bool = boolean()
-    rig: str = string(default="default")
+    t: Time
+    robot: Text
+    joint_names: Texts
+    joint_lower: Vec  # [rad]
+    joint_upper: Vec  # [rad]
+    dt_physics: Annotated[float, Meta(ge=1e-5, le=0.1)]  # [s]
+    dt_control: Annotated[float, Meta(ge=1e-4, le=0.1)]  # [s]
+    beam_mass: Annotated[float, Meta(ge=0.0, le=1000.0)]  # [kg]
+    beam_length: Annotated[float, Meta(ge=0.0, le=20.0)]  # [m]
+    leader_handle_pos: Vec3  # [m] where the leader's hand starts
+    robot_handle_left: Vec3  # [m] initial left robot handle
+    robot_handle_right: Vec3  # [m] initial right robot handle
+    standing_q: Vec  # [rad] the initial posture (joint order above)
+    standing_base_pos: Vec3
+    standing_base_quat: Quat
+    lockstep: bool
+    rig: Text = "default"
 
 
-@dataclass(frozen=True)
-class ResetReply:
+class ResetReply(Message, frozen=True):
     """`sim/reset` reply, sent once the scene is back at its initial state."""
 
-    t: float = flt(0.0, MAX_T)
-    ok: bool = boolean()
+    t: Time
+    ok: bool
 
 
-@dataclass(frozen=True)
-class PauseReply:
+class PauseReply(Message, frozen=True):
     """`sim/pause` reply (`?set=true|false`): whether the physics is paused."""
 
-    t: float = flt(0.0, MAX_T)
-    paused: bool = boolean()
+    t: Time
+    paused: bool
 
 
-@dataclass(frozen=True)
-class RobotCommand:
+class RobotCommand(Message, frozen=True):
     """`robot/command`: joint position targets answering `sim/state` tick `tick`."""
 
-    t: float = flt(0.0, MAX_T)
-    tick: int = integer(0)
-    q: tuple[float, ...] = vec()  # [rad] joint order of `sim/model`
+    t: Time
+    tick: Count
+    q: Vec  # [rad] joint order of `sim/model`
 
 
-@dataclass(frozen=True)
-class LeaderHand:
+class LeaderHand(Message, frozen=True):
     """`leader/hand`: the leader's hand target (world); `grip` false lets go of the beam."""
 
-    t: float = flt(0.0, MAX_T)  # [s] sender's wall clock (echoed as `leader_stamp`)
-    pos: tuple[float, ...] = vec(3, -100.0, 100.0)  # [m]
-    grip: bool = boolean()
+    t: Time  # [s] sender's wall clock (echoed as `leader_stamp`)
+    pos: Annotated[tuple[Annotated[float, Meta(ge=-100.0, le=100.0)], ...], Meta(min_length=3, max_length=3)]  # [m]
+    grip: bool
 
 
-@dataclass(frozen=True)
-class Support:
+class Support(Item, frozen=True):
     """One foot support: position and yaw on the floor."""
 
-    x: float = flt()  # [m]
-    y: float = flt()  # [m]
-    yaw: float = flt()  # [rad]
-    side: str = string(("left", "right", "both"))
+    x: Float  # [m]
+    y: Float  # [m]
+    yaw: Float  # [rad]
+    side: FootSide
 
 
-@dataclass(frozen=True)
-class ControllerTelemetry:
+class ControllerTelemetry(Message, frozen=True):
     """`controller/telemetry`: the paper's signals along the transport axis, every tick."""
 
-    t: float = flt(0.0, MAX_T)  # [s] simulation time of the answered state
-    tick: int = integer(0)
-    mode: str = string(MODES)
-    fsm: str = string(FSM_STATES)
-    x: float = flt()  # [m] admittance output, eq. (1)
-    x_d: float = flt()  # [m] desired trajectory
-    x_0: float = flt()  # [m] equilibrium trajectory, eq. (3)
-    X: float = flt()  # [m] motion primitives, integral of V
-    xdot: float = flt()  # [m/s] the paper's v = dx/dt ("v" on the wire is the protocol version)
-    v_d: float = flt()  # [m/s] eq. (9)
-    V: float = flt()  # [m/s] primitive velocity from the FSM or the plan
-    F: float = flt()  # [N] force applied by the robot on the object
-    F_passive: float = flt()  # [N] -b v
-    cycle_ms: float = flt(0.0)  # [ms] compute time of this tick
-    walking: bool = boolean(default=False)
-    walk_vx: float = flt(default=0.0)  # [m/s] walking velocity command
-    hands_pos: tuple[float, ...] = vec(3, default=(0.0, 0.0, 0.0))  # [m] admittance output x (3-axis)
-    supports: tuple[Support, ...] = items(Support, default=())  # current and planned footprints
+    t: Time  # [s] simulation time of the answered state
+    tick: Count
+    mode: Mode
+    fsm: FsmState
+    x: Float  # [m] admittance output, eq. (1)
+    x_d: Float  # [m] desired trajectory
+    x_0: Float  # [m] equilibrium trajectory, eq. (3)
+    X: Float  # [m] motion primitives, integral of V
+    xdot: Float  # [m/s] the paper's v = dx/dt ("v" on the wire is the protocol version)
+    v_d: Float  # [m/s] eq. (9)
+    V: Float  # [m/s] primitive velocity from the FSM or the plan
+    F: Float  # [N] force applied by the robot on the object
+    F_passive: Float  # [N] -b v
+    cycle_ms: NonNegative  # [ms] compute time of this tick
+    walking: bool = False
+    walk_vx: Float = 0.0  # [m/s] walking velocity command
+    hands_pos: Vec3 = (0.0, 0.0, 0.0)  # [m] admittance output x (3-axis)
+    supports: Annotated[tuple[Support, ...], Meta(max_length=MAX_LIST_LEN)] = ()  # current and planned footprints
 
 
-@dataclass(frozen=True)
-class ModeReply:
+class ModeReply(Message, frozen=True):
     """`controller/mode` reply."""
 
-    t: float = flt(0.0, MAX_T)
-    mode: str = string(MODES)
+    t: Time
+    mode: Mode
 
 
-@dataclass(frozen=True)
-class ConfigReply:
+class ConfigReply(Message, frozen=True):
     """`controller/config` reply: the current gains and planner parameters by name."""
 
-    t: float = flt(0.0, MAX_T)
-    params: dict[str, float] = floatmap()
+    t: Time
+    params: Annotated[dict[str, Float], Meta(max_length=MAX_LIST_LEN)]
 
 
-@dataclass(frozen=True)
-class Primitive:
+class Primitive(Item, frozen=True):
     """One CVP motion primitive along the transport axis (Section IV-A)."""
 
-    kind: str = string(PRIMITIVE_KINDS)  # "change": to V in T; "stay": at V for T
-    V: float = flt(-2.0, 2.0)  # [m/s]
-    T: float = flt(0.01, 600.0)  # [s]
+    kind: PrimitiveKind  # "change": to V in T; "stay": at V for T
+    V: Annotated[float, Meta(ge=-2.0, le=2.0)]  # [m/s]
+    T: Annotated[float, Meta(ge=0.01, le=600.0)]  # [s]
 
 
-@dataclass(frozen=True)
-class Plan:
+class Plan(Message, frozen=True):
     """`controller/plan` request payload: a CVP sequence for the standalone and leader modes."""
 
-    t: float = flt(0.0, MAX_T)
-    primitives: tuple[Primitive, ...] = items(Primitive)
-    start: bool = boolean(default=True)  # start executing at once
+    t: Time
+    primitives: Annotated[tuple[Primitive, ...], Meta(max_length=MAX_LIST_LEN)]
+    start: bool = True  # start executing at once
 
 
-@dataclass(frozen=True)
-class PlanReply:
+class PlanReply(Message, frozen=True):
     """`controller/plan` reply."""
 
-    t: float = flt(0.0, MAX_T)
-    ok: bool = boolean()
-    n: int = integer(0)  # number of primitives accepted
-    duration: float = flt(0.0)  # [s] total duration of the sequence
+    t: Time
+    ok: bool
+    n: Count  # number of primitives accepted
+    duration: NonNegative  # [s] total duration of the sequence
 
 
-@dataclass(frozen=True)
-class ErrorReport:
+class ErrorReport(Message, frozen=True):
     """`errors/<service>`: an input a service refused, in words a person understands."""
 
-    t: float = flt(0.0, MAX_T)
-    service: str = string()
-    key: str = string()
-    reason: str = string()
+    t: Time
+    service: Text
+    key: Text
+    reason: Text
 
 
 # key suffix (see protocol.keys) -> message class published or replied on it
-MESSAGE_OF_KEY: dict[str, type] = {
+MESSAGE_OF_KEY: dict[str, type[Message]] = {
     "sim/state": SimState,
     "sim/model": SimModel,
     "sim/reset": ResetReply,
@@ -205,8 +236,80 @@ MESSAGE_OF_KEY: dict[str, type] = {
 }
 
 
-def message_class_for(suffix: str) -> type | None:
+def message_class_for(suffix: str) -> type[Message] | None:
     """The message class of a key suffix (`errors/<service>` included), or None."""
     if suffix.startswith("errors/"):
         return ErrorReport
     return MESSAGE_OF_KEY.get(suffix)
+
+
+# -- conversion to the wire types -----------------------------------------------------------------
+# Each field has the class its value has on the wire (None for a container) and the conversion to
+# it: a scalar of its wire class is left alone, and a container's conversion returns its argument
+# itself when that already holds the wire types (always so after decoding).
+
+_FLOAT_ONLY = frozenset((float,))
+_Conversion = tuple[str, "type | None", Callable[[Any], Any]]
+
+
+def _floats(x: Any) -> tuple[float, ...]:
+    if x.__class__ is tuple and _FLOAT_ONLY.issuperset(map(type, x)):
+        return x
+    if x.__class__ is np.ndarray and x.dtype.kind == "f":  # the simulator's vectors: converted in C
+        return tuple(x.tolist())
+    return tuple(map(float, x))
+
+
+def _bools(x: Any) -> tuple[bool, ...]:
+    return x if x.__class__ is tuple and all(v.__class__ is bool for v in x) else tuple(map(bool, x))
+
+
+def _texts(x: Any) -> tuple[str, ...]:
+    return x if x.__class__ is tuple and all(v.__class__ is str for v in x) else tuple(map(str, x))
+
+
+def _items(x: Any) -> tuple[Any, ...]:
+    return x if x.__class__ is tuple else tuple(x)
+
+
+def _float_map(x: Any) -> dict[str, float]:
+    if all(n.__class__ is str and v.__class__ is float for n, v in x.items()):
+        return x
+    return {str(n): float(v) for n, v in x.items()}
+
+
+def _as_given(x: Any) -> Any:
+    return x
+
+
+def _conversion(field: msgspec.inspect.Field) -> _Conversion:
+    mi, t = msgspec.inspect, field.type
+    if isinstance(t, mi.FloatType):
+        return field.name, float, float
+    if isinstance(t, mi.IntType):
+        return field.name, int, int
+    if isinstance(t, mi.BoolType):
+        return field.name, bool, bool
+    if isinstance(t, mi.EnumType):
+        return field.name, t.cls, t.cls
+    if isinstance(t, mi.StrType):
+        return field.name, str, _as_given
+    if isinstance(t, mi.VarTupleType):
+        item = type(t.item_type)
+        return field.name, None, {mi.FloatType: _floats, mi.BoolType: _bools, mi.StrType: _texts}.get(item, _items)
+    if isinstance(t, mi.DictType):
+        return field.name, None, _float_map
+    raise TypeError(f"{field.name}: no wire conversion for {t}")
+
+
+_CONVERSIONS: dict[type, tuple[_Conversion, ...]] = {}
+
+
+def _conversions(cls: type) -> tuple[_Conversion, ...]:
+    """The conversions of every field of a message or item class, in order (cached)."""
+    out = _CONVERSIONS.get(cls)
+    if out is None:
+        info = msgspec.inspect.type_info(cls)
+        assert isinstance(info, msgspec.inspect.StructType)
+        out = _CONVERSIONS[cls] = tuple(map(_conversion, info.fields))
+    return out

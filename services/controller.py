@@ -31,6 +31,7 @@ from protocol.messages import (
     Support,
 )
 from protocol.session import ZenohCfg, add_zenoh_args, zenoh_cfg_from_args
+from protocol.vocabulary import FootSide, FsmState, Mode
 from robot.description import load_description
 from services.runtime import Inbox, LatestSlot, Received, Service, reply, reply_error, setup_logging
 
@@ -57,10 +58,10 @@ def parse_assignments(items: list[str]) -> dict[str, str]:
 
 def telemetry_message(tel: CarryTelemetry, cycle_ms: float) -> ControllerTelemetry:
     return ControllerTelemetry(
-        t=tel.t, tick=tel.tick, mode=tel.mode, fsm=tel.fsm, x=tel.x, x_d=tel.x_d, x_0=tel.x_0, X=tel.X,
+        t=tel.t, tick=tel.tick, mode=Mode(tel.mode), fsm=FsmState(tel.fsm), x=tel.x, x_d=tel.x_d, x_0=tel.x_0, X=tel.X,
         xdot=tel.v, v_d=tel.v_d, V=tel.V, F=tel.F, F_passive=tel.F_passive, cycle_ms=cycle_ms,
         walking=bool(tel.walking), walk_vx=float(tel.walk_vx), hands_pos=tuple(float(v) for v in tel.hands_pos),
-        supports=tuple(Support(x=float(x), y=float(y), yaw=float(yaw), side=str(side))
+        supports=tuple(Support(x=float(x), y=float(y), yaw=float(yaw), side=FootSide(side))
                        for x, y, yaw, side in tel.supports),
     )
 
@@ -141,7 +142,7 @@ class ControllerService:
             if value != self.mode:
                 self.log.info("mode %s -> %s", self.mode, value)
             self.mode = value
-        reply(query, ModeReply(t=t, mode=self.mode))
+        reply(query, ModeReply(t=t, mode=Mode(self.mode)))
 
     def _config_query(self, query: zenoh.Query, t: float) -> None:
         # zenoh 1.10's stub types Parameters.__iter__ as returning a list (it yields pairs)

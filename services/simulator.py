@@ -23,10 +23,12 @@ import queue
 import threading
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
+import msgspec
 import zenoh
 
-from protocol.codec import ProtocolError, decode, encode, new
+from protocol.codec import ProtocolError, decode, encode
 from protocol.keys import DEFAULT_RIG
 from protocol.messages import LeaderHand, PauseReply, ResetReply, RobotCommand, SimModel, SimState
 from protocol.session import ZenohCfg, add_zenoh_args, zenoh_cfg_from_args
@@ -121,8 +123,8 @@ def cfg_from_args(args: argparse.Namespace) -> SimServiceCfg:
 
 
 def state_message(s: SimulatorState, leader_stamp: float, paused: bool, lockstep: bool) -> SimState:
-    """The wire message of a simulator state (its vectors stay numpy arrays: encoded in C)."""
-    return new(SimState, {
+    """The wire message of a simulator state (building it turns the numpy vectors into tuples of floats)."""
+    fields: dict[str, Any] = {
         "t": s.t, "tick": s.tick, "base_pos": s.base_pos, "base_quat": s.base_quat,
         "q": s.q, "dq": s.dq, "beam_pos": s.beam_pos, "beam_quat": s.beam_quat,
         "beam_vel": s.beam_vel, "wrench_left": s.wrench_left, "wrench_right": s.wrench_right,
@@ -130,7 +132,8 @@ def state_message(s: SimulatorState, leader_stamp: float, paused: bool, lockstep
         "leader_active": s.leader_active, "feet_contact": s.feet_contact, "fallen": s.fallen,
         "leader_stamp": leader_stamp, "peak_torque_ratio": s.peak_torque_ratio, "paused": paused,
         "lockstep": lockstep,
-    })
+    }
+    return SimState(**fields)
 
 
 class StatePublisher:
@@ -287,7 +290,7 @@ class SimService:
             t = float(self.sim.data.time)
             try:
                 if suffix == "sim/model":
-                    reply(query, dataclasses.replace(self.model_msg, t=t))
+                    reply(query, msgspec.structs.replace(self.model_msg, t=t))
                 elif suffix == "sim/reset":
                     self.publisher.flush()  # every state from before the reset is out before the reply
                     self.sim.reset()

@@ -15,8 +15,6 @@ controller/mode, ...) are not puts and are not recorded; neither are liveliness 
 from __future__ import annotations
 
 import argparse
-import dataclasses
-import json
 import signal
 import struct
 import sys
@@ -35,9 +33,10 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import MCAP0_MAGIC, CompressionType, Writer
 
 from protocol.client import QueryFailed, RigClient
-from protocol.codec import PROTOCOL_VERSION, ProtocolError, Spec, decode
+from protocol.codec import PROTOCOL_VERSION, ProtocolError, decode
 from protocol.keys import ALIVE, DEFAULT_RIG, ROOT, RigKeys
 from protocol.messages import message_class_for
+from protocol.schemas import json_schema
 from protocol.session import add_zenoh_args, close_session, open_session, zenoh_cfg_from_args
 from services.runtime import Inbox
 
@@ -54,57 +53,6 @@ try:  # the error zstandard raises on a chunk cut short
     _TRUNCATION_ERRORS += (ZstdError,)
 except ImportError:  # pragma: no cover - mcap then cannot read zstd chunks at all
     pass
-
-
-# -- schemas --------------------------------------------------------------------------------------
-
-
-def _json_type(spec: Spec) -> dict[str, Any]:
-    k = spec.kind
-    if k in ("float", "int"):
-        out: dict[str, Any] = {"type": "number" if k == "float" else "integer"}
-        if spec.lo is not None:
-            out["minimum"] = spec.lo
-        if spec.hi is not None:
-            out["maximum"] = spec.hi
-        return out
-    if k == "bool":
-        return {"type": "boolean"}
-    if k == "str":
-        return {"type": "string", **({"enum": list(spec.choices)} if spec.choices else {})}
-    if k in ("vec", "bools", "strs"):
-        item = {"vec": {"type": "number"}, "bools": {"type": "boolean"}, "strs": {"type": "string"}}[k]
-        out = {"type": "array", "items": item}
-        if spec.length is not None:
-            out["minItems"] = out["maxItems"] = spec.length
-        return out
-    if k == "floatmap":
-        return {"type": "object", "additionalProperties": {"type": "number"}}
-    if k == "list":
-        assert spec.item is not None
-        return {"type": "array", "items": _object_schema(spec.item)}
-    raise AssertionError(f"unknown spec kind {k}")
-
-
-def _object_schema(cls: type) -> dict[str, Any]:
-    props, required = {}, []
-    for f in dataclasses.fields(cls):
-        spec: Spec = f.metadata["spec"]
-        props[f.name] = _json_type(spec)
-        if not spec.optional:
-            required.append(f.name)
-    doc = (cls.__doc__ or "").strip().splitlines()
-    return {"title": cls.__name__, "description": doc[0] if doc else "", "type": "object",
-            "properties": props, "required": required}
-
-
-def json_schema(cls: type) -> bytes:
-    """The JSON schema of a protocol message's msgpack map (its `v` version field included)."""
-    schema = _object_schema(cls)
-    schema["properties"] = {"v": {"const": PROTOCOL_VERSION}, **schema["properties"]}
-    schema["required"] = ["v", *schema["required"]]
-    schema["$comment"] = f"cocarry protocol v{PROTOCOL_VERSION}, msgpack-encoded"
-    return json.dumps(schema, separators=(",", ":")).encode()
 
 
 # -- writing --------------------------------------------------------------------------------------

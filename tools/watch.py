@@ -11,7 +11,9 @@ import threading
 import time
 from typing import Any
 
-from protocol.codec import ProtocolError, decode, to_map
+import msgspec
+
+from protocol.codec import ProtocolError, decode
 from protocol.keys import ROOT, RigKeys
 from protocol.messages import message_class_for
 from protocol.session import add_zenoh_args, close_session, open_session, zenoh_cfg_from_args
@@ -53,8 +55,8 @@ def format_sample(key: str, payload: bytes, width: int = 8) -> str:
         msg: Any = decode(key, cls, payload)
     except ProtocolError as exc:
         return f"{key}: REFUSED {exc}"
-    fields = to_map(msg)
-    return f"{key} [{cls.__name__}] " + " ".join(f"{k}={_short(v, width)}" for k, v in fields.items())
+    fields = msgspec.to_builtins(msg)  # plain values, enums as their strings, `v` first
+    return f"{key} [{cls.__name__}] " + " ".join(f"{k}={_short(v, width)}" for k, v in fields.items() if k != "v")
 
 
 def run(args: argparse.Namespace) -> int:

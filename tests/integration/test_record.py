@@ -14,16 +14,18 @@ import time
 from pathlib import Path
 
 import jsonschema
+import msgpack
 import pytest
 import zenoh
 from conftest import cocarry, stop
 from mcap.reader import make_reader
 
-from protocol.codec import decode, encode, to_map
+from protocol.codec import decode, encode
 from protocol.keys import RigKeys
 from protocol.messages import ControllerTelemetry, LeaderHand, SimState
+from protocol.schemas import json_schema
 from protocol.session import ZenohCfg, open_session
-from tools.record import decode_messages, json_schema, read_messages, replay_schedule
+from tools.record import decode_messages, read_messages, replay_schedule
 
 DT = 0.005  # [s] the control tick
 
@@ -253,6 +255,7 @@ def test_each_schema_validates_the_messages_of_its_channel():
                      (LeaderHand, LeaderHand(t=1.0, pos=(1.0, 0.0, 0.9), grip=True))):
         schema = json.loads(json_schema(cls))
         assert schema["title"] == cls.__name__
-        jsonschema.validate({"v": 1, **to_map(msg)}, schema)
+        wire = msgpack.unpackb(encode(msg))
+        jsonschema.validate(wire, schema)
         with pytest.raises(jsonschema.ValidationError):
-            jsonschema.validate({"v": 1, **{**to_map(msg), "t": "late"}}, schema)
+            jsonschema.validate({**wire, "t": "late"}, schema)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import msgspec
 import numpy as np
 import pytest
 
@@ -166,7 +167,7 @@ def test_two_identical_runs_are_identical(sim):
 
 
 def test_protocol_sim_state_drives_it_like_the_simulator_state(sim):
-    fields = [f.name for f in dataclasses.fields(SimState)]
+    fields = [f.name for f in msgspec.structs.fields(SimState)]
     qs = []
     for wire in (False, True):
         cc = make(sim)

@@ -2,73 +2,72 @@
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 from pathlib import Path
+from typing import Any
 
+import jsonschema
 import msgpack
+import msgspec
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from protocol import messages as m
-from protocol.codec import (
-    MAX_PAYLOAD_BYTES,
-    MAX_STRING_LEN,
-    PROTOCOL_VERSION,
-    ProtocolError,
-    Spec,
-    decode,
-    decode_checked,
-    encode,
-    encode_checked,
-    to_map,
-)
+from protocol.codec import MAX_PAYLOAD_BYTES, PROTOCOL_VERSION, ProtocolError, decode, encode
 from protocol.keys import RigKeys, check_name
+from protocol.messages import MAX_LIST_LEN, MAX_STRING_LEN, MAX_VECTOR_LEN
+from protocol.schemas import json_schema
+from protocol.vocabulary import FsmState, Mode
 
+mi = msgspec.inspect
 ALL_MESSAGES = [
     m.SimState, m.SimModel, m.ResetReply, m.PauseReply, m.RobotCommand, m.LeaderHand,
     m.ControllerTelemetry, m.ModeReply, m.ConfigReply, m.Plan, m.PlanReply, m.ErrorReport,
 ]
 
 
-def _bounded_floats(spec: Spec) -> st.SearchStrategy[float]:
-    lo = -1e6 if spec.lo is None else spec.lo
-    hi = 1e6 if spec.hi is None else spec.hi
+def _fields(cls: type) -> tuple[mi.Field, ...]:
+    info = mi.type_info(cls)
+    assert isinstance(info, mi.StructType)
+    return info.fields
+
+
+def _bounded_floats(t: mi.FloatType) -> st.SearchStrategy[float]:
+    lo = -1e6 if t.ge is None or t.ge < -1e300 else t.ge  # a float with no range of its own
+    hi = 1e6 if t.le is None or t.le > 1e300 else t.le
     return st.floats(min_value=lo, max_value=hi, allow_nan=False, allow_infinity=False)
 
 
+def _strategy(t: mi.Type) -> st.SearchStrategy:
+    """Valid values of wire type `t`."""
+    if isinstance(t, mi.FloatType):
+        return _bounded_floats(t)
+    if isinstance(t, mi.IntType):
+        return st.integers(min_value=int(t.ge or 0), max_value=int(t.le or 2**40))
+    if isinstance(t, mi.BoolType):
+        return st.booleans()
+    if isinstance(t, mi.EnumType):
+        return st.sampled_from(list(t.cls))
+    if isinstance(t, mi.StrType):
+        return st.text(max_size=40)
+    if isinstance(t, mi.VarTupleType):
+        n, item = t.min_length if t.min_length == t.max_length else None, t.item_type
+        default_max = {mi.BoolType: 10, mi.StructType: 8}.get(type(item), 40)
+        items = st.text(max_size=20) if isinstance(item, mi.StrType) else _strategy(item)
+        return st.lists(items, min_size=n or 0, max_size=n or default_max).map(tuple)
+    if isinstance(t, mi.DictType):
+        return st.dictionaries(st.text(min_size=1, max_size=20), _strategy(t.value_type), max_size=10)
+    if isinstance(t, mi.StructType):
+        return strategy_for(t.cls)
+    raise AssertionError(t)
+
+
 def strategy_for(cls: type) -> st.SearchStrategy:
-    """A hypothesis strategy that builds valid messages of `cls` from its wire specs."""
-    kwargs = {}
-    for f in dataclasses.fields(cls):
-        spec: Spec = f.metadata["spec"]
-        if spec.kind == "float":
-            s = _bounded_floats(spec)
-        elif spec.kind == "int":
-            s = st.integers(min_value=int(spec.lo or 0), max_value=int(spec.hi or 2**40))
-        elif spec.kind == "bool":
-            s = st.booleans()
-        elif spec.kind == "str":
-            s = st.sampled_from(spec.choices) if spec.choices else st.text(max_size=40)
-        elif spec.kind == "vec":
-            n = spec.length
-            s = st.lists(_bounded_floats(spec), min_size=n or 0, max_size=n or 40).map(tuple)
-        elif spec.kind == "bools":
-            n = spec.length
-            s = st.lists(st.booleans(), min_size=n or 0, max_size=n or 10).map(tuple)
-        elif spec.kind == "strs":
-            s = st.lists(st.text(max_size=20), max_size=40).map(tuple)
-        elif spec.kind == "floatmap":
-            s = st.dictionaries(st.text(min_size=1, max_size=20), _bounded_floats(Spec("float")), max_size=10)
-        elif spec.kind == "list":
-            s = st.lists(strategy_for(spec.item), max_size=8).map(tuple)
-        else:
-            raise AssertionError(spec.kind)
-        kwargs[f.name] = s
-    return st.builds(cls, **kwargs)
+    """A hypothesis strategy that builds valid messages of `cls` from its field types."""
+    return st.builds(cls, **{f.name: _strategy(f.type) for f in _fields(cls)})
 
 
 @pytest.mark.parametrize("cls", ALL_MESSAGES, ids=lambda c: c.__name__)
@@ -84,7 +83,7 @@ def test_round_trip(cls: type) -> None:
 def test_every_key_has_a_message_and_every_message_a_docstring() -> None:
     for cls in ALL_MESSAGES:
         assert cls.__doc__ and "\n" not in cls.__doc__.strip(), cls
-        assert dataclasses.fields(cls)[0].name == "t", f"{cls.__name__} must carry `t`"
+        assert msgspec.structs.fields(cls)[0].name == "t", f"{cls.__name__} must carry `t`"
     for suffix in ("sim/state", "robot/command", "leader/hand", "controller/telemetry"):
         assert m.message_class_for(suffix) is not None
     assert m.message_class_for("errors/sim") is m.ErrorReport
@@ -238,10 +237,10 @@ def test_unknown_extra_fields_are_ignored_for_forward_compatibility() -> None:
 
 
 def test_optional_fields_take_their_defaults() -> None:
-    body = to_map(m.ControllerTelemetry(t=0, tick=1, mode="follower", fsm="0", x=0, x_d=0, x_0=0, X=0,
-                                        xdot=0, v_d=0, V=0, F=0, F_passive=0, cycle_ms=0.1))
+    body = msgspec.to_builtins(m.ControllerTelemetry(t=0, tick=1, mode="follower", fsm="0", x=0, x_d=0, x_0=0,
+                                                     X=0, xdot=0, v_d=0, V=0, F=0, F_passive=0, cycle_ms=0.1))
     del body["supports"], body["walking"]
-    msg = decode("k", m.ControllerTelemetry, msgpack.packb({"v": 1, **body}))
+    msg = decode("k", m.ControllerTelemetry, msgpack.packb(body))
     assert msg.supports == () and msg.walking is False
 
 
@@ -254,91 +253,173 @@ def test_rig_names_are_validated() -> None:
 
 def test_no_message_field_shadows_the_version_key() -> None:
     for cls in ALL_MESSAGES:
-        assert "v" not in {f.name for f in dataclasses.fields(cls)}, cls.__name__
+        assert "v" not in {f.name for f in msgspec.structs.fields(cls)}, cls.__name__
 
 
-# The compiled codec (generated per class) must accept exactly what the checking path accepts,
-# build equal messages and write identical bytes: the checking path is the specification.
+def test_ints_are_accepted_for_floats_and_decode_as_floats() -> None:
+    msg = decode(KEY, m.LeaderHand, _hand(t=2, pos=[1, 0, -3]))
+    assert msg == m.LeaderHand(t=2.0, pos=(1.0, 0.0, -3.0), grip=True)
+    assert [type(x) for x in (msg.t, *msg.pos)] == [float] * 4
+
+
+def _wire_map(msg: Any) -> dict[str, Any]:
+    """The map a receiver unpacks from a message (`v` included)."""
+    return msgpack.unpackb(encode(msg))
+
+
+def _float_slots(t: mi.Type, value: Any, path: str = ""):
+    """(field path, container, key) of every float in `value`, a valid wire value of type `t`."""
+    if isinstance(t, mi.StructType):
+        for f in t.fields:
+            sub = f"{path}.{f.name}" if path else f.name
+            if isinstance(f.type, mi.FloatType):
+                yield sub, value, f.name
+            else:
+                yield from _float_slots(f.type, value[f.name], sub)
+    elif isinstance(t, (mi.VarTupleType, mi.DictType)):
+        item = t.item_type if isinstance(t, mi.VarTupleType) else t.value_type
+        for k in range(len(value)) if isinstance(value, list) else list(value):
+            sub = f"{path}[{k}]" if isinstance(value, list) else f"{path}.{k}"
+            if isinstance(item, mi.FloatType):
+                yield sub, value, k
+            else:
+                yield from _float_slots(item, value[k], sub)
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf], ids=str)
+def test_a_non_finite_number_anywhere_is_refused_naming_its_place(bad: float) -> None:
+    checked = set()
+    for label, msg in representative_messages():
+        body = _wire_map(msg)
+        for path, container, k in list(_float_slots(mi.type_info(type(msg)), body)):
+            good = container[k]
+            container[k] = bad
+            with pytest.raises(ProtocolError) as info:
+                decode("k", type(msg), msgpack.packb(body))
+            container[k] = good
+            assert (info.value.field, info.value.reason) == (path, f"must be finite, got {bad}"), label
+            checked.add(path.split("[")[0].split(".")[0])
+    assert {"t", "q", "params", "supports", "primitives", "beam_quat", "pos"} <= checked
+
+
+@pytest.mark.parametrize(
+    ("cls", "field", "value", "reason"),
+    [
+        (m.ErrorReport, "reason", "x" * (MAX_STRING_LEN + 1), f"string of {MAX_STRING_LEN + 1} characters exceeds"),
+        (m.SimModel, "joint_names", ["j"] * (MAX_VECTOR_LEN + 1), f"{MAX_VECTOR_LEN + 1} elements exceed the limit"),
+        (m.RobotCommand, "q", [0.0] * (MAX_VECTOR_LEN + 1), f"{MAX_VECTOR_LEN + 1} elements exceed the limit"),
+        (m.ConfigReply, "params", {f"p{i}": 1.0 for i in range(MAX_LIST_LEN + 1)},
+         f"{MAX_LIST_LEN + 1} entries exceed the limit"),
+        (m.Plan, "primitives", [{"kind": "stay", "V": 0.0, "T": 1.0}] * (MAX_LIST_LEN + 1),
+         f"{MAX_LIST_LEN + 1} elements exceed the limit"),
+        (m.ControllerTelemetry, "supports[1].side", "up", "'up' is not one of left, right, both"),
+        (m.ConfigReply, "params", {1: 2.0}, "map keys must be strings"),
+    ],
+)
+def test_over_long_strings_lists_and_maps_are_refused(cls: type, field: str, value: Any, reason: str) -> None:
+    msg = dict(representative_messages())[cls.__name__]
+    body = _wire_map(msg)
+    if "[" in field:  # one nested item
+        name, rest = field.split("[", 1)
+        index, sub = rest.split("].")
+        body[name][int(index)][sub] = value
+    else:
+        body[field] = value
+    with pytest.raises(ProtocolError) as info:
+        decode("k", cls, msgpack.packb(body, strict_types=False))
+    assert info.value.field == field and reason in info.value.reason, info.value
+
+
+# Every field of a random valid message, replaced by each odd value: refused naming that field (and
+# nothing else raised), or accepted as the value given.
 
 ODD_VALUES = [
     None, True, False, 0, 1, -1, 2**63 - 1, 0.5, -0.5, 1e300, -1e300, math.nan, math.inf, -math.inf,
     "", "follower", "left", "x" * (MAX_STRING_LEN + 1), [], [1.0], [1.0, 2.0, 3.0], [1, 2, 3],
     [0.0, math.nan, 0.0], [500.0, 0.0, 0.0], [0.0, -1.5, 0.0, 0.0], [True, False], ["a", "b"],
     [1e308, 1e308, 1e308], [0.0] * 4, [0.1] * 32,
-    [0.0] * 600, {}, {"a": 1.0}, {"a": 1}, {"a": math.inf}, {1: 2.0},
+    [0.0] * 600, {}, {"a": 1.0}, {"a": 1}, {"a": math.inf}, {1: 2.0}, b"bytes",
     [{"x": 0.0, "y": 0.0, "yaw": 0.0, "side": "left"}], [{"kind": "stay", "V": 0.1, "T": 1.0}],
-    [{"kind": "stay", "V": 9.0, "T": 1.0}], [[1.0]],
+    [{"kind": "stay", "V": 9.0, "T": 1.0}], [{"kind": "stay", "V": 0.1}], [[1.0]],
 ]
-
-
-def _outcome(fn, *args):
-    try:
-        return ("ok", fn(*args))
-    except ProtocolError as exc:
-        return ("refused", str(exc))
+DELETE = object()
 
 
 @pytest.mark.parametrize("cls", ALL_MESSAGES, ids=lambda c: c.__name__)
-def test_compiled_decoder_accepts_exactly_what_the_checking_path_accepts(cls: type) -> None:
-    names = [f.name for f in dataclasses.fields(cls)] + ["v"]
+def test_each_odd_value_is_refused_naming_its_field_or_accepted_as_given(cls: type) -> None:
+    fields = {f.name: f for f in _fields(cls)}
 
     @settings(max_examples=8, deadline=None)
     @given(strategy_for(cls))
-    def check(msg) -> None:  # every field of a random valid message, replaced by every odd value
-        for name in names:
+    def check(msg) -> None:
+        for name in [*fields, "v"]:
             for value in [*ODD_VALUES, DELETE]:
-                body = {"v": PROTOCOL_VERSION, **to_map(msg)}
+                body = _wire_map(msg)
                 if value is DELETE:
                     body.pop(name)
                 else:
                     body[name] = value
-                _same_outcome(cls, msgpack.packb(body))
+                try:
+                    got = decode("k", cls, msgpack.packb(body, strict_types=False))
+                except ProtocolError as exc:
+                    assert exc.field == name or exc.field.startswith((f"{name}[", f"{name}.")), (name, value, exc)
+                    continue
+                if name == "v":
+                    assert value == PROTOCOL_VERSION and type(value) is int, value
+                    continue
+                wire = _wire_map(got)
+                if value is DELETE:
+                    default = msgpack.unpackb(msgpack.packb(fields[name].default))
+                    assert not fields[name].required and wire[name] == default, name
+                elif isinstance(fields[name].type, mi.FloatType):
+                    assert type(wire[name]) is float and wire[name] == float(value), (name, value)
+                else:
+                    assert wire[name] == value, (name, value)
 
     check()
-
-
-DELETE = object()
-
-
-def _same_outcome(cls: type, payload: bytes) -> None:
-    compiled = _outcome(decode, "k", cls, payload)
-    try:
-        data = msgpack.unpackb(payload)
-    except ValueError:  # e.g. a non-string map key: refused before any field is looked at
-        assert compiled[0] == "refused" and "not a valid msgpack payload" in compiled[1]
-        return
-    checked = _outcome(decode_checked, "k", cls, data)
-    assert compiled == checked, payload
-    if compiled[0] == "ok":  # same fields with the same types, not only equal values
-        assert {k: type(v) for k, v in vars(compiled[1]).items()} == {
-            k: type(v) for k, v in vars(checked[1]).items()}
 
 
 @pytest.mark.parametrize("cls", ALL_MESSAGES, ids=lambda c: c.__name__)
-def test_compiled_encoder_writes_the_checking_encoders_bytes(cls: type) -> None:
+def test_encode_writes_what_msgpack_writes_for_the_same_map(cls: type) -> None:
+    """msgpack-python, a second encoder, as the reference: `v` first, floats as float 64, ints compact."""
+
     @settings(max_examples=60, deadline=None)
     @given(strategy_for(cls), st.booleans())
     def check(msg, as_numpy: bool) -> None:
+        fields = msgspec.to_builtins(msg)  # enums as their strings, tuples kept
+        reference = msgpack.packb({"v": PROTOCOL_VERSION, **{k: v for k, v in fields.items() if k != "v"}})
         if as_numpy:  # the simulator fills vectors with numpy arrays
-            msg = dataclasses.replace(msg, **{
-                f.name: np.asarray(getattr(msg, f.name), dtype=float) for f in dataclasses.fields(cls)
-                if f.metadata["spec"].kind == "vec"})
-        assert encode(msg) == encode_checked(msg)
+            msg = msgspec.structs.replace(msg, **{
+                f.name: np.asarray(getattr(msg, f.name), dtype=float) for f in _fields(cls)
+                if isinstance(f.type, mi.VarTupleType) and isinstance(f.type.item_type, mi.FloatType)})
+        assert encode(msg) == reference
 
     check()
 
 
-def test_compiled_encoder_converts_numbers_to_the_wire_types() -> None:
+def test_each_json_schema_validates_its_messages_and_refuses_a_wrong_type() -> None:
+    for label, msg in representative_messages():
+        schema = json.loads(json_schema(type(msg)))
+        assert schema["title"] == type(msg).__name__ and schema["required"][:2] == ["v", "t"], label
+        wire = _wire_map(msg)
+        jsonschema.validate(wire, schema)
+        with pytest.raises(jsonschema.ValidationError):
+            jsonschema.validate({**wire, "t": "late"}, schema)
+
+
+def test_building_a_message_converts_numbers_to_the_wire_types() -> None:
     msg = m.RobotCommand(t=np.float64(1.0), tick=np.int64(3), q=[1, 2.5, np.float32(0.5)])  # type: ignore[arg-type]
     assert msgpack.unpackb(encode(msg)) == {"v": 1, "t": 1.0, "tick": 3, "q": [1.0, 2.5, 0.5]}
     assert [type(x) for x in msgpack.unpackb(encode(msg))["q"]] == [float] * 3
 
 
-def test_new_builds_the_same_message_as_the_constructor() -> None:
-    from protocol.codec import new
-
-    msg = m.LeaderHand(t=1.5, pos=(1.0, 0.0, 0.9), grip=True)
-    built = new(m.LeaderHand, {"t": 1.5, "pos": (1.0, 0.0, 0.9), "grip": True})
-    assert built == msg and hash(built) == hash(msg) and encode(built) == encode(msg)
-    with pytest.raises(dataclasses.FrozenInstanceError):
+def test_a_message_built_from_numpy_arrays_equals_the_decoded_one() -> None:
+    built = m.LeaderHand(t=1.5, pos=np.array([1.0, 0.0, 0.9]), grip=np.bool_(True))  # type: ignore[arg-type]
+    decoded = decode(KEY, m.LeaderHand, encode(built))
+    assert built == decoded and hash(built) == hash(decoded) and built.pos == (1.0, 0.0, 0.9)
+    tel = m.ControllerTelemetry(t=0.0, tick=0, mode="leader", fsm="TV", x=0, x_d=0, x_0=0, X=0, xdot=0,  # type: ignore[arg-type]
+                                v_d=0, V=0, F=0, F_passive=0, cycle_ms=0)
+    assert tel.mode is Mode.LEADER and tel.fsm is FsmState.TV
+    assert decode("k", m.ControllerTelemetry, encode(tel)) == tel
+    with pytest.raises(AttributeError):
         built.t = 2.0  # type: ignore[misc]
