@@ -10,9 +10,9 @@ ticks restart (a reset or a new simulator) and, when itself restarted, picks up 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import time
 
+import msgspec
 import zenoh
 
 from control.carry import CarryCfg, CarryController, apply_updates, params
@@ -57,7 +57,7 @@ def parse_assignments(items: list[str]) -> dict[str, str]:
 
 def with_cycle_ms(tel: ControllerTelemetry, cycle_ms: float) -> ControllerTelemetry:
     """The core's telemetry stamped with the tick's compute time [ms], which only the shell reads."""
-    return dataclasses.replace(tel, cycle_ms=cycle_ms)
+    return msgspec.structs.replace(tel, cycle_ms=cycle_ms)
 
 
 class ControllerService:
