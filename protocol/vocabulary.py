@@ -1,28 +1,18 @@
 """The names the wire and the control core share: controller modes, the follower FSM's states
 (Section IV-B), motion-primitive kinds (Section IV-A) and foot sides.
 
-Each is a string enum (`Name`: what `enum.StrEnum` is on Python 3.11+, here also on 3.10):
-inside the program it is a type (`FsmState.TV is not "TV"` to a type checker), on the wire and
-in text (`str`, f-strings, logs) it is the string the protocol documents. Defined here, below
-both `protocol.messages` and `control`, so that neither spells a name of the other.
+Each is a `StrEnum`: inside the program it is a type (`FsmState.TV is not "TV"` to a type
+checker), on the wire and in text (`str`, f-strings, logs) it is the string the protocol
+documents. Defined here, below both `protocol.messages` and `control`, so that neither spells a
+name of the other.
 """
 
 from __future__ import annotations
 
-from enum import Enum
+from enum import Enum, StrEnum
 
 
-class Name(str, Enum):
-    """A str enum that prints as its value in `str()`, f-strings and `%s` logs."""
-
-    def __str__(self) -> str:
-        return str(self.value)
-
-    def __format__(self, spec: str) -> str:
-        return format(str(self.value), spec)
-
-
-class Mode(Name):
+class Mode(StrEnum):
     """The controller's planner; the control law is the same in every mode (Section III-C)."""
 
     FOLLOWER = "follower"  # the FSM of Section IV-B plans from the measured object velocity
@@ -31,7 +21,7 @@ class Mode(Name):
     PASSIVE = "passive"  # x_0 = x: a pure damper, F = -b v
 
 
-class FsmState(Name):
+class FsmState(StrEnum):
     """The follower FSM's four states (Section IV-B)."""
 
     ZERO = "0"  # zero CVP, V = 0
@@ -40,14 +30,14 @@ class FsmState(Name):
     T0 = "T0"  # braking to V = 0
 
 
-class PrimitiveKind(Name):
+class PrimitiveKind(StrEnum):
     """A CVP motion primitive (Section IV-A)."""
 
     CHANGE = "change"  # change to V within T
     STAY = "stay"  # stay at V for T
 
 
-class FootSide(Name):
+class FootSide(StrEnum):
     """Which foot a support is under."""
 
     LEFT = "left"

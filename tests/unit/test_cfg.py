@@ -11,7 +11,7 @@ import dataclasses
 import importlib
 import math
 from dataclasses import dataclass, field
-from enum import Enum
+from enum import StrEnum
 
 import pytest
 from hypothesis import given
@@ -147,7 +147,7 @@ def test_text_and_non_finite_values_are_read_or_refused_by_name(top, leaf: Leaf)
 # -------------------------------------------------------------------------- the mechanism
 
 
-class Colour(str, Enum):
+class Colour(StrEnum):
     RED = "red"
     BLUE = "blue"
 
