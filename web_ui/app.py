@@ -40,6 +40,7 @@ from typing import Any, assert_never
 import viser
 import zenoh
 
+from cfg import Flag, add_flags, check, from_flags, integer, num, text
 from protocol.client import QueryFailed, RigClient
 from protocol.keys import DEFAULT_RIG, check_name
 from protocol.messages import ControllerTelemetry, ErrorReport, SimModel, SimState
@@ -78,34 +79,38 @@ from web_ui.scene import DEFAULT_HANDLE, Scene
 class UiCfg:
     """The web UI's settings."""
 
-    rig: str = DEFAULT_RIG
-    host: str = "127.0.0.1"
-    port: int = 8080
-    scene_hz: float = 30.0  # [Hz] 3D scene updates
-    plot_hz: float = 10.0  # [Hz] live plot updates
-    panel_hz: float = 5.0  # [Hz] FSM text, health, errors
-    hold_hz: float = 30.0  # [Hz] leader/hand re-send rate while a tab holds the handle (>= 20 with margin)
-    plot_window: float = 20.0  # [s]
-    plot_points: int = 400  # max samples per plotted series
-    model_retry: float = 2.0  # [s] between sim/model queries until one is answered
-    stats_file: Path | None = None  # JSON figures, rewritten every second (benchmarks read it)
+    rig: str = text(DEFAULT_RIG)
+    host: str = text("127.0.0.1")
+    port: int = integer(8080, ge=1, le=65535, unit="-")  # HTTP port
+    scene_hz: float = num(30.0, gt=0.0, le=240.0, unit="Hz")  # 3D scene updates
+    plot_hz: float = num(10.0, gt=0.0, le=60.0, unit="Hz")  # live plot updates
+    panel_hz: float = num(5.0, gt=0.0, le=60.0, unit="Hz")  # FSM text, health, errors
+    # leader/hand re-send rate while a tab holds the handle: the simulator calls a target older
+    # than 250 ms stale, so at least 4 Hz, and 20 Hz or more keeps the hand smooth
+    hold_hz: float = num(30.0, gt=0.0, le=240.0, unit="Hz")
+    plot_window: float = num(20.0, gt=0.0, le=600.0, unit="s")
+    plot_points: int = integer(400, ge=2, le=100_000, unit="samples")  # per plotted series
+    model_retry: float = num(2.0, gt=0.0, le=60.0, unit="s")  # between sim/model queries until one answers
+    stats_file: str = text("")  # JSON figures rewritten every second (benchmarks read it); "" for none
 
-    def validate(self) -> None:
+    def __post_init__(self) -> None:
+        check(self)
         check_name("rig", self.rig)
-        if not 1 <= self.port <= 65535:
-            raise ValueError(f"--port: {self.port} is not a TCP port (1-65535)")
-        for name in ("scene_hz", "plot_hz", "panel_hz", "hold_hz"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"UiCfg.{name}: must be > 0, got {getattr(self, name)}")
+
+
+# Every flag that sets a number of the cfg, by the field it sets.
+FLAGS = (
+    Flag("--port", "port", "HTTP port"),
+    Flag("--scene-hz", "scene_hz", "3D scene update rate"),
+)
 
 
 def add_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rig", default=DEFAULT_RIG, help="rig name (keys live under cocarry/<rig>/)")
-    parser.add_argument("--port", type=int, default=8080, help="HTTP port (default 8080)")
     parser.add_argument("--host", default="127.0.0.1",
                         help="bind address (default 127.0.0.1; anyone who reaches the port can lead the robot)")
-    parser.add_argument("--scene-hz", type=float, default=30.0, help="3D scene update rate [Hz] (default 30)")
-    parser.add_argument("--stats-file", type=Path, metavar="FILE.json",
+    add_flags(parser, UiCfg(), FLAGS)
+    parser.add_argument("--stats-file", default="", metavar="FILE.json",
                         help="rewrite the UI's figures (update rate, drag latency, RSS) to this file every second")
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     add_zenoh_args(parser)
@@ -113,8 +118,7 @@ def add_args(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     log = setup_logging("ui", args.verbose)
-    cfg = UiCfg(rig=args.rig, host=args.host, port=args.port, scene_hz=args.scene_hz, stats_file=args.stats_file)
-    cfg.validate()
+    cfg = from_flags(UiCfg(rig=args.rig, host=args.host, stats_file=args.stats_file), args, FLAGS)
     zcfg = zenoh_cfg_from_args(args)
     if not _is_loopback(cfg.host):
         log.warning("binding %s: anyone who can reach port %d can lead the robot", cfg.host, cfg.port)
@@ -479,9 +483,9 @@ class App:
         }
 
     def _write_stats(self) -> None:
-        path = self.cfg.stats_file
-        if path is None:
+        if not self.cfg.stats_file:
             return
+        path = Path(self.cfg.stats_file)
         tmp = path.with_suffix(path.suffix + ".tmp")
         tmp.write_text(json.dumps(self.stats(), allow_nan=True))
         os.replace(tmp, path)

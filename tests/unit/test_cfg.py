@@ -1,7 +1,7 @@
 """The one configuration mechanism (`cfg`), and every field of every Cfg walked through it.
 
 The cfgs are discovered by walking the nested dataclasses from the top-level ones (the carrying
-controller's and the simulator service's, which holds the simulator's), so a field added to any
+controller's, the simulator service's, which holds the simulator's, and the web UI's), so a field added to any
 of them is checked here without being listed.
 """
 
@@ -36,11 +36,13 @@ from cfg import (
 )
 from control.carry import CarryCfg
 from services.simulator import SimServiceCfg
+from web_ui.app import UiCfg
 
-TOP = {"carry": CarryCfg(), "sim_service": SimServiceCfg()}
+TOP = {"carry": CarryCfg(), "sim_service": SimServiceCfg(), "ui": UiCfg()}
 CASES = [pytest.param(top, leaf, id=f"{name}:{leaf.path}") for name, top in TOP.items() for leaf in leaves(top)]
 # the modules that define the project's Cfgs built on the mechanism
-CFG_MODULES = ("control.config", "control.walk_config", "control.carry", "sim.config", "services.simulator")
+CFG_MODULES = ("control.config", "control.walk_config", "control.carry", "sim.config", "services.simulator",
+               "web_ui.app")
 
 
 def cfg_classes(obj: object) -> set[type]:
