@@ -37,8 +37,9 @@ from services.runtime import Inbox, LatestSlot, Received, Service, reply, reply_
 
 def add_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rig", default=DEFAULT_RIG)
-    parser.add_argument("--control-mode", choices=values(Mode), default=Mode.FOLLOWER.value,
-                        help="planner at start (--mode is the zenoh session mode)")
+    parser.add_argument("--control-mode", choices=values(Mode), default=None,
+                        help="planner at start, the same as --set carry.mode=MODE (default follower; "
+                             "--mode is the zenoh session mode)")
     parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                         help="set a gain or planner parameter at start (repeatable), e.g. --set k_xy=40")
     parser.add_argument("-v", "--verbose", action="store_true")
@@ -63,10 +64,10 @@ def with_cycle_ms(tel: ControllerTelemetry, cycle_ms: float) -> ControllerTeleme
 class ControllerService:
     """The zenoh shell around one `CarryController`."""
 
-    def __init__(self, rig: str, zcfg: ZenohCfg, mode: Mode, cfg: CarryCfg, log) -> None:
+    def __init__(self, rig: str, zcfg: ZenohCfg, cfg: CarryCfg, log) -> None:
         self.log = log
         self.cfg = cfg
-        self.mode = mode
+        self.mode = cfg.carry.mode  # the planner now: starts as configured, then `controller/mode`
         self.urdf_path = load_description().urdf_path
         self.svc = Service("controller", rig, zcfg, log)
         keys = self.svc.keys
@@ -100,7 +101,7 @@ class ControllerService:
             self.model = model
         t0 = time.perf_counter()
         self.core = CarryController(self.cfg, self.model, state, self.urdf_path)
-        if self.mode is not Mode.FOLLOWER:
+        if self.mode is not self.cfg.carry.mode:
             self.core.set_mode(self.mode)
         if self.plan:
             self.core.set_plan(self.plan)
@@ -211,7 +212,9 @@ def run(args: argparse.Namespace) -> int:
         cfg = apply_updates(CarryCfg(), parse_assignments(args.set), startup=True)
     except ValueError as exc:
         raise ValueError(f"--set {exc}") from None
-    service = ControllerService(args.rig, zenoh_cfg_from_args(args), Mode(args.control_mode), cfg, log)
+    if args.control_mode is not None:
+        cfg = apply_updates(cfg, {"carry.mode": args.control_mode}, startup=True)
+    service = ControllerService(args.rig, zenoh_cfg_from_args(args), cfg, log)
     try:
         service.run()
     finally:
