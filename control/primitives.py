@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -173,24 +172,6 @@ class CvpSequence:
                 raise ValueError(f"axis={self.axis!r}: must have a nonzero length")
         typed = tuple(dataclasses.replace(p, kind=PrimitiveKind(p.kind)) for p in self.primitives)
         return dataclasses.replace(self, primitives=typed)
-
-    @classmethod
-    def from_dict(cls, d: Mapping, cfg: PrimitiveCfg) -> CvpSequence:
-        """Validated sequence from {"primitives": [{"kind", "V", "T"}, ...], "axis": [x, y, z]?}."""
-        try:
-            items = d["primitives"]
-            primitives = tuple(Primitive(kind=p["kind"], V=p["V"], T=p["T"]) for p in items)
-        except (KeyError, TypeError) as e:
-            raise ValueError(f"primitives: malformed ({e!r}), expected a list of {{kind, V, T}} maps") from None
-        axis = d.get("axis")
-        return cls(primitives, None if axis is None else tuple(axis)).validate(cfg)
-
-    def to_dict(self) -> dict:
-        """Plain-data form accepted by `from_dict`."""
-        d: dict = {"primitives": [{"kind": p.kind, "V": p.V, "T": p.T} for p in self.primitives]}
-        if self.axis is not None:
-            d["axis"] = list(self.axis)
-        return d
 
     @property
     def duration(self) -> float:

@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 
 from control.config import PrimitiveCfg
 from control.primitives import CvpSequence, Interpolator, Primitive, omega0_from_T
+from protocol.vocabulary import PrimitiveKind
 
 CRIT = PrimitiveCfg(interpolator="critically_damped")
 MINJERK = PrimitiveCfg(interpolator="min_jerk")
@@ -141,21 +142,13 @@ def test_X_is_the_integral_of_V_and_x_d_catches_it_after_a_stop():
 SEQ_CFG = PrimitiveCfg()
 
 
-def test_sequence_dict_round_trip_and_duration():
-    d = {
-        "primitives": [
-            {"kind": "change", "V": 0.2, "T": 1.0},
-            {"kind": "stay", "V": 0.2, "T": 3.0},
-            {"kind": "change", "V": 0.0, "T": 1.5},
-        ],
-        "axis": [0.0, 1.0, 0.0],
-    }
-    seq = CvpSequence.from_dict(d, SEQ_CFG)
-    assert seq.primitives[1] == Primitive("stay", 0.2, 3.0)
+def test_sequence_duration_and_typed_kinds():
+    seq = CvpSequence((Primitive("change", 0.2, 1.0), Primitive("stay", 0.2, 3.0), Primitive("change", 0.0, 1.5)),
+                      (0.0, 1.0, 0.0)).validate(SEQ_CFG)
+    assert seq.primitives[1] == Primitive(PrimitiveKind.STAY, 0.2, 3.0)
+    assert seq.primitives[1].kind is PrimitiveKind.STAY
     assert seq.axis == (0.0, 1.0, 0.0)
     assert seq.duration == pytest.approx(5.5)
-    assert seq.to_dict() == d
-    assert CvpSequence.from_dict({"primitives": d["primitives"]}, SEQ_CFG).axis is None
 
 
 primitive_st = st.builds(
@@ -170,30 +163,28 @@ primitive_st = st.builds(
     prims=st.lists(primitive_st, min_size=1, max_size=20),
     axis=st.none() | st.tuples(*[st.floats(0.1, 1.0)] * 3),
 )
-def test_valid_sequences_round_trip(prims, axis):
+def test_valid_sequences_are_accepted_unchanged(prims, axis):
     seq = CvpSequence(tuple(prims), axis)
-    assert CvpSequence.from_dict(seq.to_dict(), SEQ_CFG) == seq
+    assert seq.validate(SEQ_CFG) == seq
 
 
 @pytest.mark.parametrize(
-    ("d", "pattern"),
+    ("primitives", "axis", "pattern"),
     [
-        ({"primitives": []}, r"^primitives: empty"),
-        ({}, r"^primitives: malformed"),
-        ({"primitives": [{"kind": "change", "V": 0.2}]}, r"^primitives: malformed"),
-        ({"primitives": [{"kind": "jump", "V": 0.2, "T": 1}]}, r"^primitives\[0\]\.kind='jump'"),
-        ({"primitives": [{"kind": "stay", "V": float("nan"), "T": 1}]}, r"^primitives\[0\]\.V=nan: not a finite"),
-        ({"primitives": [{"kind": "stay", "V": "fast", "T": 1}]}, r"^primitives\[0\]\.V='fast': not a finite"),
-        ({"primitives": [{"kind": "stay", "V": 2.0, "T": 1}]}, r"^primitives\[0\]\.V=2\.0: out of range"),
-        ({"primitives": [{"kind": "stay", "V": 0.1, "T": 0.0}]}, r"^primitives\[0\]\.T=0\.0: out of range"),
-        ({"primitives": [{"kind": "stay", "V": 0.1, "T": 1e4}]}, r"^primitives\[0\]\.T=10000\.0: out of range"),
-        ({"primitives": [{"kind": "stay", "V": 0.1, "T": 1}], "axis": [0, 0, 0]}, r"^axis=.*nonzero"),
-        ({"primitives": [{"kind": "stay", "V": 0.1, "T": 1}], "axis": [1, 0]}, r"^axis=.*3 finite"),
+        ((), None, r"^primitives: empty"),
+        ((("jump", 0.2, 1.0),), None, r"^primitives\[0\]\.kind='jump'"),
+        ((("stay", float("nan"), 1.0),), None, r"^primitives\[0\]\.V=nan: not a finite"),
+        ((("stay", "fast", 1.0),), None, r"^primitives\[0\]\.V='fast': not a finite"),
+        ((("stay", 2.0, 1.0),), None, r"^primitives\[0\]\.V=2\.0: out of range"),
+        ((("stay", 0.1, 0.0),), None, r"^primitives\[0\]\.T=0\.0: out of range"),
+        ((("stay", 0.1, 1e4),), None, r"^primitives\[0\]\.T=10000\.0: out of range"),
+        ((("stay", 0.1, 1.0),), (0.0, 0.0, 0.0), r"^axis=.*nonzero"),
+        ((("stay", 0.1, 1.0),), (1.0, 0.0), r"^axis=.*3 finite"),
     ],
 )
-def test_invalid_sequences_are_refused_naming_the_field(d, pattern):
+def test_invalid_sequences_are_refused_naming_the_field(primitives, axis, pattern):
     with pytest.raises(ValueError, match=pattern):
-        CvpSequence.from_dict(d, SEQ_CFG)
+        CvpSequence(tuple(Primitive(*p) for p in primitives), axis).validate(SEQ_CFG)
 
 
 def test_sequence_length_limit():
