@@ -81,9 +81,9 @@ class CouplingCfg:
 
 
 def _default_controller() -> ControllerCfg:
-    """The paper's gains; the FSM sees v low-passed over 0.25 s (stepping shakes v by ±0.06 m/s)
-    and plans no faster than V_default: the hands ride on a body walking at most at
-    WalkCfg.v_max (0.18 m/s), so a faster V only winds x_d up against the reach box."""
+    """The paper's gains; the FSM sees v low-passed over 0.25 s (each step shakes the object's
+    velocity) and plans no faster than V_default: the hands ride on a body walking at most at
+    `WalkCfg.v_max`, so a faster V only winds x_d up against the reach box."""
     c = ControllerCfg()
     follower = dataclasses.replace(c.follower, v_filter_tau=0.25, V_max=c.follower.V_default)
     return dataclasses.replace(c, follower=follower)

@@ -32,8 +32,8 @@ def add_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--ui-host", default="127.0.0.1", help="web UI bind address (default 127.0.0.1)")
     parser.add_argument("--service-mode", choices=("client", "peer"), default="peer",
                         help="zenoh mode of the services: peers (default) find each other through the "
-                             "router and then talk directly, on loopback (one hop less: lockstep runs "
-                             "~20%% faster); clients send everything through the router")
+                             "router and then talk directly, on loopback (one hop less per message); "
+                             "clients send everything through the router")
     parser.add_argument("--no-router", action="store_true",
                         help="connect to a router already listening on --listen instead of starting one")
     parser.add_argument("--ready-timeout", type=float, default=90.0,

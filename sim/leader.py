@@ -2,8 +2,8 @@
 
 Pure numerics (no MuJoCo): the simulator feeds the handle's position and velocity in and applies
 the returned force to the beam. Model and parameter sources: `sim.config.LeaderArmCfg`.
-Vectors are 3-lists of floats: this runs every control tick, and plain floats are several times
-faster than numpy on 3 elements.
+Vectors are 3-lists of floats: this runs every control tick, and on 3 elements numpy's per-call
+overhead would be most of its cost.
 """
 
 from __future__ import annotations

@@ -268,7 +268,7 @@ class Simulator:
 
     def snapshot(self) -> RawState:
         """Copies of everything `state()` reads from MjData and the leader, taken between two
-        steps: four C copies (~5 µs). `state_of(raw)` makes the state from them later, on any
+        steps: four C copies. `state_of(raw)` makes the state from them later, on any
         thread (the service encodes and publishes while the next step runs: mj_step releases
         the GIL)."""
         d, leader = self.data, self.leader
@@ -328,7 +328,7 @@ class Simulator:
         that subtree is its weight, so adding the weight back (a tared, gravity-compensated
         sensor) leaves exactly the wrench the hand passes on to the beam in statics. When the hand
         accelerates, the subtree's inertia (m ~ 1 kg) adds m·a to the reading, as on a real wrist
-        sensor. Plain float arithmetic: numpy costs ~1 µs per operation on arrays this small.
+        sensor. Plain float arithmetic: on arrays this small numpy's per-call overhead is most of the cost.
         """
         sd = raw.sensordata.tolist()
         w: list[float] = []
@@ -436,8 +436,8 @@ def _handle_of(
 def _frozen(cls: type, fields: dict) -> Any:
     """An instance of the frozen dataclass `cls` with exactly `fields` (no __post_init__ runs).
 
-    A frozen dataclass's __init__ sets each field through object.__setattr__ (~0.5 µs each);
-    the state has 21 fields and is built on every tick.
+    A frozen dataclass's __init__ sets each field through object.__setattr__, one call per
+    field; the state has 21 fields and is built on every tick.
     """
     obj: Any = object.__new__(cls)
     object.__setattr__(obj, "__dict__", fields)

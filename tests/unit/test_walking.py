@@ -1,8 +1,7 @@
 """The walking + whole-body IK core (control/walking.py) on the shared Talos posture.
 
 Tolerances come from the walk itself: the planned body trails the integral of the velocity
-command by about one step (the foot in the air keeps its landing spot; shared notes: 1.1-1.4 s),
-and one step is `v * step_period` long.
+command by about one step (the foot in the air keeps its landing spot), and one step is `v * step_period` long.
 """
 
 from __future__ import annotations
