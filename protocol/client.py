@@ -20,7 +20,7 @@ from typing import Any, TypeVar
 import zenoh
 
 from protocol.codec import ProtocolError, decode, encode
-from protocol.keys import RigKeys
+from protocol.keys import RigKeys, service_of
 from protocol.messages import (
     ConfigReply,
     ControllerTelemetry,
@@ -67,7 +67,7 @@ class RigClient:
         self._streams: dict[str, _Stream] = {}
         self._leader_pub: zenoh.Publisher | None = None
         self.rejected = 0
-        self.last_rejection: str | None = None
+        self.last_rejection: ProtocolError | None = None  # the last payload refused, and why
 
     # -- lifetime ---------------------------------------------------------------------------
     def close(self) -> None:
@@ -135,7 +135,9 @@ class RigClient:
         names = set()
         for r in self.session.liveliness().get(self.keys.alive("*"), timeout=timeout):
             if r.ok is not None:
-                names.add(str(r.ok.key_expr).rsplit("/", 1)[-1])
+                name = service_of(str(r.ok.key_expr))
+                if name is not None:
+                    names.add(name)
         return names
 
     def wait_alive(self, services: Iterable[str], timeout: float = 30.0) -> set[str]:
@@ -161,7 +163,7 @@ class RigClient:
                 msg: Any = decode(key, cls, sample.payload.to_bytes())
             except ProtocolError as exc:
                 self.rejected += 1
-                self.last_rejection = str(exc)
+                self.last_rejection = exc
                 return
             with stream.cond:
                 stream.latest = msg

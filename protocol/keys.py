@@ -48,6 +48,15 @@ def split_key(key: str) -> tuple[str, str] | None:
     return rig, suffix
 
 
+def service_of(key: str) -> str | None:
+    """The service named by a key `cocarry/<rig>/alive/<service>` or `.../errors/<service>`."""
+    parts = split_key(key)
+    if parts is None:
+        return None
+    kind, sep, service = parts[1].partition("/")
+    return service if sep and kind in (ALIVE, ERRORS) and service else None
+
+
 @dataclass(frozen=True)
 class RigKeys:
     """The key expressions of one rig."""

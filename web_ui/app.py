@@ -42,7 +42,7 @@ import zenoh
 
 from cfg import Flag, add_flags, check, from_flags, integer, num, text
 from protocol.client import QueryFailed, RigClient
-from protocol.keys import DEFAULT_RIG, check_name
+from protocol.keys import DEFAULT_RIG, check_name, service_of
 from protocol.messages import ControllerTelemetry, ErrorReport, SimModel, SimState
 from protocol.session import ZenohCfg, add_zenoh_args, zenoh_cfg_from_args
 from robot.description import load_description
@@ -174,6 +174,7 @@ class App:
         self._mode_request_wall = -math.inf
         self._rejected_seen = 0
         self._unreported = 0
+        self._rejection_key = ""  # the key of the last payload the client refused
         self._last_report = -math.inf
         self._refusal_notice: dict[int, float] = {}
         self._frame_times: list[float] = []
@@ -208,8 +209,9 @@ class App:
         self.client.on_error(self.errors.put)
 
         def on_token(sample: zenoh.Sample) -> None:
-            name = str(sample.key_expr).rsplit("/", 1)[-1]
-            self.tokens.put(Liveliness(name, sample.kind == zenoh.SampleKind.PUT))
+            name = service_of(str(sample.key_expr))
+            if name is not None:
+                self.tokens.put(Liveliness(name, sample.kind == zenoh.SampleKind.PUT))
 
         self.service.declare(self.service.session.liveliness().declare_subscriber(
             self.keys.alive("*"), on_token, history=True))
@@ -435,12 +437,13 @@ class App:
             self._unreported += self.client.rejected - self._rejected_seen
             self._rejected_seen = self.client.rejected
             h.rejected = self.client.rejected
-            h.last_rejection = self.client.last_rejection or ""
+            rejection = self.client.last_rejection
+            h.last_rejection = str(rejection) if rejection is not None else ""
+            self._rejection_key = rejection.key if rejection is not None else ""
         now = time.monotonic()
         if self._unreported and now - self._last_report > 1.0:  # a flood of bad payloads: one report a second
             self._last_report = now
-            key = h.last_rejection.split(":", 1)[0]
-            self.service.report(key, f"refused {self._unreported} payload(s): {h.last_rejection}")
+            self.service.report(self._rejection_key, f"refused {self._unreported} payload(s): {h.last_rejection}")
             self._unreported = 0
         if self.model is None and time.monotonic() - self._last_model_try > self.cfg.model_retry:
             self._query_model()

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from protocol.keys import SERVICES
+from protocol.keys import SERVICES, split_key
 from protocol.messages import ErrorReport, SimState
 
 
@@ -142,7 +142,7 @@ class Health:
     def errors_markdown(self) -> str:
         if not self.errors and not self.last_rejection:
             return "_no errors_"
-        lines = [f"- **{e.service}** `{e.key.split('/', 2)[-1]}`: {_short(e.reason)}" for e in reversed(self.errors)]
+        lines = [f"- **{e.service}** `{_suffix(e.key)}`: {_short(e.reason)}" for e in reversed(self.errors)]
         if self.last_rejection:
             lines.append(f"- **ui** refused: {_short(self.last_rejection)}")
         return "\n".join(lines)
@@ -151,3 +151,9 @@ class Health:
 def _short(text: str, n: int = 140) -> str:
     text = " ".join(str(text).split())
     return text if len(text) <= n else text[: n - 1] + "…"
+
+
+def _suffix(key: str) -> str:
+    """A protocol key without its `cocarry/<rig>/` prefix (any other key unchanged)."""
+    parts = split_key(key)
+    return parts[1] if parts is not None else key
