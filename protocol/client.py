@@ -36,7 +36,7 @@ from protocol.messages import (
     SimState,
 )
 from protocol.session import ZenohCfg, close_session, open_session, undeclare_all
-from protocol.vocabulary import PrimitiveKind
+from protocol.vocabulary import Mode, PrimitiveKind
 
 M = TypeVar("M")
 
@@ -114,8 +114,9 @@ class RigClient:
     def mode(self, timeout: float = 5.0) -> str:
         return self._query(self.keys.controller_mode, ModeReply, timeout=timeout).mode
 
-    def set_mode(self, mode: str, timeout: float = 5.0) -> str:
-        return self._query(self.keys.controller_mode, ModeReply, {"set": mode}, timeout=timeout).mode
+    def set_mode(self, mode: Mode | str, timeout: float = 5.0) -> Mode:
+        """Switch the controller's planner (`controller/mode?set=`); returns the mode now on."""
+        return self._query(self.keys.controller_mode, ModeReply, {"set": str(mode)}, timeout=timeout).mode
 
     def config(self, timeout: float = 5.0) -> dict[str, float]:
         return dict(self._query(self.keys.controller_config, ConfigReply, timeout=timeout).params)

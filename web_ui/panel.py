@@ -15,6 +15,7 @@ import viser
 import viser.uplot as uplot
 
 from protocol.messages import FSM_STATES, MODES
+from protocol.vocabulary import Mode
 from web_ui.history import FIGURES, Figure
 from web_ui.requests import PanelInput, Reset, SetGrip, SetMode, SetParam, TogglePause
 
@@ -91,7 +92,7 @@ class Panel:
         @self.mode.on_update
         def _(event: viser.GuiEvent) -> None:
             if event.client_id is not None:  # not a value the program set
-                self._submit(SetMode(str(self.mode.value)))
+                self._submit(SetMode(Mode(str(self.mode.value))))
 
         @self.grip.on_update
         def _(event: viser.GuiEvent) -> None:

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from protocol.messages import SimState
+from protocol.vocabulary import Mode
 
 Vec3 = tuple[float, float, float]
 
@@ -34,7 +35,7 @@ class ReadConfig:
 class SetMode:
     """Switch the controller's mode (the panel's selector)."""
 
-    mode: str
+    mode: Mode
 
 
 @dataclass(frozen=True)
