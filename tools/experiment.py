@@ -168,7 +168,7 @@ def compare(metrics: dict[str, dict[str, Any]]) -> dict[str, Any]:
 
 
 def comparison_table(c: dict[str, Any]) -> str:
-    f = rp._fmt
+    f = rp.fmt
     rows = [("", "proactive", "passive")]
     for key, unit in (("leader_rms_N", " N"), ("leader_peak_N", " N"), ("leader_work_J", " J"), ("fell", "")):
         rows.append((key, f(c["proactive"][key], unit), f(c["passive"][key], unit)))

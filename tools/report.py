@@ -222,7 +222,8 @@ def analyse(run: Run, v_thr: float = mt.V_ONSET) -> dict[str, Any]:
     return json.loads(json.dumps(out, default=_plain), parse_constant=lambda _: None)
 
 
-def _fmt(x: Any, unit: str = "", digits: int = 3) -> str:
+def fmt(x: Any, unit: str = "", digits: int = 3) -> str:
+    """A figure as the report prints it: `digits` significant digits and its unit, "-" for none."""
     if x is None:
         return "-"
     if isinstance(x, bool):
@@ -241,7 +242,7 @@ def table(m: dict[str, Any]) -> str:
         ("recording", m["recording"]),
         ("times", "from the first state received"),
         ("mode", m["mode"]),
-        ("duration", _fmt(m["duration_s"], " s")),
+        ("duration", fmt(m["duration_s"], " s")),
         ("missing ticks (state / telemetry)", f"{m['missing_ticks']['sim/state']} / "
                                               f"{m['missing_ticks']['controller/telemetry']}"),
         ("FSM switches", str(m["n_fsm_switches"])),
@@ -249,26 +250,26 @@ def table(m: dict[str, Any]) -> str:
     t0 = m["t_first_s"]
 
     def rel(t: float | None) -> str:
-        return _fmt(None if t is None else t - t0, " s")
+        return fmt(None if t is None else t - t0, " s")
 
     for name in ("start", "move_back", "stop"):
         rows.append((f"{name}: leader onset / FSM / delay",
-                     f"{rel(on[name])} / {rel(det[name])} / {_fmt(d[name], ' s')}"))
+                     f"{rel(on[name])} / {rel(det[name])} / {fmt(d[name], ' s')}"))
     rows += [
-        ("4-CVP fit of beam v: r (paper 0.997)", _fmt(fit.get("r"), "", 4)),
-        ("  V1, V2", f"{_fmt(fit.get('V1'), ' m/s')}, {_fmt(fit.get('V2'), ' m/s')}"),
+        ("4-CVP fit of beam v: r (paper 0.997)", fmt(fit.get("r"), "", 4)),
+        ("  V1, V2", f"{fmt(fit.get('V1'), ' m/s')}, {fmt(fit.get('V2'), ' m/s')}"),
         ("  switch times", ", ".join(f"{x - t0:.2f}" for x in fit.get("times", ())) or "-"),
         ("|x0 - x_d| in V: median / max (paper ~0.3)",
-         f"{_fmt(m['x0_minus_xd_m']['median_abs_in_V'], ' m')} / {_fmt(m['x0_minus_xd_m']['max_abs_in_V'], ' m')}"),
-        ("co-contraction F: start / end", f"{_fmt(m['co_contraction_N']['start'], ' N')} / "
-                                          f"{_fmt(m['co_contraction_N']['end'], ' N')}"),
-        ("leader force x in motion: RMS / peak", f"{_fmt(motion.get('rms'), ' N')} / {_fmt(motion.get('peak'), ' N')}"),
-        ("leader work in motion", _fmt(motion.get("work"), " J")),
+         f"{fmt(m['x0_minus_xd_m']['median_abs_in_V'], ' m')} / {fmt(m['x0_minus_xd_m']['max_abs_in_V'], ' m')}"),
+        ("co-contraction F: start / end", f"{fmt(m['co_contraction_N']['start'], ' N')} / "
+                                          f"{fmt(m['co_contraction_N']['end'], ' N')}"),
+        ("leader force x in motion: RMS / peak", f"{fmt(motion.get('rms'), ' N')} / {fmt(motion.get('peak'), ' N')}"),
+        ("leader work in motion", fmt(motion.get("work"), " J")),
         ("reach deviation: RMS / max",
-         f"{_fmt(m['reach_m']['rms_dev'], ' m')} / {_fmt(m['reach_m']['max_abs_dev'], ' m')}"),
-        ("fell", _fmt(m["fell"])
+         f"{fmt(m['reach_m']['rms_dev'], ' m')} / {fmt(m['reach_m']['max_abs_dev'], ' m')}"),
+        ("fell", fmt(m["fell"])
          + (f" at {m['fell_at_s'] - t0:.2f} s (fits and effort in motion end there)" if m["fell"] else "")),
-        ("peak joint torque / limit", _fmt(m["peak_torque_ratio"])),
+        ("peak joint torque / limit", fmt(m["peak_torque_ratio"])),
     ]
     w = max(len(k) for k, _ in rows)
     return "\n".join(f"{k:<{w}}  {v}" for k, v in rows)
