@@ -65,6 +65,7 @@ FLAGS = (
     Flag("--leader-stiffness", "leader.stiffness", "human-arm stiffness, all three axes", every=True),
     Flag("--leader-damping", "leader.damping", "human-arm damping, all three axes", every=True),
     Flag("--command-timeout", "command_timeout", "real time without commands before holding"),
+    Flag("--torque-scale", "actuator.torque_scale", "actuator force limits as a multiple of the URDF's effort"),
 )
 NOISE_FLAGS = (
     Flag("--force-noise", "noise.force_std", "white noise per axis on the wrist forces", metavar="STD"),

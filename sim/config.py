@@ -15,11 +15,12 @@ from cfg import CfgError, check, flag, integer, num, vec
 
 @dataclass(frozen=True)
 class ActuatorCfg:
-    """Position servos on the 32 joints.
+    """Position servos on the 32 joints, each clamped at `torque_scale` times its URDF effort.
 
-    The leg and torso gains exceed the URDF effort limits on purpose: a softer servo sags under
-    the robot's weight and falls. The simulator reports the peak |torque| / effort ratio so the
-    excess can be watched.
+    The clamp is Talos's: a servo asks for the torque its gains give and gets at most what the
+    joint's motor delivers, so `peak_torque_ratio` in the state never exceeds `torque_scale`.
+    The leg and torso gains are stiff so that the legs do not sag under the robot's weight; the
+    clamp, not a softer gain, bounds what they take.
     """
 
     legs_torso_kp: float = num(10000.0, gt=0.0, le=1e6, unit="N·m/rad")  # leg_* and torso_* joints
@@ -33,6 +34,9 @@ class ActuatorCfg:
     # reflected rotor inertia, every joint (stabilises the stiff servos)
     armature: float = num(0.2, ge=0.0, le=100.0, unit="kg·m²")
     joint_damping: float = num(0.0, ge=0.0, le=1e4, unit="N·m·s/rad")  # passive joint damping, every joint
+    # every actuator's force range is ±(torque_scale × URDF effort): 1 is Talos, other values are
+    # for studies of a weaker or stronger robot
+    torque_scale: float = num(1.0, gt=0.0, le=100.0, unit="-")
 
     def __post_init__(self) -> None:
         check(self)

@@ -90,10 +90,13 @@ def _robot_spec(description: RobotDescription, cfg: SimCfg, joints: tuple[UrdfJo
         joint.damping = np.array([cfg.actuator.joint_damping, 0.0, 0.0])
         joint.limited = mujoco.mjtLimited.mjLIMITED_TRUE
         joint.range = np.array([j.lower, j.upper])
-        joint.actfrclimited = mujoco.mjtLimited.mjLIMITED_FALSE  # servos may exceed effort: watched
         kp, kv = _kp_kv(cfg, j.name)
         act = spec.add_actuator(name=j.name, target=j.name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
         act.set_to_position(kp=kp, kv=kv)
+        # the actuator's own force range, so that `actuator_force` is the clamped torque (a
+        # joint's actfrcrange would clamp the joint's total, leaving actuator_force unclamped)
+        act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        act.forcerange = np.array([-1.0, 1.0]) * cfg.actuator.torque_scale * j.effort
         act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
         act.ctrlrange = np.array([j.lower, j.upper])
     sx, sy, sz = cfg.sole.size

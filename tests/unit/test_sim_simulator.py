@@ -222,8 +222,15 @@ def test_letting_go_leaves_the_robot_standing(fresh: Simulator):
     assert s.feet_contact == (True, True)
     assert max_tilt < math.radians(5.0)
     assert np.linalg.norm(s.base_pos[:2] - s0.base_pos[:2]) < 0.03
-    # The robot alone now carries the (still) beam.
-    assert robot_force(s)[2] == pytest.approx(beam_weight(fresh), rel=0.03)
+    # Alone, Talos's torque-limited arms cannot hold the beam's moment about the hands
+    # (m g L/2 = 35 N·m for 4 kg over 1.8 m, beyond what the wrists and shoulders give): the far end
+    # sinks to the floor and the beam rests between it and the hands, which carry part of its weight.
+    R = np.zeros(9)
+    mujoco.mju_quat2Mat(R, s.beam_quat)
+    p_leader_handle = s.beam_pos + R.reshape(3, 3) @ [fresh.cfg.beam.length / 2, 0.0, 0.0]
+    assert p_leader_handle[2] < fresh.cfg.beam.section[1]  # the far end on the floor
+    assert 0.3 * beam_weight(fresh) < robot_force(s)[2] < beam_weight(fresh)
+    assert s.peak_torque_ratio <= fresh.cfg.actuator.torque_scale + 1e-9
 
 
 def test_a_leader_pulling_too_hard_topples_the_robot_and_fallen_says_so(fresh: Simulator):
