@@ -12,6 +12,7 @@ import subprocess
 import time
 from dataclasses import dataclass, field
 
+from cfg import Flag, add_flags, check, from_flags, integer, num
 from protocol.client import QueryFailed, RigClient
 from protocol.keys import DEFAULT_RIG, check_name
 from protocol.session import DEFAULT_ROUTER_ENDPOINT, ZenohCfg
@@ -21,6 +22,23 @@ from services.runtime import setup_logging, stop_on_signals
 STOP_GRACE_S = 8.0  # [s] SIGINT, then SIGTERM, then SIGKILL after this much each
 
 
+@dataclass(frozen=True)
+class UpCfg:
+    """`cocarry up`'s own numbers (each service's are its own cfg)."""
+
+    ui_port: int = integer(8080, ge=1, le=65535, unit="-")  # the web UI's HTTP port
+    ready_timeout: float = num(90.0, gt=0.0, le=3600.0, unit="s")  # wait for every liveliness token
+
+    def __post_init__(self) -> None:
+        check(self)
+
+
+FLAGS = (
+    Flag("--ui-port", "ui_port", "web UI port"),
+    Flag("--ready-timeout", "ready_timeout", "wait this long for every service's liveliness token"),
+)
+
+
 def add_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--headless", action="store_true", help="do not start the web UI")
     parser.add_argument("--lockstep", action="store_true",
@@ -28,7 +46,6 @@ def add_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rig", default=DEFAULT_RIG, help="rig name (keys live under cocarry/<rig>/)")
     parser.add_argument("--listen", default=DEFAULT_ROUTER_ENDPOINT, metavar="ENDPOINT",
                         help=f"the router's endpoint (default {DEFAULT_ROUTER_ENDPOINT})")
-    parser.add_argument("--ui-port", type=int, default=8080, help="web UI port (default 8080)")
     parser.add_argument("--ui-host", default="127.0.0.1", help="web UI bind address (default 127.0.0.1)")
     parser.add_argument("--service-mode", choices=("client", "peer"), default="peer",
                         help="zenoh mode of the services: peers (default) find each other through the "
@@ -36,8 +53,7 @@ def add_args(parser: argparse.ArgumentParser) -> None:
                              "clients send everything through the router")
     parser.add_argument("--no-router", action="store_true",
                         help="connect to a router already listening on --listen instead of starting one")
-    parser.add_argument("--ready-timeout", type=float, default=90.0,
-                        help="seconds to wait for every service's liveliness token")
+    add_flags(parser, UpCfg(), FLAGS)
     parser.add_argument("--sim-arg", action="append", default=[], metavar="ARG",
                         help="extra argument passed to `cocarry sim` (repeatable)")
     parser.add_argument("--controller-arg", action="append", default=[], metavar="ARG",
@@ -118,8 +134,7 @@ def plan_children(args: argparse.Namespace) -> list[Child]:
 def run(args: argparse.Namespace) -> int:
     log = setup_logging("up")
     check_name("rig", args.rig)
-    if not 1 <= args.ui_port <= 65535:
-        raise ValueError(f"--ui-port: {args.ui_port} is not a TCP port (1-65535)")
+    cfg = from_flags(UpCfg(), args, FLAGS)
     host, port = _endpoint_host_port(args.listen)
     children = plan_children(args)
 
@@ -139,14 +154,14 @@ def run(args: argparse.Namespace) -> int:
                 log.info("started %s (pid %d)", c.name, c.start().pid)
         client = RigClient(args.rig, ZenohCfg(mode="client", connect=(args.listen,)))
         services = [c.name for c in children if c.name != "router"]
-        deadline = time.monotonic() + args.ready_timeout
+        deadline = time.monotonic() + cfg.ready_timeout
         up: set[str] = set()
         while not stop.is_set() and not set(services) <= up:
             dead = [c for c in children if not c.alive()]
             if dead:
                 raise RuntimeError(", ".join(f"{c.name} {c.why()}" for c in dead) + " while starting")
             if time.monotonic() > deadline:
-                raise RuntimeError(f"not alive after {args.ready_timeout} s: "
+                raise RuntimeError(f"not alive after {cfg.ready_timeout} s: "
                                    f"{', '.join(sorted(set(services) - up))}")
             try:
                 up = client.alive(timeout=0.5)
@@ -157,7 +172,7 @@ def run(args: argparse.Namespace) -> int:
             mode = "lockstep" if args.lockstep else "real time"
             log.info("all services alive on rig '%s' (%s): %s", args.rig, mode, ", ".join(services))
             if not args.headless:
-                print(f"cocarry UI: http://{args.ui_host}:{args.ui_port}", flush=True)
+                print(f"cocarry UI: http://{args.ui_host}:{cfg.ui_port}", flush=True)
             print("cocarry up: ready (Ctrl-C to stop)", flush=True)
         while not stop.is_set():
             dead = [c for c in children if not c.alive()]

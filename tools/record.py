@@ -30,6 +30,7 @@ from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import MCAP0_MAGIC, CompressionType, Writer
 
+from cfg import Flag, add_flags, check, from_flags, integer, num
 from protocol.client import QueryFailed, RigClient
 from protocol.codec import PROTOCOL_VERSION, ProtocolError, decode
 from protocol.keys import ALIVE, DEFAULT_RIG, RigKeys, split_key
@@ -184,14 +185,43 @@ def decode_messages(path: str | Path) -> Iterator[tuple[str, Any, Recorded]]:
 # -- cocarry record -------------------------------------------------------------------------------
 
 
+@dataclass(frozen=True)
+class RecordCfg:
+    """`cocarry record`'s settings."""
+
+    duration: float = num(0.0, ge=0.0, le=1e7, unit="s")  # stop after this long (0: on Ctrl-C)
+    chunk_kib: int = integer(DEFAULT_CHUNK_KIB, ge=1, le=1 << 20, unit="KiB")  # uncompressed chunk size
+    # close a chunk and flush at least this often: a killed recorder loses at most this much
+    flush_interval: float = num(DEFAULT_FLUSH_S, gt=0.0, le=3600.0, unit="s")
+
+    def __post_init__(self) -> None:
+        check(self)
+
+
+RECORD_FLAGS = (
+    Flag("--duration", "duration", "stop after this long (0: on Ctrl-C)"),
+    Flag("--chunk-size", "chunk_kib", "uncompressed chunk size", metavar="KIB"),
+    Flag("--flush-interval", "flush_interval", "close a chunk and flush at least this often", metavar="S"),
+)
+
+
+@dataclass(frozen=True)
+class ReplayCfg:
+    """`cocarry replay`'s settings."""
+
+    speed: float = num(1.0, gt=0.0, lt=1000.0, unit="-")  # playback speed factor
+
+    def __post_init__(self) -> None:
+        check(self)
+
+
+REPLAY_FLAGS = (Flag("--speed", "speed", "playback speed factor"),)
+
+
 def add_record_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("out", type=Path, help="the MCAP file to write")
     parser.add_argument("--rig", default=DEFAULT_RIG, help="rig to record (keys cocarry/<rig>/**)")
-    parser.add_argument("--duration", type=float, default=0.0, help="stop after this many seconds (0: on Ctrl-C)")
-    parser.add_argument("--chunk-size", type=int, default=DEFAULT_CHUNK_KIB, metavar="KIB",
-                        help=f"uncompressed chunk size in KiB (default {DEFAULT_CHUNK_KIB})")
-    parser.add_argument("--flush-interval", type=float, default=DEFAULT_FLUSH_S, metavar="S",
-                        help=f"close a chunk and flush at least this often (default {DEFAULT_FLUSH_S} s)")
+    add_flags(parser, RecordCfg(), RECORD_FLAGS)
     parser.add_argument("--quiet", action="store_true", help="no running count on stderr")
     add_zenoh_args(parser)
 
@@ -221,10 +251,7 @@ class _Status:
 
 def run_record(args: argparse.Namespace) -> int:
     keys = RigKeys(args.rig)
-    if args.chunk_size < 1:
-        raise ValueError(f"--chunk-size must be at least 1 KiB, got {args.chunk_size}")
-    if not args.flush_interval > 0:
-        raise ValueError(f"--flush-interval must be > 0, got {args.flush_interval}")
+    cfg = from_flags(RecordCfg(), args, RECORD_FLAGS)
     if args.out.parent and not args.out.parent.exists():
         raise ValueError(f"{args.out}: directory {str(args.out.parent)!r} does not exist")
     zcfg = zenoh_cfg_from_args(args)
@@ -240,7 +267,7 @@ def run_record(args: argparse.Namespace) -> int:
     status = _Status(args.quiet)
     session = open_session(zcfg)  # first: with no router to reach, no empty recording is left behind
     with open(args.out, "wb") as f:
-        sink = McapSink(f, args.rig, chunk_size=args.chunk_size * 1024)
+        sink = McapSink(f, args.rig, chunk_size=cfg.chunk_kib * 1024)
         sink.flush()
         sub = session.declare_subscriber(keys.all, on_sample)
         print(f"record: recording {keys.all} into {args.out} (Ctrl-C to stop)", file=sys.stderr, flush=True)
@@ -256,12 +283,12 @@ def run_record(args: argparse.Namespace) -> int:
                     first = False
                     print(f"record: first message received ({items[0][0]})", file=sys.stderr, flush=True)
                 now = time.monotonic()
-                if now - last_flush >= args.flush_interval:
+                if now - last_flush >= cfg.flush_interval:
                     sink.flush()
                     last_flush = now
                 status.show(f"record: {sink.count} messages on {len(sink.per_key)} keys, "
                             f"{f.tell() / 2**20:.1f} MiB, {now - t0:.0f} s", now)
-                if args.duration and now - t0 >= args.duration:
+                if cfg.duration and now - t0 >= cfg.duration:
                     break
         finally:
             sub.undeclare()
@@ -283,7 +310,7 @@ def add_replay_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("recording", type=Path, help="an MCAP file written by `cocarry record`")
     parser.add_argument("--rig", default=None,
                         help="rig to publish on (default: the rig it was recorded on)")
-    parser.add_argument("--speed", type=float, default=1.0, help="playback speed factor (default 1)")
+    add_flags(parser, ReplayCfg(), REPLAY_FLAGS)
     parser.add_argument("--force", action="store_true",
                         help="replay even into a rig whose simulator is alive")
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
@@ -304,8 +331,7 @@ def _retarget(key: str, rig: str) -> str | None:
 
 
 def run_replay(args: argparse.Namespace) -> int:
-    if not (args.speed > 0 and args.speed < 1000):
-        raise ValueError(f"--speed must be in (0, 1000), got {args.speed}")
+    cfg = from_flags(ReplayCfg(), args, REPLAY_FLAGS)
     if not args.recording.is_file():
         raise ValueError(f"{args.recording}: no such file")
     messages = sorted(read_messages(args.recording), key=lambda m: m.log_time)
@@ -328,7 +354,7 @@ def run_replay(args: argparse.Namespace) -> int:
                              "live messages; stop it, replay into another --rig, or pass --force")
         stop = stop_on_signals()
         pubs: dict[str, zenoh.Publisher] = {}
-        schedule = replay_schedule(messages, args.speed)
+        schedule = replay_schedule(messages, cfg.speed)
         status = _Status(args.quiet)
         span = schedule[-1]
         print(f"replay: {len(messages)} messages over {span:.1f} s from {args.recording} onto rig '{rig}'",

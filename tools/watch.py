@@ -7,10 +7,12 @@ import argparse
 import collections
 import sys
 import time
+from dataclasses import dataclass
 from typing import Any
 
 import msgspec
 
+from cfg import Flag, add_flags, check, from_flags, integer, num
 from protocol.codec import ProtocolError, decode
 from protocol.keys import ROOT, RigKeys, split_key
 from protocol.messages import message_class_for
@@ -18,15 +20,31 @@ from protocol.session import add_zenoh_args, close_session, open_session, zenoh_
 from services.runtime import Inbox, Received, stop_on_signals
 
 
+@dataclass(frozen=True)
+class WatchCfg:
+    """`cocarry watch`'s settings."""
+
+    every: int = integer(1, ge=1, le=1_000_000, unit="messages")  # print one message in N per key
+    width: int = integer(8, ge=1, le=512, unit="elements")  # vector elements shown before '...'
+    duration: float = num(0.0, ge=0.0, le=1e7, unit="s")  # stop after this long (0: on Ctrl-C)
+
+    def __post_init__(self) -> None:
+        check(self)
+
+
+FLAGS = (
+    Flag("--every", "every", "print one message in N per key", metavar="N"),
+    Flag("--width", "width", "vector elements shown before '...'"),
+    Flag("--duration", "duration", "stop after this long (0: on Ctrl-C)"),
+)
+
+
 def add_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("keyexpr", nargs="?", help="key expression (default cocarry/<rig>/**); a "
                         "suffix such as 'sim/state' is taken relative to the rig")
     parser.add_argument("--rig", default="default")
     parser.add_argument("--hz", action="store_true", help="print only the per-key rates, every second")
-    parser.add_argument("--every", type=int, default=1, metavar="N",
-                        help="print one message in N per key (default 1)")
-    parser.add_argument("--width", type=int, default=8, help="vector elements shown before '...'")
-    parser.add_argument("--duration", type=float, default=0.0, help="stop after this many seconds")
+    add_flags(parser, WatchCfg(), FLAGS)
     add_zenoh_args(parser)
 
 
@@ -62,8 +80,7 @@ def run(args: argparse.Namespace) -> int:
     expr = args.keyexpr or keys.all
     if not expr.startswith(f"{ROOT}/") and not expr.startswith("*"):
         expr = keys.key(expr)
-    if args.every < 1:
-        raise ValueError(f"--every must be at least 1, got {args.every}")
+    cfg = from_flags(WatchCfg(), args, FLAGS)
     session = open_session(zenoh_cfg_from_args(args))
     inbox: Inbox[Received] = Inbox(maxlen=100_000)
     sub = session.declare_subscriber(
@@ -78,8 +95,8 @@ def run(args: argparse.Namespace) -> int:
         for item in inbox.drain():
             counts[item.key] += 1
             window[item.key] += 1
-            if not args.hz and (counts[item.key] - 1) % args.every == 0:
-                print(format_sample(item.key, item.payload, args.width), flush=True)
+            if not args.hz and (counts[item.key] - 1) % cfg.every == 0:
+                print(format_sample(item.key, item.payload, cfg.width), flush=True)
         now = time.monotonic()
         if now - t_window >= 1.0:
             if args.hz or window:
@@ -88,7 +105,7 @@ def run(args: argparse.Namespace) -> int:
                 print(f"rates ({span:.1f} s): {rates or 'nothing received'}", flush=True)
             window.clear()
             t_window = now
-        if args.duration and now - t_start >= args.duration:
+        if cfg.duration and now - t_start >= cfg.duration:
             break
         stop.wait(0.02)
     sub.undeclare()

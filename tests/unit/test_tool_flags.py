@@ -1,0 +1,52 @@
+"""The numeric flags of `cocarry up`, `record`, `replay` and `watch` go through the one
+configuration mechanism: a bad value is refused naming the flag, the field and its range."""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable
+
+import pytest
+
+from cfg import from_flags
+from services import launcher
+from tools import record, watch
+
+
+def parser_of(add_args: Callable[[argparse.ArgumentParser], None]) -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser()
+    add_args(parser)
+    return parser
+
+
+CASES = [
+    (launcher.add_args, launcher.UpCfg, launcher.FLAGS, ["--ui-port", "0"],
+     "--ui-port 0: out of range, must be >= 1; ui_port is an integer in [1, 65535]"),
+    (launcher.add_args, launcher.UpCfg, launcher.FLAGS, ["--ready-timeout", "-1"],
+     "--ready-timeout -1: out of range, must be > 0"),
+    (record.add_record_args, record.RecordCfg, record.RECORD_FLAGS, ["x.mcap", "--chunk-size", "0"],
+     "--chunk-size 0: out of range, must be >= 1; chunk_kib is an integer in [1, 1048576] [KiB]"),
+    (record.add_record_args, record.RecordCfg, record.RECORD_FLAGS, ["x.mcap", "--flush-interval", "0"],
+     "--flush-interval 0: out of range, must be > 0"),
+    (record.add_replay_args, record.ReplayCfg, record.REPLAY_FLAGS, ["x.mcap", "--speed", "1000"],
+     "--speed 1000: out of range, must be < 1000"),
+    (watch.add_args, watch.WatchCfg, watch.FLAGS, ["--every", "0"],
+     "--every 0: out of range, must be >= 1; every is an integer in [1, 1e+06] [messages]"),
+    (watch.add_args, watch.WatchCfg, watch.FLAGS, ["--duration", "soon"], "--duration soon: not a number"),
+]
+
+
+@pytest.mark.parametrize(("add_args", "cfg_cls", "flags", "argv", "words"), CASES)
+def test_a_bad_value_names_the_flag_and_the_range(add_args, cfg_cls, flags, argv, words) -> None:
+    args = parser_of(add_args).parse_args(argv)
+    with pytest.raises(ValueError) as err:
+        from_flags(cfg_cls(), args, flags)
+    assert str(err.value).startswith(words), str(err.value)
+
+
+def test_defaults_and_good_values_are_read() -> None:
+    args = parser_of(record.add_record_args).parse_args(["x.mcap", "--chunk-size", "64", "--flush-interval", "0.2"])
+    cfg = from_flags(record.RecordCfg(), args, record.RECORD_FLAGS)
+    assert (cfg.chunk_kib, cfg.flush_interval, cfg.duration) == (64, 0.2, 0.0)
+    up = from_flags(launcher.UpCfg(), parser_of(launcher.add_args).parse_args([]), launcher.FLAGS)
+    assert (up.ui_port, up.ready_timeout) == (8080, 90.0)
