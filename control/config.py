@@ -34,6 +34,11 @@ class AdmittanceCfg:
     m_default: float = num(5.0, gt=0.0, unit="kg", live=True)
     m_min: float = num(0.5, gt=0.0, unit="kg", live=True)  # floor of the estimate (no object held)
     g: float = num(9.81, gt=0.0, unit="m/s²", live=True)  # gravity
+    # Hands held at a reach limit leave it only once the velocity they would take free of it
+    # (`law`: eq. (2) without inertia) points inside, relative to the moving limit, by more than
+    # this; the stepping body shakes that velocity by about ±0.1 m/s (±8 N through b = 85 N·s/m),
+    # and a zero release would let the saturation toggle at tick rate.
+    v_release: float = num(0.1, ge=0.0, le=1.0, unit="m/s", live=True)
 
     def __post_init__(self) -> None:
         check(self)
@@ -74,6 +79,8 @@ class FollowerCfg:
     # the human dyad's 0.6 m/s (IV-B); a walking robot's is its walking speed cap.
     V_max: float = num(0.6, gt=0.0, le=2.0, unit="m/s", live=True)
     v_start: float = num(0.05, gt=0.0, le=1.0, unit="m/s", live=True)  # |v| above this in state 0 is a start
+    # In T0, u below -v_reverse is a reversal (`fsm`); at least v_start, a start the other way.
+    v_reverse: float = num(0.05, gt=0.0, le=1.0, unit="m/s", live=True)
     v_brake: float = num(0.06, gt=0.0, le=1.0, unit="m/s", live=True)  # absolute braking threshold on u
     brake_fraction: float = num(0.5, gt=0.0, le=1.0, unit="-", live=True)  # relative braking threshold
     # Time constant of a first-order low-pass on the v the FSM sees [s]; 0 is the paper's raw v.
@@ -85,6 +92,8 @@ class FollowerCfg:
         check(self)
         if self.V_default <= self.v_start:
             raise CfgError("V_default", self.V_default, f"must be > v_start={self.v_start!r}")
+        if self.v_reverse < self.v_start:
+            raise CfgError("v_reverse", self.v_reverse, f"must be >= v_start={self.v_start!r}")
         if self.V_max < self.V_default:
             raise CfgError("V_max", self.V_max, f"must be >= V_default={self.V_default!r}")
 

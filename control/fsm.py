@@ -13,7 +13,14 @@ Transitions (δt is the time spent in the current state):
 - TV or V → T0 on braking, u < min(v_brake, brake_fraction·U), as soon as it is detected
   (regardless of T, IV-B). U is |V| in state V; in TV, V_default is not yet realised, so U is the
   peak of u since entering TV. A reversal makes u negative, so it brakes first.
-- T0 → 0 when δt ≥ T. A reversal thus goes V → T0 → 0 → TV with the other sign.
+- T0 → 0 when δt ≥ T, or at once when the object already moves the other way, u < -v_reverse
+  (cause "reversal"; v_reverse ≥ v_start). A reversal thus goes V → T0 → 0 → TV with the other sign, the 0 → TV a
+  tick after the T0 → 0.
+
+Departure from the paper: its T0 always lasts T, so a direct reversal (the task of Section II,
+forward then straight back) is detected only T after the brake. IV-B itself says a primitive is
+interrupted as soon as an event is detected, regardless of T; a partner who already moves the
+object the other way faster than a start is such an event, so T0 ends there.
 
 While the hands are at their reach limit (`saturated`), their clamped velocity says nothing about
 the partner (an FSM that saw it would sample V ≈ 0 there and cycle), and the caller passes as
@@ -48,7 +55,7 @@ class FsmEvent:
     dst: FsmState
     V: float
     v: float
-    cause: str  # "start", "sampled", "brake" or "timeout"
+    cause: str  # "start", "sampled", "brake", "timeout" or "reversal"
 
 
 @dataclass(frozen=True)
@@ -88,9 +95,14 @@ class FollowerFsm:
         self._since_sample = 0.0
         return event
 
-    def step(self, v: float, dt: float, saturated: bool = False, hold: bool = False) -> FsmOutput:
-        """Advance by dt [s] with the object velocity v [m/s] along the transport axis."""
+    def step(self, v: float, dt: float, saturated: bool = False, hold: bool = False,
+             v_sample: float | None = None) -> FsmOutput:
+        """Advance by dt [s] with the object velocity v [m/s] along the transport axis.
+
+        `v_sample` [m/s], when given, is the velocity a sample of V takes (TV → V and the
+        re-sampling in V) instead of v; thresholds are always tested on v."""
         cfg = self.cfg
+        v_V = v if v_sample is None else v_sample
         self.t += dt
         self._in_state += dt
         self._since_sample += dt
@@ -100,6 +112,8 @@ class FollowerFsm:
         if self.state is FsmState.T0:
             if due:
                 event = self._go(FsmState.ZERO, 0.0, v, "timeout")
+            elif not hold and u < -cfg.v_reverse:
+                event = self._go(FsmState.ZERO, 0.0, v, "reversal")
         elif hold:
             pass
         elif self.state is FsmState.ZERO:
@@ -114,10 +128,10 @@ class FollowerFsm:
             if self._braking(u, self._u_peak):
                 event = self._go(FsmState.T0, 0.0, v, "brake")
             elif due:
-                event = self._go(FsmState.V, self._sampled(v), v, "sampled")
+                event = self._go(FsmState.V, self._sampled(v_V), v, "sampled")
         elif self._braking(u, abs(self.V)):
             event = self._go(FsmState.T0, 0.0, v, "brake")
         elif self._since_sample + _TIME_EPS >= cfg.T:
-            self.V = self._sampled(v)
+            self.V = self._sampled(v_V)
             self._since_sample = 0.0
         return FsmOutput(self.state, self.V, () if event is None else (event,))

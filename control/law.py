@@ -8,7 +8,12 @@ tick (zero-order hold, so x trails a ramp x_d by about dt/2):
 2. the hands are clamped to the optional reach box (anti-windup), which marks the tick saturated;
    the planner then sees, instead of the clamped ẋ (zero outward, which says nothing about the
    partner), the velocity the unclamped hands would take: eq. (2) without its inertia term,
-   b·v_free = F_h + k(x_0 - x), with x_0 held from the previous tick;
+   b·v_free = F_h + k(x_0 - x), with x_0 held from the previous tick. Along the transport axis
+   (a world axis) saturation is one continuous state: the hands ride the limit, x at the bound
+   and ẋ the bound's own velocity (the box moves with the walking body), until v_free points
+   inside relative to the bound by more than `AdmittanceCfg.v_release`. Zeroing ẋ at a moving
+   bound instead, and releasing whenever the bound outruns the hands for a tick, makes x, ẋ and
+   F chatter at tick rate while a partner pulls the hands against their reach;
 3. the planner steps from the new x, ẋ; with a reach box and an axis along a world axis, x_d is
    kept inside the box too (a `ShiftablePlanner`): a plan that runs ahead of the hands'
    reach would otherwise leave a lasting k·(x_d - x) force once the motion is over;
@@ -87,6 +92,8 @@ class AdmittanceController:
         self._last = PlanOutput(x_d=s, v_d=0.0, a_d=0.0, X=s, V=0.0)
         self.planner.reset(s)
         self._x_0_world = x
+        self._sat_side = 0  # +1 at the reach box's far bound along the axis, -1 at its near one, 0 free
+        self._bounds: tuple[float, float] | None = None  # the box along the axis at the last tick [m]
 
     def set_planner(self, planner: Planner) -> None:
         """Switch planners; the new one starts from the current x_d, v_d, a_d (Section III-C)."""
@@ -107,6 +114,33 @@ class AdmittanceController:
         lo, hi = float(np.asarray(lo_world)[i]), float(np.asarray(hi_world)[i])
         return (lo, hi) if self.axis[i] > 0 else (-hi, -lo)
 
+    def _ride_bound(self, s_free: float, F_axis: float, bounds: tuple[float, float], hit: bool,
+                    dt: float) -> bool:
+        """Keep the hands on the reach bound along the axis while the partner holds them there.
+
+        `s_free` is the hands' position along the axis before the clamp, `hit` whether the clamp
+        found them beyond the box along the axis. While saturated, puts the admittance's state on
+        the bound (x there, ẋ the bound's velocity); returns whether it is saturated.
+        """
+        adm, a = self.admittance, self.axis
+        prev = self._bounds if self._bounds is not None else bounds
+        side = self._sat_side
+        if side == 0 and hit:
+            side = 1 if s_free >= bounds[1] else -1
+        elif side != 0:
+            i = 1 if side > 0 else 0
+            b_axis, k_axis = float(a @ (adm.b * a)), float(a @ (adm.k * a))
+            v_free = (-F_axis + k_axis * (float(a @ self._x_0_world) - bounds[i])) / b_axis
+            if side * (v_free - (bounds[i] - prev[i]) / dt) < -self.cfg.admittance.v_release:
+                side = 0
+        self._sat_side = side
+        if side == 0:
+            return False
+        i = 1 if side > 0 else 0
+        x, xdot = adm.x, adm.xdot
+        adm.set_state(x + (bounds[i] - float(a @ x)) * a, xdot + ((bounds[i] - prev[i]) / dt - float(a @ xdot)) * a)
+        return True
+
     def step(self, F_meas_world, dt: float, reach=None, hold: bool = False) -> LawOutput:
         """One tick of dt [s] from F_meas_world, the sum of the wrist forces robot-on-beam [N].
 
@@ -120,12 +154,16 @@ class AdmittanceController:
         was_estimating = adm.estimating
         x, xdot = adm.step(F_meas_world, self._x_0_world, dt)
         saturated = False
+        F_axis = float(a @ np.asarray(F_meas_world, dtype=float))
+        bounds = None if reach is None else self._axis_bounds(*reach)
         if reach is not None and not was_estimating:
             mask = adm.clamp(*reach)
             saturated = bool(np.any(mask & (np.abs(a) > _AXIS_EPS)))
+            if bounds is not None:
+                saturated = self._ride_bound(float(a @ x), F_axis, bounds, saturated, dt)
             x, xdot = adm.x, adm.xdot
+        self._bounds = bounds
         s, v = float(a @ x), float(a @ xdot)
-        F_axis = float(a @ np.asarray(F_meas_world, dtype=float))
         if was_estimating:
             plan = self._last
         else:
@@ -135,7 +173,6 @@ class AdmittanceController:
                 b_axis, k_axis = float(a @ (adm.b * a)), float(a @ (adm.k * a))
                 v_free = (-F_axis + k_axis * float(a @ (self._x_0_world - x))) / b_axis
             plan = self.planner.step(PlannerObs(s, v, F_axis, saturated, hold, v_free), dt)
-            bounds = None if reach is None else self._axis_bounds(*reach)
             if bounds is not None and not bounds[0] <= plan.x_d <= bounds[1]:
                 if isinstance(self.planner, ShiftablePlanner):
                     plan = self.planner.shift_x_d(min(max(plan.x_d, bounds[0]), bounds[1]) - plan.x_d)

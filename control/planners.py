@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections import deque
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
@@ -85,6 +86,13 @@ class FollowerPlanner:
     saturated the FSM sees `v_free`, the velocity they would take unclamped, instead of the clamped
     v. With `FollowerCfg.v_filter_tau` > 0 it sees that through an exact first-order low-pass,
     started at v_d and held on `hold` steps.
+
+    Departure from the paper: a sample of V (IV-B: "V is set to the current object velocity v")
+    takes the object's mean velocity over the last T, (x(t) - x(t - T))/T, once the plan has run
+    for T. Stepping shakes v about its mean with the step period (Fig. 6's oscillations), and
+    samples taken every T fall at the same phase of a gait whose step lasts about T, so they
+    drift away from the partner's speed; the mean over T is the partner's speed whatever the
+    phase. Thresholds still see v.
     """
 
     mode = Mode.FOLLOWER
@@ -93,11 +101,13 @@ class FollowerPlanner:
         self.fsm = FollowerFsm(follower)
         self.interp = Interpolator(primitive)
         self.v_filtered = 0.0  # [m/s]
+        self._x_past: deque[float] = deque()  # the hands' positions over the last T [m]
 
     def reset(self, x_d: float, v_d: float = 0.0, a_d: float = 0.0) -> None:
         self.fsm.reset()
         self.interp.reset(x_d, v_d, a_d)
         self.v_filtered = float(v_d)
+        self._x_past.clear()
 
     def shift_x_d(self, dx: float) -> PlanOutput:
         """Move x_d by dx [m] (the reach anti-windup); returns the shifted output of this step."""
@@ -115,7 +125,12 @@ class FollowerPlanner:
             self.v_filtered = v
         elif not obs.hold:
             self.v_filtered += (v - self.v_filtered) * -math.expm1(-dt / tau)
-        out = self.fsm.step(self.v_filtered, dt, obs.saturated, obs.hold)
+        n = max(1, round(self.fsm.cfg.T / dt))
+        self._x_past.append(obs.x)
+        while len(self._x_past) > n + 1:
+            self._x_past.popleft()
+        v_mean = (obs.x - self._x_past[0]) / (n * dt) if len(self._x_past) == n + 1 else None
+        out = self.fsm.step(self.v_filtered, dt, obs.saturated, obs.hold, v_mean)
         self.interp.set_target(out.V, self.fsm.cfg.T)
         self.interp.step(dt)
         self._out = _plan(self.interp, fsm_state=out.state, v_fsm=self.v_filtered, events=out.events)

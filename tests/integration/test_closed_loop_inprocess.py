@@ -44,7 +44,7 @@ def closed_loop(sim: Simulator, mode: str, profile=PROFILE) -> dict:
     cc = CarryController(CarryCfg(), info, state, sim.description.urdf_path)
     cc.set_mode(mode)
     p0 = np.array(info.leader_handle_pos)
-    t, F, tilt, pitch, base, events = [], [], [], [], [], []
+    t, F, tilt, pitch, base, events, sat, gap = [], [], [], [], [], [], [], []
     for _ in range(round(profile.duration / info.dt_control)):
         sim.set_leader_target(p0 + np.array(profile.offset(state.t)))
         out = cc.step(state)
@@ -53,6 +53,8 @@ def closed_loop(sim: Simulator, mode: str, profile=PROFILE) -> dict:
         sim.step_control()
         state = sim.state()
         events += [(out.telemetry.t, e) for e in out.diagnostics.events]
+        sat.append(out.diagnostics.saturated)
+        gap.append(out.telemetry.x_d - out.telemetry.x)
         t.append(state.t)
         F.append(np.linalg.norm(state.leader_force[:2]))
         tilt.append(tilt_deg(state.base_quat))
@@ -67,6 +69,8 @@ def closed_loop(sim: Simulator, mode: str, profile=PROFILE) -> dict:
         pitch=np.array(pitch),
         base=np.array(base),
         events=events,
+        saturated=np.array(sat),
+        x_d_minus_x=np.array(gap),
         fallen=state.fallen,
         cfg=cc.cfg,
     )
@@ -165,3 +169,28 @@ def test_direct_reversal_leader_force_stays_a_one_arm_effort(reversal):
     assert rms < 2 * b * V
     # the peak: a brief one-arm push or pull (~8 kg), well clear of the simulated arm's 150 N bound
     assert r["F"].max() < 80.0
+
+
+def test_direct_reversal_rides_the_reach_limit_without_chatter(reversal):
+    # A saturated axis is one state: at most one entry and one exit over the whole task.
+    switches = int(np.abs(np.diff(reversal["saturated"].astype(int))).sum())
+    assert switches <= 2, switches
+
+
+def test_direct_reversal_ends_with_x_d_on_x(reversal):
+    # The leader stands still at the end: a residual k·|x_d - x| of 2 N (0.05 m at k = 40 N/m) is
+    # the co-contraction a still partner may feel, no more.
+    r = reversal
+    end = r["t"] >= r["t"][-1] - 1.0
+    assert np.abs(r["x_d_minus_x"][end]).max() <= 0.05
+
+
+def test_direct_reversal_ends_the_brake_before_T(reversal):
+    # The paper's task reverses without a stop: T0 ends on the reversal (the object already moves
+    # back), so the start the other way comes before the T the paper's T0 always lasts.
+    r = reversal
+    T = r["cfg"].controller.follower.T
+    brake = next(tt for tt, e in r["events"] if e.dst.value == "T0")
+    back = next(tt for tt, e in r["events"] if e.dst.value == "TV" and e.V < 0)
+    print(f"\nmove-back start {back - brake:.3f} s after the brake")
+    assert brake < back < brake + T

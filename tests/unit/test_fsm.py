@@ -120,17 +120,19 @@ def test_braking_during_TV_interrupts_the_primitive(sign):
 
 
 def test_reversal_brakes_then_starts_the_other_way():
-    # +0.2 m/s, then reversed to -0.2 m/s in 0.6 s and kept.
+    # +0.2 m/s, then reversed to -0.2 m/s in 0.6 s and kept: T0 ends as soon as the object moves
+    # back faster than v_reverse (a primitive is interrupted by an event, IV-B), not after T.
     v = ramp(*START, (4.0, 0.2), (4.6, -0.2))
     _, Vs, events = simulate(v, 10.0)
     assert [(e.dst, e.cause) for e in events] == [
         (FsmState.TV, "start"),
         (FsmState.V, "sampled"),
         (FsmState.T0, "brake"),
-        (FsmState.ZERO, "timeout"),
+        (FsmState.ZERO, "reversal"),
         (FsmState.TV, "start"),
         (FsmState.V, "sampled"),
     ]
+    assert events[3].t == pytest.approx(first_time(v, lambda u: u < -CFG.v_reverse))
     assert events[4].V == -CFG.V_default
     assert events[4].t == pytest.approx(events[3].t + DT)  # |v| is already above v_start
     assert Vs[-1] == pytest.approx(-0.2)
