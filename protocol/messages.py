@@ -85,6 +85,7 @@ class SimState(Message, frozen=True):
     fallen: bool
     leader_stamp: Time = 0.0  # [s] `t` of the last leader/hand applied
     peak_torque_ratio: NonNegative = 0.0  # max |tau| / URDF effort limit since reset
+    p99_torque_ratio: NonNegative = 0.0  # 99th percentile over ticks since reset of the tick's max |tau| / effort
     paused: bool = False
     lockstep: bool = False
 

@@ -104,7 +104,8 @@ def state_message(s: SimulatorState, leader_stamp: float, paused: bool, lockstep
         "beam_vel": s.beam_vel, "wrench_left": s.wrench_left, "wrench_right": s.wrench_right,
         "leader_force": s.leader_force, "leader_target": s.leader_target,
         "leader_active": s.leader_active, "feet_contact": s.feet_contact, "fallen": s.fallen,
-        "leader_stamp": leader_stamp, "peak_torque_ratio": s.peak_torque_ratio, "paused": paused,
+        "leader_stamp": leader_stamp, "peak_torque_ratio": s.peak_torque_ratio,
+        "p99_torque_ratio": s.p99_torque_ratio, "paused": paused,
         "lockstep": lockstep,
     }
     return SimState(**fields)

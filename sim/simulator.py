@@ -19,6 +19,11 @@ from sim.config import SimCfg
 from sim.leader import LeaderArm
 from sim.posture import StandingPosture, standing_posture
 from sim.scene import build_scene
+from sim.stats import RunningQuantile
+
+# The torque ratio's histogram: 10 000 bins over [0, torque_scale] resolve it to 1e-4 of the
+# clamp, finer than the three digits a report prints.
+TORQUE_RATIO_BINS = 10_000
 
 
 @dataclass(frozen=True)
@@ -46,6 +51,7 @@ class SimulatorState:
     feet_contact: tuple[bool, bool]  # (left, right) sole touches the floor
     fallen: bool
     peak_torque_ratio: float  # max over joints and ticks since reset of |actuator force| / URDF effort
+    p99_torque_ratio: float  # 99th percentile over ticks since reset of the tick's max over joints of that ratio
 
 
 @dataclass(slots=True)
@@ -67,6 +73,7 @@ class RawState:
     leader_active: bool
     leader_grip: bool
     peak_tau: np.ndarray  # [N·m] per joint since reset
+    p99_ratio: float  # 99th percentile over ticks of the max torque ratio over joints
     noise: np.ndarray | None  # (2, 6) standard normal draws for the sensor noise, if configured
 
 
@@ -140,6 +147,8 @@ class Simulator:
         self._act_force = d.actuator_force
         self._tau_abs = np.zeros(len(idx.joints))
         self._peak_tau = np.zeros(len(idx.joints))  # [N·m] max |actuator force| per joint since reset
+        self._ratio = np.zeros(len(idx.joints))  # this tick's |actuator force| / URDF effort
+        self._p99_ratio = RunningQuantile(0.99, cfg.actuator.torque_scale, TORQUE_RATIO_BINS)
         self._ft_mass = [float(self.model.body_subtreemass[b]) for b in idx.ft_bodies]
         noise = cfg.noise
         self._bias = np.concatenate([noise.force_bias, noise.torque_bias])
@@ -198,6 +207,7 @@ class Simulator:
         self.leader.reset()
         self.leader.compute_force(*self._leader_handle()[:2])  # what the first tick applies
         self._peak_tau[:] = 0.0
+        self._p99_ratio.reset()
         self._rng = np.random.default_rng(self.cfg.noise.seed)
         self.tick = 0
 
@@ -259,6 +269,8 @@ class Simulator:
         # and one C call for all substeps keeps the tick within a few % of bare mj_step.
         np.abs(self._act_force, out=self._tau_abs)
         np.maximum(self._peak_tau, self._tau_abs, out=self._peak_tau)
+        np.multiply(self._tau_abs, self._inv_effort, out=self._ratio)
+        self._p99_ratio.add(float(self._ratio.max()))
 
     def _leader_handle(self) -> tuple[list[float], list[float], list[float]]:
         """The far handle's position, velocity and offset from the beam centre, world [m, m/s]."""
@@ -275,7 +287,7 @@ class Simulator:
         return RawState(
             d.time, self.tick, d.qpos.take(self._qpos_take), d.qvel.take(self._qvel_take),
             d.sensordata.copy(), leader.force, leader.p_hand, leader.active, leader.grip,
-            self._peak_tau.copy(), self._rng.standard_normal((2, 6)) if self._noisy else None,
+            self._peak_tau.copy(), self._p99_ratio.value, self._rng.standard_normal((2, 6)) if self._noisy else None,
         )
 
     def state(self) -> SimulatorState:
@@ -314,6 +326,7 @@ class Simulator:
             "feet_contact": feet,
             "fallen": fallen,
             "peak_torque_ratio": peak,
+            "p99_torque_ratio": min(raw.p99_ratio, peak),  # the bin edge may pass the peak it is under
         })
 
     def readings(
@@ -437,7 +450,7 @@ def _frozen(cls: type, fields: dict) -> Any:
     """An instance of the frozen dataclass `cls` with exactly `fields` (no __post_init__ runs).
 
     A frozen dataclass's __init__ sets each field through object.__setattr__, one call per
-    field; the state has 21 fields and is built on every tick.
+    field; the state has 22 fields and is built on every tick.
     """
     obj: Any = object.__new__(cls)
     object.__setattr__(obj, "__dict__", fields)

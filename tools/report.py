@@ -45,6 +45,7 @@ class Run:
     leader_active: np.ndarray
     fallen: np.ndarray
     peak_torque_ratio: np.ndarray
+    p99_torque_ratio: np.ndarray
     c_t: np.ndarray
     c_tick: np.ndarray
     mode: list[str]
@@ -109,7 +110,7 @@ def load_run(path: str | Path) -> Run:
         base_pos=col(states, "base_pos"), beam_pos=col(states, "beam_pos"), beam_vel=col(states, "beam_vel"),
         leader_force=col(states, "leader_force"), leader_target=col(states, "leader_target"),
         leader_active=np.array([s.leader_active for s in states]), fallen=np.array([s.fallen for s in states]),
-        peak_torque_ratio=col(states, "peak_torque_ratio"),
+        peak_torque_ratio=col(states, "peak_torque_ratio"), p99_torque_ratio=col(states, "p99_torque_ratio"),
         c_t=col(tels, "t"), c_tick=col(tels, "tick").astype(np.int64),
         mode=[m.mode for m in tels], fsm=[m.fsm for m in tels],
         x=col(tels, "x"), x_d=col(tels, "x_d"), x_0=col(tels, "x_0"), X=col(tels, "X"), xdot=col(tels, "xdot"),
@@ -134,6 +135,13 @@ def _plain(x: Any) -> Any:
     if isinstance(x, np.generic):
         return x.item()
     raise TypeError(f"{type(x).__name__} is not JSON serialisable")
+
+
+def _p99_torque_ratio(run: Run) -> float | None:
+    """The simulator's p99 torque ratio over the run (its last state's: the figure covers every
+    tick since the reset); None from a simulator that does not send it (zero while the peak is not)."""
+    p99 = float(run.p99_torque_ratio[-1])
+    return None if p99 == 0.0 and run.peak_torque_ratio.max() > 0.0 else p99
 
 
 def analyse(run: Run, v_thr: float = mt.V_ONSET) -> dict[str, Any]:
@@ -211,6 +219,7 @@ def analyse(run: Run, v_thr: float = mt.V_ONSET) -> dict[str, Any]:
         "fell_at_s": t_fall,
         "cvp_fit_until_s": t_fall if fell else t1,
         "peak_torque_ratio": float(run.peak_torque_ratio.max()),
+        "p99_torque_ratio": _p99_torque_ratio(run),
     }
     r = fit.r if fit else None
     known = [d for d in delays.values() if d is not None]
@@ -269,7 +278,8 @@ def table(m: dict[str, Any]) -> str:
          f"{fmt(m['reach_m']['rms_dev'], ' m')} / {fmt(m['reach_m']['max_abs_dev'], ' m')}"),
         ("fell", fmt(m["fell"])
          + (f" at {m['fell_at_s'] - t0:.2f} s (fits and effort in motion end there)" if m["fell"] else "")),
-        ("peak joint torque / limit", fmt(m["peak_torque_ratio"])),
+        ("joint torque / limit: p99 over ticks / peak",
+         f"{fmt(m['p99_torque_ratio'])} / {fmt(m['peak_torque_ratio'])}"),
     ]
     w = max(len(k) for k, _ in rows)
     return "\n".join(f"{k:<{w}}  {v}" for k, v in rows)

@@ -117,7 +117,7 @@ def representative_messages() -> list[tuple[str, object]]:
             beam_vel=(0.1, 0.0, 0.0, 0.0, 0.0, 0.001), wrench_left=(1.5, -2.5, 30.0, 0.1, 0.2, 0.3),
             wrench_right=(-1.5, 2.5, 30.0, -0.1, -0.2, -0.3), leader_force=(10.0, 0.0, -5.0),
             leader_target=(1.2, 0.0, 0.9), leader_active=True, feet_contact=(True, False), fallen=False,
-            leader_stamp=1.7e9, peak_torque_ratio=0.42, paused=False, lockstep=True)),
+            leader_stamp=1.7e9, peak_torque_ratio=0.42, p99_torque_ratio=0.31, paused=False, lockstep=True)),
         ("SimState_defaults_numpy", m.SimState(
             t=0.005, tick=1, base_pos=np.array([0.0, 0.0, 1.0]), base_quat=np.array([1.0, 0.0, 0.0, 0.0]),
             q=np.linspace(-1.0, 1.0, 17), dq=np.zeros(17), beam_pos=np.array([0.9, 0.0, 0.95]),
@@ -242,6 +242,16 @@ def test_optional_fields_take_their_defaults() -> None:
     del body["supports"], body["walking"]
     msg = decode("k", m.ControllerTelemetry, msgpack.packb(body))
     assert msg.supports == () and msg.walking is False
+
+
+def test_a_sim_state_from_before_p99_torque_ratio_still_decodes() -> None:
+    """`p99_torque_ratio` came after protocol v1's first release: a simulator that does not send it
+    is read as not having measured it."""
+    label, state = representative_messages()[0]
+    body = msgspec.to_builtins(state)
+    del body["p99_torque_ratio"]
+    msg = decode("k", m.SimState, msgpack.packb(body))
+    assert msg.p99_torque_ratio == 0.0 and msg.peak_torque_ratio == state.peak_torque_ratio
 
 
 def test_rig_names_are_validated() -> None:

@@ -368,6 +368,25 @@ def test_peak_torque_ratio_tracks_the_servo_excess(fresh: Simulator):
     assert fresh.state().peak_torque_ratio >= first
 
 
+def test_p99_torque_ratio_is_the_99th_percentile_of_the_ticks_max_ratio(fresh: Simulator):
+    """Each tick's max over joints of |actuator force| / effort, read after the tick, against
+    numpy: within one of the 10 000 histogram bins over [0, torque_scale], and never above the peak."""
+    effort = np.array(fresh.model_info().effort_limits)
+    assert fresh.state().p99_torque_ratio == 0.0
+    fresh.set_leader_target(np.array(fresh.model_info().leader_handle_pos) + [0.1, 0.0, 0.0], grip=True)
+    ratios = []
+    for _ in range(300):
+        fresh.step_control()
+        ratios.append(float(np.max(np.abs(fresh.data.actuator_force) / effort)))
+    s = fresh.state()
+    bin_width = fresh.cfg.actuator.torque_scale / 10_000
+    expected = float(np.percentile(ratios, 99, method="inverted_cdf"))
+    assert expected - 1e-12 <= s.p99_torque_ratio <= expected + bin_width + 1e-12
+    assert s.p99_torque_ratio <= s.peak_torque_ratio
+    fresh.reset()
+    assert fresh.state().p99_torque_ratio == 0.0
+
+
 def test_state_holds_copies(fresh: Simulator):
     s = fresh.state()
     q, base, w = s.q.copy(), s.base_pos.copy(), s.wrench_left.copy()
