@@ -137,7 +137,7 @@ class RobotCommand(Message, frozen=True):
 class LeaderHand(Message, frozen=True):
     """`leader/hand`: the leader's hand target (world); `grip` false lets go of the beam."""
 
-    t: Time  # [s] sender's wall clock (echoed as `leader_stamp`)
+    t: Time  # [s] sender's wall clock, or in lockstep the `t` of the sim/state it answers (echoed as `leader_stamp`)
     pos: Annotated[tuple[Annotated[float, Meta(ge=-100.0, le=100.0)], ...], Meta(min_length=3, max_length=3)]  # [m]
     grip: bool
 

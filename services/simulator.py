@@ -7,7 +7,14 @@ targets, answers `sim/model`, `sim/reset` and `sim/pause`. Two clocks:
   commands stop for more than `command_timeout` the robot holds its last safe targets;
 - lockstep (`--lockstep`): state k is published, and the world steps only when the command
   answering tick k arrives (after `lockstep_timeout` the service reports, republishes state k and
-  keeps waiting, so a restarted controller picks up where it was).
+  keeps waiting, so a restarted controller picks up where it was). A scripted leader can be in
+  lockstep too: a `leader/hand` stamped with simulation time (its `t` is the `t` of the state it
+  answers, as `cocarry lead` does in lockstep) tells the simulator that this leader answers every
+  state, and from then on tick k also waits for the leader's answer to state k, so its target
+  lands on the tick it was computed for whatever the machine's load. Such a leader leaves
+  lockstep by sending a target stamped with its wall clock (the real-time stamp of any other
+  client, a browser's included: applied when it arrives) or by staying silent for
+  `lockstep_timeout` (reported; its hand then holds still where it is).
 
 Every callback only enqueues; the loop drains, validates (refusals go to `errors/sim`), steps.
 In real time the loop only snapshots the state after each step; a publishing thread turns the
@@ -188,9 +195,10 @@ class SimService:
         keys = self.svc.keys
         self.commands: LatestSlot[Received] = LatestSlot()
         self.leader_inbox: Inbox[Received] = Inbox(maxlen=256)
+        self.leader_arrived = threading.Event()  # set by the leader/hand callback: lockstep may wait on it
         self.queries: Inbox[zenoh.Query] = Inbox(maxlen=64)
         self.svc.subscribe(keys.robot_command, self.commands.put)
-        self.svc.subscribe(keys.leader_hand, self.leader_inbox.put)
+        self.svc.subscribe(keys.leader_hand, self._on_leader_hand)
         for key in (keys.sim_model, keys.sim_reset, keys.sim_pause):
             self.svc.queryable(key, self.queries)
         self.state_pub = self.svc.publisher(keys.sim_state)
@@ -207,17 +215,26 @@ class SimService:
         self.leader_stamp = 0.0
         self.leader_last_wall: float | None = None  # monotonic time of the last accepted target
         self.leader_stale_reported = True  # nothing to report before a first target
+        self.leader_lockstep = False  # a leader answers every state in simulation time (lockstep only)
+        self.leader_answered = -1  # the tick whose state the leader's last applied target answers
+        self.commanded = False  # lockstep: the command answering the current tick is applied
         self.command_last_wall = time.monotonic()
         self.holding = True  # on the standing posture until a controller answers
         self.physics_wall = 0.0  # [s] wall time spent stepping (benchmarks)
 
     # -- inputs -----------------------------------------------------------------------------
+    def _on_leader_hand(self, item: Received) -> None:
+        self.leader_inbox.put(item)
+        self.leader_arrived.set()
+
     def _apply_leader_inputs(self, now: float) -> None:
         latest: LeaderHand | None = None
         for item in self.leader_inbox.drain():
             msg = self.svc.decode_or_report(item, LeaderHand)
             if msg is not None:
                 latest = msg
+        if latest is not None and self.cfg.lockstep and not self._take_in_lockstep(latest):
+            return
         if latest is not None:
             try:
                 self.sim.set_leader_target(latest.pos, latest.grip)
@@ -229,7 +246,7 @@ class SimService:
                 if self.leader_stale_reported:
                     self.log.info("leader target received: the leader's hand follows leader/hand")
                 self.leader_stale_reported = False
-        elif (self.leader_last_wall is not None and not self.leader_stale_reported
+        elif (self.leader_last_wall is not None and not self.leader_stale_reported and not self.leader_lockstep
               and now - self.leader_last_wall > self.cfg.leader_stale):
             self.sim.set_leader_target(None, self.sim.leader.grip)
             self.leader_stale_reported = True
@@ -237,6 +254,32 @@ class SimService:
                             f"no leader/hand target for {now - self.leader_last_wall:.3f} s (limit "
                             f"{self.cfg.leader_stale} s): the leader's hand holds still where it is",
                             self.sim.data.time)
+
+    def _take_in_lockstep(self, msg: LeaderHand) -> bool:
+        """Whether a lockstep simulator applies `msg` now; notes the leader joining lockstep,
+        answering the current tick, or leaving lockstep.
+
+        A stamp at or before the current state's time is simulation time (a wall clock is decades
+        past any simulated run): within half a tick of it, the answer to this tick; earlier, a
+        leader answering an older state, which joins lockstep (applied: it is the newest it said)
+        or, already in lockstep, repeats what it said before (superseded: dropped). A later stamp
+        is a wall clock: applied when it arrives, as in real time.
+        """
+        t_k, half = float(self.sim.data.time), 0.5 * self.cfg.sim.dt_control
+        if msg.t > t_k + half:
+            if self.leader_lockstep:
+                self.log.info("leader/hand stamped with a wall clock: the simulator no longer waits for the leader")
+            self.leader_lockstep = False
+            return True
+        if msg.t >= t_k - half:
+            self.leader_answered = self.sim.tick
+        elif self.leader_lockstep:
+            return False
+        if not self.leader_lockstep:
+            self.log.info("leader/hand stamped with simulation time at tick %d: each tick now waits for the "
+                          "leader's answer (lockstep leader)", self.sim.tick)
+        self.leader_lockstep = True
+        return True
 
     def _apply_command(self, item: Received, expected_tick: int | None) -> bool:
         """Validate and apply one command; True if it was applied."""
@@ -272,6 +315,9 @@ class SimService:
                     self.leader_stamp = 0.0
                     self.leader_last_wall = None
                     self.leader_stale_reported = True
+                    self.leader_lockstep = False
+                    self.leader_answered = -1
+                    self.commanded = False  # the targets it set are gone with the reset
                     self.log.info("reset: scene back at its initial state")
                     reply(query, ResetReply(t=0.0, ok=True))
                     self._publish_state()
@@ -364,29 +410,47 @@ class SimService:
             self._answer_queries()
             if self.paused:
                 self.svc.stop.wait(self.cfg.paused_state_period)
+                self._apply_leader_inputs(time.monotonic())  # a lockstep leader may join while paused
                 self._publish_state()
                 waiting_since = time.monotonic()
                 continue
-            item = self.commands.wait(0.05)
+            if not self.commanded:
+                item = self.commands.wait(0.05)
+                self.commanded = item is not None and self._apply_command(item, self.sim.tick)
+                if self.commanded:
+                    waiting_since = time.monotonic()  # the leader, if it is awaited, has its own timeout
+            else:  # only the leader's answer is missing
+                self.leader_arrived.wait(0.05)
+            self.leader_arrived.clear()
             now = time.monotonic()
-            if item is not None and self._apply_command(item, self.sim.tick):
-                self._apply_leader_inputs(now)
+            self._apply_leader_inputs(now)
+            if self.commanded and (not self.leader_lockstep or self.leader_answered == self.sim.tick):
                 self._step()
                 self._publish_state()
                 waiting_since = now
                 reported = False
+                self.commanded = False
                 continue
-            self._apply_leader_inputs(now)
-            if now - waiting_since > self.cfg.lockstep_timeout:
-                if not reported:
-                    self.svc.report(self.svc.keys.robot_command,
-                                    f"no robot/command answering tick {self.sim.tick} for "
-                                    f"{self.cfg.lockstep_timeout} s: holding (lockstep waits for the controller)",
-                                    self.sim.data.time)
-                    reported = True
-                self.sim.hold()
-                self._publish_state()
-                waiting_since = now
+            if now - waiting_since <= self.cfg.lockstep_timeout:
+                continue
+            if self.commanded:
+                self.svc.report(self.svc.keys.leader_hand,
+                                f"no leader/hand answering tick {self.sim.tick} for {self.cfg.lockstep_timeout} s: "
+                                "the leader's hand holds still and the simulator no longer waits for the leader",
+                                self.sim.data.time)
+                self.leader_lockstep = False
+                self.leader_stale_reported = True
+                self.sim.set_leader_target(None, self.sim.leader.grip)
+                continue
+            if not reported:
+                self.svc.report(self.svc.keys.robot_command,
+                                f"no robot/command answering tick {self.sim.tick} for "
+                                f"{self.cfg.lockstep_timeout} s: holding (lockstep waits for the controller)",
+                                self.sim.data.time)
+                reported = True
+            self.sim.hold()
+            self._publish_state()
+            waiting_since = now
 
     def close(self) -> None:
         self.publisher.close()

@@ -3,10 +3,16 @@
 profile's end.
 
 target(t) = leader_handle_pos (sim/model) + profile(t_sim - t_start), t_start being the simulation
-time of the first sim/state received. A target is sent whenever simulation time has advanced by
-1/rate since the last one (so in lockstep, however fast the simulation runs, the hand is
-commanded at `rate` in simulation time), and at least every 1/rate of wall time (a paused
-simulation keeps a fresh target).
+time of the first sim/state received. The target is recomputed whenever simulation time has
+advanced by 1/rate since the last one (so however fast the simulation runs, the hand is commanded
+at `rate` in simulation time), and sent at least every 1/rate of wall time (a paused simulation
+keeps a fresh target).
+
+Real time: a target is sent when it is recomputed, stamped with the wall clock. Lockstep: the
+leader answers every state, stamped with that state's simulation time, so the simulator applies
+it before stepping that very tick and waits for it as it waits for the controller (see
+services/simulator.py); the run is then the same, tick for tick, however loaded the machine. At
+the end, one last target stamped with the wall clock tells the simulator to stop waiting.
 """
 
 from __future__ import annotations
@@ -73,8 +79,14 @@ class LeadError(RuntimeError):
 
 
 def lead(client: RigClient, profile: Profile, rate: float = 100.0, wait: float = 30.0, stall: float = 15.0,
-         on_progress: Callable[[Progress], None] | None = None, stop: threading.Event | None = None) -> LeadResult:
-    """Drive the rig's leader hand through `profile` to its end; returns what happened."""
+         on_progress: Callable[[Progress], None] | None = None, stop: threading.Event | None = None,
+         on_first_target: Callable[[], object] | None = None) -> LeadResult:
+    """Drive the rig's leader hand through `profile` to its end; returns what happened.
+
+    `on_first_target` is called once, when a state shows that the simulator applied the first
+    target (a paused simulation applies it too: `cocarry experiment` resumes it there, so that the
+    profile starts at the tick it paused on).
+    """
     if not rate >= MIN_RATE:
         raise ValueError(f"--rate must be at least {MIN_RATE:g} Hz, got {rate}")
     model = client.model(timeout=wait)
@@ -86,8 +98,11 @@ def lead(client: RigClient, profile: Profile, rate: float = 100.0, wait: float =
         raise LeadError(f"no sim/state on rig '{client.keys.rig}' within {wait} s")
     script = LeaderScript(profile, tuple(model.leader_handle_pos), first.t)  # type: ignore[arg-type]
     period = 1.0 / rate
+    lockstep = first.lockstep
     state = first
-    last_sim = -1e9
+    last_sim = -1e9  # [s] simulation time the target was last computed at
+    answered = -1.0  # [s] simulation time of the state last answered (lockstep)
+    first_stamp: float | None = None  # the stamp of the first target sent, until a state echoes it
     last_wall = 0.0
     last_shown = 0.0
     sent = 0
@@ -108,18 +123,33 @@ def lead(client: RigClient, profile: Profile, rate: float = 100.0, wait: float =
                 fell_at = state.t
         elif now - last_state_wall > stall:
             raise LeadError(f"no sim/state for {stall} s (simulator stopped or paused?)")
+        if first_stamp is not None and state.leader_active and state.leader_stamp == first_stamp:
+            first_stamp = None
+            if on_first_target is not None:
+                on_first_target()
         finished = script.done(state.t)
-        if finished or state.t - last_sim >= period - 1e-9 or now - last_wall >= period:
-            if state.t != last_sim:
-                target = script.target(state.t)
-            client.send_leader(target, grip=True)
+        due_sim = finished or state.t - last_sim >= period - 1e-9
+        due = due_sim or now - last_wall >= period
+        # in lockstep only simulation time decides when the target changes: a wall-clock resend
+        # repeats the answer, it does not move the hand
+        if (due_sim if lockstep else due) and state.t != last_sim:
+            target = script.target(state.t)
+            last_sim = state.t
+        if due or (lockstep and state.t != answered):
+            stamp = state.t if lockstep else time.time()
+            client.send_leader(target, grip=True, t=stamp)
+            if sent == 0:
+                first_stamp = stamp
             sent += 1
-            last_sim, last_wall = state.t, now
+            answered, last_wall = state.t, now
         if on_progress is not None and (finished or now - last_shown >= 0.2):
             tel = client.latest_telemetry()
             on_progress(Progress(script.elapsed(state.t), profile.duration, target, state, tel.fsm if tel else "-"))
             last_shown = now
         if finished:
+            if lockstep:
+                client.send_leader(target, grip=True)  # wall-clock stamped: the simulator stops waiting
+                sent += 1
             break
     return LeadResult(sent, script.t_start, state.t, time.monotonic() - wall0, peak, fell_at)
 

@@ -150,3 +150,55 @@ def test_lockstep_steps_only_when_answered_and_is_bit_identical_after_reset(rout
     finally:
         client.close()
         assert stop(proc) == 0
+
+
+def _lead_lockstep(client: RigClient, q: tuple[float, ...], ticks: int, leader_first: bool) -> list[SimState]:
+    """As `_run_lockstep`, with a scripted leader answering every state too (its target stamped
+    with the state's simulation time, pulling the hand 1 mm further each tick), its answer sent
+    before the controller's or 20 ms after it."""
+    pub = client.session.declare_publisher(client.keys.robot_command)
+    x0, y0, z0 = client.model().leader_handle_pos
+    states = [client.wait_state(predicate=lambda s: s.tick == 0, timeout=10)]
+    for k in range(ticks):
+        s = states[-1]
+        if leader_first:
+            client.send_leader((x0 + 0.001 * k, y0, z0), grip=True, t=s.t)
+        pub.put(encode(RobotCommand(t=s.t, tick=s.tick, q=q)))
+        if not leader_first:
+            time.sleep(0.02)  # long enough for a simulator that does not wait to step without it
+            client.send_leader((x0 + 0.001 * k, y0, z0), grip=True, t=s.t)
+        states.append(client.wait_state(predicate=lambda s, k=k: s.tick == k + 1, timeout=10))
+    pub.undeclare()
+    return states
+
+
+def test_a_lockstep_leader_is_applied_on_the_tick_it_answers_whenever_it_arrives(router: str) -> None:
+    proc = cocarry("sim", "--rig", "simlead", "--connect", router, "--lockstep")
+    client = RigClient("simlead", ZenohCfg(connect=(router,)))
+    try:
+        client.wait_alive(["sim"], timeout=120)
+        model = client.model()
+        q = tuple(model.standing_q)
+        client.reset()
+        first = _lead_lockstep(client, q, 40, leader_first=True)
+        client.reset()
+        second = _lead_lockstep(client, q, 40, leader_first=False)
+        for k in range(1, 41):
+            # state k comes from the step from state k-1, with the leader's answer to state k-1
+            assert first[k].leader_stamp == first[k - 1].t and second[k].leader_stamp == second[k - 1].t
+        for a, b in zip(first, second, strict=True):
+            assert a.leader_target == b.leader_target and a.leader_force == b.leader_force
+            assert a.q == b.q and a.beam_pos == b.beam_pos
+        assert first[-1].leader_target[0] > first[0].leader_target[0]  # the leader really pulled
+        # a target stamped with a wall clock (a browser's, or the scripted leader's last): the
+        # simulator no longer waits for the leader, a command alone steps it
+        pub = client.session.declare_publisher(client.keys.robot_command)
+        client.send_leader(model.leader_handle_pos, grip=True)
+        pub.put(encode(RobotCommand(t=second[-1].t, tick=40, q=q)))
+        released = client.wait_state(predicate=lambda n: n.tick == 41, timeout=10)
+        assert released.leader_stamp > 1e6  # the wall-clock stamp, taken on arrival
+        pub.put(encode(RobotCommand(t=released.t, tick=41, q=q)))
+        client.wait_state(predicate=lambda n: n.tick == 42, timeout=10)
+    finally:
+        client.close()
+        assert stop(proc) == 0
