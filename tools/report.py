@@ -9,12 +9,15 @@ Writes into `--out DIR` (default: RUN_report/ beside the recording):
 - metrics.json, also printed as a table.
 
 FSM switch times are vertical dotted lines. When a recording spans a simulator reset (simulation
-time going back), only the part after the last reset is analysed.
+time going back), only the part after the last reset is analysed; `--until T` ends the analysis
+at simulation time T (`cocarry experiment` ends it where the leader's profile ended, and compares
+two runs over their common span).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 from collections import Counter
 from dataclasses import asdict, dataclass
@@ -117,6 +120,27 @@ def load_run(path: str | Path) -> Run:
         v_d=col(tels, "v_d"), V=col(tels, "V"), F=col(tels, "F"), F_passive=col(tels, "F_passive"),
         hands_pos=col(tels, "hands_pos"), counts=dict(counts),
     )
+
+
+_STATE_FIELDS = ("s_t", "s_tick", "base_pos", "beam_pos", "beam_vel", "leader_force", "leader_target",
+                 "leader_active", "fallen", "peak_torque_ratio", "p99_torque_ratio")
+_TELEMETRY_FIELDS = ("c_t", "c_tick", "mode", "fsm", "x", "x_d", "x_0", "X", "xdot", "v_d", "V", "F", "F_passive",
+                     "hands_pos")
+
+
+def until(run: Run, t_end: float | None) -> Run:
+    """The run up to simulation time `t_end` (all of it when None); raises ValueError when that
+    leaves no state or no telemetry."""
+    if t_end is None:
+        return run
+    if not np.isfinite(t_end):
+        raise ValueError(f"--until {t_end}: not a finite time")
+    s_n, c_n = int(np.searchsorted(run.s_t, t_end, "right")), int(np.searchsorted(run.c_t, t_end, "right"))
+    if s_n == 0 or c_n == 0:
+        raise ValueError(f"{run.path}: nothing recorded up to t = {t_end} s")
+    cut = {name: getattr(run, name)[:s_n] for name in _STATE_FIELDS}
+    cut.update({name: getattr(run, name)[:c_n] for name in _TELEMETRY_FIELDS})
+    return dataclasses.replace(run, **cut)
 
 
 # -- analysis ---------------------------------------------------------------------------------
@@ -382,14 +406,20 @@ def figures(run: Run, m: dict[str, Any], out: Path) -> list[Path]:
     return paths
 
 
-def report(recording: str | Path, out: str | Path | None = None) -> tuple[dict[str, Any], list[Path]]:
-    """Analyse a recording and write its figures and metrics.json; returns (metrics, files)."""
+def report(recording: str | Path, out: str | Path | None = None,
+           t_end: float | None = None) -> tuple[dict[str, Any], list[Path]]:
+    """Analyse a recording (up to simulation time `t_end`) and write its figures and metrics.json;
+    returns (metrics, files)."""
     recording = Path(recording)
     if not recording.is_file():
         raise ValueError(f"{recording}: no such file")
     out = Path(out) if out is not None else recording.with_name(recording.stem + "_report")
+    return write_report(until(load_run(recording), t_end), out)
+
+
+def write_report(run: Run, out: Path) -> tuple[dict[str, Any], list[Path]]:
+    """Analyse a loaded run and write its figures and metrics.json into `out`; returns (metrics, files)."""
     out.mkdir(parents=True, exist_ok=True)
-    run = load_run(recording)
     m = analyse(run)
     files = figures(run, m, out)
     (out / "metrics.json").write_text(json.dumps(m, indent=2) + "\n")
@@ -399,10 +429,12 @@ def report(recording: str | Path, out: str | Path | None = None) -> tuple[dict[s
 def add_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("recording", type=Path, help="an MCAP file written by `cocarry record`")
     parser.add_argument("--out", type=Path, default=None, help="output directory (default RUN_report/)")
+    parser.add_argument("--until", type=float, default=None, metavar="T",
+                        help="[s] analyse up to this simulation time only")
 
 
 def run(args: argparse.Namespace) -> int:
-    m, files = report(args.recording, args.out)
+    m, files = report(args.recording, args.out, args.until)
     print(table(m))
     print(f"wrote {', '.join(str(f) for f in files)}")
     return 0
