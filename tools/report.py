@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from cfg import Flag, add_flags, check, from_flags, num
 from protocol.codec import ProtocolError, decode
 from protocol.keys import split_key
 from protocol.messages import ControllerTelemetry, SimState
@@ -133,8 +134,6 @@ def until(run: Run, t_end: float | None) -> Run:
     leaves no state or no telemetry."""
     if t_end is None:
         return run
-    if not np.isfinite(t_end):
-        raise ValueError(f"--until {t_end}: not a finite time")
     s_n, c_n = int(np.searchsorted(run.s_t, t_end, "right")), int(np.searchsorted(run.c_t, t_end, "right"))
     if s_n == 0 or c_n == 0:
         raise ValueError(f"{run.path}: nothing recorded up to t = {t_end} s")
@@ -426,15 +425,28 @@ def write_report(run: Run, out: Path) -> tuple[dict[str, Any], list[Path]]:
     return m, [*files, out / "metrics.json"]
 
 
+@dataclass(frozen=True)
+class ReportCfg:
+    """`cocarry report`'s settings."""
+
+    until: float | None = num(None, ge=0.0, le=1e7, unit="s")  # analyse up to this simulation time (None: all)
+
+    def __post_init__(self) -> None:
+        check(self)
+
+
+FLAGS = (Flag("--until", "until", "analyse up to this simulation time only (default: all of it)", metavar="T"),)
+
+
 def add_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("recording", type=Path, help="an MCAP file written by `cocarry record`")
     parser.add_argument("--out", type=Path, default=None, help="output directory (default RUN_report/)")
-    parser.add_argument("--until", type=float, default=None, metavar="T",
-                        help="[s] analyse up to this simulation time only")
+    add_flags(parser, ReportCfg(), FLAGS)
 
 
 def run(args: argparse.Namespace) -> int:
-    m, files = report(args.recording, args.out, args.until)
+    cfg = from_flags(ReportCfg(), args, FLAGS)
+    m, files = report(args.recording, args.out, cfg.until)
     print(table(m))
     print(f"wrote {', '.join(str(f) for f in files)}")
     return 0

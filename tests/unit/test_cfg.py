@@ -2,7 +2,7 @@
 
 The cfgs are discovered by walking the nested dataclasses from the top-level ones (the carrying
 controller's, the simulator service's, which holds the simulator's, the web UI's, and those of
-`cocarry up`, `record`, `replay` and `watch`), so a field added to any
+`cocarry up`, `record`, `replay`, `watch` and `report`), so a field added to any
 of them is checked here without being listed.
 """
 
@@ -39,15 +39,16 @@ from control.carry import CarryCfg
 from services.launcher import UpCfg
 from services.simulator import SimServiceCfg
 from tools.record import RecordCfg, ReplayCfg
+from tools.report import ReportCfg
 from tools.watch import WatchCfg
 from web_ui.app import UiCfg
 
 TOP = {"carry": CarryCfg(), "sim_service": SimServiceCfg(), "ui": UiCfg(), "up": UpCfg(), "record": RecordCfg(),
-       "replay": ReplayCfg(), "watch": WatchCfg()}
+       "replay": ReplayCfg(), "watch": WatchCfg(), "report": ReportCfg()}
 CASES = [pytest.param(top, leaf, id=f"{name}:{leaf.path}") for name, top in TOP.items() for leaf in leaves(top)]
 # the modules that define the project's Cfgs built on the mechanism
 CFG_MODULES = ("control.config", "control.walk_config", "control.carry", "sim.config", "services.simulator",
-               "web_ui.app", "services.launcher", "tools.record", "tools.watch")
+               "web_ui.app", "services.launcher", "tools.record", "tools.watch", "tools.report")
 
 
 def cfg_classes(obj: object) -> set[type]:

@@ -1,4 +1,4 @@
-"""The numeric flags of `cocarry up`, `record`, `replay` and `watch` go through the one
+"""The numeric flags of `cocarry up`, `record`, `replay`, `watch` and `report` go through the one
 configuration mechanism: a bad value is refused naming the flag, the field and its range."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ import pytest
 
 from cfg import from_flags
 from services import launcher
-from tools import record, watch
+from tools import record, report, watch
 
 
 def parser_of(add_args: Callable[[argparse.ArgumentParser], None]) -> argparse.ArgumentParser:
@@ -33,6 +33,9 @@ CASES = [
     (watch.add_args, watch.WatchCfg, watch.FLAGS, ["--every", "0"],
      "--every 0: out of range, must be >= 1; every is an integer in [1, 1e+06] [messages]"),
     (watch.add_args, watch.WatchCfg, watch.FLAGS, ["--duration", "soon"], "--duration soon: not a number"),
+    (report.add_args, report.ReportCfg, report.FLAGS, ["x.mcap", "--until", "-1"],
+     "--until -1: out of range, must be >= 0"),
+    (report.add_args, report.ReportCfg, report.FLAGS, ["x.mcap", "--until", "nan"], "--until nan:"),
 ]
 
 
@@ -48,5 +51,8 @@ def test_defaults_and_good_values_are_read() -> None:
     args = parser_of(record.add_record_args).parse_args(["x.mcap", "--chunk-size", "64", "--flush-interval", "0.2"])
     cfg = from_flags(record.RecordCfg(), args, record.RECORD_FLAGS)
     assert (cfg.chunk_kib, cfg.flush_interval, cfg.duration) == (64, 0.2, 0.0)
+    assert from_flags(report.ReportCfg(), parser_of(report.add_args).parse_args(["x.mcap"]), report.FLAGS).until is None
+    until = parser_of(report.add_args).parse_args(["x.mcap", "--until", "12.5"])
+    assert from_flags(report.ReportCfg(), until, report.FLAGS).until == 12.5
     up = from_flags(launcher.UpCfg(), parser_of(launcher.add_args).parse_args([]), launcher.FLAGS)
     assert (up.ui_port, up.ready_timeout) == (8080, 90.0)
