@@ -16,11 +16,14 @@ One tick:
    stopping body pushes the beam, which the wrists cannot tell from the partner);
 3. the planner (follower FSM, plan, or passive) gives x_d, V and, by eq. (3), x_0;
 4. the walker is commanded v_walk = V + k_c·dz(x - s_walk - (reach_nominal - walk_lead·V)),
-   capped at v_max, zero below v_walk_min. s_walk is the integral of the walk command since the
-   walker last stood, where the body will be: the body trails it by about a step
-   (`control.walking`), and feeding back the body itself would put that lag in the loop, which
-   then oscillates; walk_lead·V lets the command run ahead of the hands so that the lagging body
-   keeps them near mid-reach.
+   capped at v_max, zero below v_walk_min, where V is the planner's velocity or the object's
+   when the object moves the same way faster (a partner faster than the plan); within
+   `reach_push_band` of the reach box's edge the command rises to v_max toward that edge, so
+   that hands at their reach make the body step instead of letting the partner drag it. s_walk
+   is the integral of the walk command since the walker last stood, where the body will be: the
+   body trails it by about a step (`control.walking`), and feeding back the body itself would put
+   that lag in the loop, which then oscillates; walk_lead·V lets the command run ahead of the
+   hands so that the lagging body keeps them near mid-reach.
    It steps as soon as the FSM enters TV (V = ±V_default); the dead band keeps a still leader's
    residual force from making the robot shuffle;
 5. the whole-body IK puts the hands at x and returns the joint targets.
@@ -73,6 +76,10 @@ class CouplingCfg:
     # Walk commands slower than this are zero, so that the walker closes its walk and stands
     # instead of shuffling on with millimetre steps (which it does not stop from).
     v_walk_min: float = num(0.02, ge=0.0, le=0.2, unit="m/s", live=True)
+    # Hands within this of the reach box's edge along the axis make the body step toward that
+    # edge, up to v_max at the edge: there the arms can give no more, so the object (and the
+    # partner pulling it) would otherwise drag the standing or lagging body over; 0 turns it off.
+    reach_push_band: float = num(0.04, ge=0.0, le=0.2, unit="m", live=True)
     lateral_reach: float = num(0.08, ge=0.0, le=0.3, unit="m", live=True)  # hands' box across the axis, about the start
     vertical_reach: float = num(0.08, ge=0.0, le=0.3, unit="m", live=True)  # hands' box in height, about the start
 
@@ -82,10 +89,10 @@ class CouplingCfg:
 
 def _default_controller() -> ControllerCfg:
     """The paper's gains; the FSM sees v low-passed over 0.25 s (each step shakes the object's
-    velocity) and plans no faster than V_default: the hands ride on a body walking at most at
-    `WalkCfg.v_max`, so a faster V only winds x_d up against the reach box."""
+    velocity) and plans no faster than the walker's speed cap: the hands ride on a body walking at
+    most at `WalkCfg.v_max`, so a faster V only winds x_d up against the reach box."""
     c = ControllerCfg()
-    follower = dataclasses.replace(c.follower, v_filter_tau=0.25, V_max=c.follower.V_default)
+    follower = dataclasses.replace(c.follower, v_filter_tau=0.25, V_max=WalkCfg().v_max)
     return dataclasses.replace(c, follower=follower)
 
 
@@ -326,11 +333,16 @@ class CarryController:
             elif law.fsm is FsmState.ZERO:  # the follower's state 0; other planners walk at their V
                 v_start = cfg.controller.follower.v_start
                 V_walk = math.copysign(max(abs(law.v_object) - v_start, 0.0), law.v_object)
+            elif law.V * law.v_object > 0.0 and abs(law.v_object) > abs(law.V):
+                # A partner faster than the plan takes the object ahead of it: the body keeps up
+                # with the object, or the hands run into their reach and the partner drags it.
+                V_walk = law.v_object
             err = law.x - self._s_walk - (self.reach.nominal - c.walk_lead * V_walk)
             dz = math.copysign(max(abs(err) - c.reach_deadband, 0.0), err)
             vx = walk_velocity(V_walk, self.reach.nominal + dz, 0.0, self.reach, cfg.walk.k_c, cfg.walk.v_max)
             if abs(vx) < c.v_walk_min:
                 vx = 0.0
+            vx = self._reach_push(vx, law.x - s_body)
         self._s_walk += vx * self.dt
         self._vx = vx
         if self._supports_key != self._supports_wanted:
@@ -380,6 +392,25 @@ class CarryController:
         return worked
 
     # ------------------------------------------------------------------------------ internals
+
+    def _reach_push(self, vx: float, reach: float) -> float:
+        """The walk command `vx` [m/s] raised toward v_max in the direction of the reach box's
+        edge that the hands (at `reach` from the planned CoM [m]) are within `reach_push_band` of.
+
+        Measured from the planned body, not from s_walk: at the edge the command must not depend
+        on how well the body kept to the command's integral."""
+        c, r, v_max = self.cfg.carry, self.reach, self.cfg.walk.v_max
+        band = c.reach_push_band
+        if band <= 0.0:
+            return vx
+        hi, lo = r.max - c.reach_margin, r.min + c.reach_margin
+        forward = min(max((reach - (hi - band)) / band, 0.0), 1.0)
+        backward = min(max(((lo + band) - reach) / band, 0.0), 1.0)
+        if forward > 0.0:
+            return max(vx, forward * v_max)
+        if backward > 0.0:
+            return min(vx, -backward * v_max)
+        return vx
 
     def _reach_box(self, s_body: float) -> tuple[np.ndarray, np.ndarray]:
         """World box for the hands: the reach (less the margin) along the axis about the planned

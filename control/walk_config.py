@@ -1,9 +1,15 @@
 """Settings of the walking + whole-body IK core (`walking.py`).
 
-Defaults are the values that walk Talos reactively in MuJoCo: 0.8 s single support, 0.25
-double-support ratio, 0.5 start/end ratio, 0.05 m foot lift, 0.17 m feet spacing, 0.02 m ZMP
-margin, about 10 pattern generator timesteps per single support, a 0.18 m/s speed cap and CoM/feet
-task weights of 100.
+Defaults are the values that walk torque-limited Talos reactively in MuJoCo: 0.4 s single
+support, 0.25 double-support ratio (a 0.5 s step), 0.5 start/end ratio, 0.05 m foot lift, 0.17 m
+feet spacing, 0.02 m ZMP margin, about 10 pattern generator timesteps per single support, CoM/feet
+task weights of 100, and a 0.5 m/s speed cap, 0.25 m steps every 0.5 s.
+
+The step period bounds the speed (v_max = max step / step period): a person carries at 0.3-0.5
+m/s, and a body that starts its walk a step behind such a partner catches up only if it can walk
+faster than they do, so the cap sits above the 0.4 m/s the follower is asked to keep up with.
+Short, quick steps rather than long ones: each moves the CoM less far over the sole, so the leg
+torques stay inside their URDF limits.
 
 Live fields are read at each tick or replan; the others only when the walker is built (the placo
 pattern generator and IK tasks are configured once), so they may change only at start-up.
@@ -23,7 +29,7 @@ class WalkCfg:
     dt: float = num(0.005, gt=0.0, le=0.1, unit="s")  # control period (200 Hz)
 
     # Walk pattern generator (placo HumanoidParameters)
-    single_support_duration: float = num(0.8, ge=0.1, le=5.0, unit="s")
+    single_support_duration: float = num(0.4, ge=0.1, le=5.0, unit="s")
     # WPG timesteps per single support (sets the WPG dt)
     single_support_timesteps: int = integer(10, ge=2, le=1000, unit="timesteps")
     # double support duration / single support duration
@@ -39,8 +45,8 @@ class WalkCfg:
     foot_length: float = num(0.20, ge=0.05, le=0.5, unit="m")  # sole length (the simulator's sole box)
     foot_width: float = num(0.12, ge=0.02, le=0.3, unit="m")  # sole width
     zmp_margin: float = num(0.02, ge=0.0, le=0.1, unit="m")
-    max_step_forward: float = num(0.20, ge=0.0, le=0.5, unit="m/step")
-    max_step_backward: float = num(0.20, ge=0.0, le=0.5, unit="m/step")
+    max_step_forward: float = num(0.25, ge=0.0, le=0.5, unit="m/step")
+    max_step_backward: float = num(0.25, ge=0.0, le=0.5, unit="m/step")
     max_step_lateral: float = num(0.05, ge=0.0, le=0.3, unit="m/step")
     max_step_yaw: float = num(0.20, ge=0.0, le=1.0, unit="rad/step")
 
@@ -62,7 +68,7 @@ class WalkCfg:
     # Walk-command law: v_walk = V + k_c (hand_x - trunk_x - reach_nominal), capped
     # Hand-reach correction gain: above 0.5 the correction and the walker's lag form a limit cycle.
     k_c: float = num(0.3, ge=0.0, le=1.0, unit="1/s", live=True)
-    v_max: float = num(0.18, ge=0.0, le=0.5, unit="m/s", live=True)  # forward/backward speed cap
+    v_max: float = num(0.5, ge=0.0, le=1.0, unit="m/s", live=True)  # forward/backward speed cap
     vy_max: float = num(0.05, ge=0.0, le=0.3, unit="m/s", live=True)  # lateral speed cap
     wz_max: float = num(0.2, ge=0.0, le=1.0, unit="rad/s", live=True)  # yaw rate cap
     # Reach limits (hand midpoint minus trunk, along the forward axis) about the initial posture's
