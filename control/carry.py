@@ -19,7 +19,8 @@ One tick:
    capped at v_max, zero below v_walk_min, where V is the planner's velocity or the object's
    when the object moves the same way faster (a partner faster than the plan); within
    `reach_push_band` of the reach box's edge the command rises to v_max toward that edge, so
-   that hands at their reach make the body step instead of letting the partner drag it. s_walk
+   that hands at their reach make the body step instead of letting the partner drag it; the
+   command changes by at most `WalkCfg.a_max` per second. s_walk
    is the integral of the walk command since the walker last stood, where the body will be: the
    body trails it by about a step (`control.walking`), and feeding back the body itself would put
    that lag in the loop, which then oscillates; walk_lead·V lets the command run ahead of the
@@ -89,10 +90,11 @@ class CouplingCfg:
 
 def _default_controller() -> ControllerCfg:
     """The paper's gains; the FSM sees v low-passed over 0.25 s (each step shakes the object's
-    velocity) and plans no faster than the walker's speed cap: the hands ride on a body walking at
-    most at `WalkCfg.v_max`, so a faster V only winds x_d up against the reach box."""
+    velocity) and plans at most 0.4 m/s, a person's brisk carrying pace: the hands ride on a body
+    that trails the plan by about a step, and it catches up only while the plan is slower than
+    its cap (`WalkCfg.v_max`); a faster V only winds x_d up against the reach box."""
     c = ControllerCfg()
-    follower = dataclasses.replace(c.follower, v_filter_tau=0.25, V_max=WalkCfg().v_max)
+    follower = dataclasses.replace(c.follower, v_filter_tau=0.25, V_max=0.4)
     return dataclasses.replace(c, follower=follower)
 
 
@@ -340,9 +342,13 @@ class CarryController:
             err = law.x - self._s_walk - (self.reach.nominal - c.walk_lead * V_walk)
             dz = math.copysign(max(abs(err) - c.reach_deadband, 0.0), err)
             vx = walk_velocity(V_walk, self.reach.nominal + dz, 0.0, self.reach, cfg.walk.k_c, cfg.walk.v_max)
-            if abs(vx) < c.v_walk_min:
-                vx = 0.0
-            vx = self._reach_push(vx, law.x - s_body)
+            target = self._reach_push(vx, law.x - s_body)
+            if abs(target) < c.v_walk_min:
+                target = 0.0
+            dv = cfg.walk.a_max * self.dt
+            vx = min(max(target, self._vx - dv), self._vx + dv)
+            if abs(vx) < c.v_walk_min:  # starts and stops at once from and to v_walk_min
+                vx = math.copysign(c.v_walk_min, target) if target else 0.0
         self._s_walk += vx * self.dt
         self._vx = vx
         if self._supports_key != self._supports_wanted:

@@ -69,6 +69,9 @@ class WalkCfg:
     # Hand-reach correction gain: above 0.5 the correction and the walker's lag form a limit cycle.
     k_c: float = num(0.3, ge=0.0, le=1.0, unit="1/s", live=True)
     v_max: float = num(0.5, ge=0.0, le=1.0, unit="m/s", live=True)  # forward/backward speed cap
+    # Largest change of the forward walk command per second: a walker whose step length jumps
+    # (a partner's sudden pull, the hands reaching their limit) lands off its balance.
+    a_max: float = num(2.0, gt=0.0, le=1e3, unit="m/s²", live=True)
     vy_max: float = num(0.05, ge=0.0, le=0.3, unit="m/s", live=True)  # lateral speed cap
     wz_max: float = num(0.2, ge=0.0, le=1.0, unit="rad/s", live=True)  # yaw rate cap
     # Reach limits (hand midpoint minus trunk, along the forward axis) about the initial posture's
