@@ -79,8 +79,10 @@ class FollowerCfg:
     # the human dyad's 0.6 m/s (IV-B); a walking robot's is its walking speed cap.
     V_max: float = num(0.6, gt=0.0, le=2.0, unit="m/s", live=True)
     v_start: float = num(0.05, gt=0.0, le=1.0, unit="m/s", live=True)  # |v| above this in state 0 is a start
-    # In T0, u below -v_reverse is a reversal (`fsm`); at least v_start, a start the other way.
-    v_reverse: float = num(0.05, gt=0.0, le=1.0, unit="m/s", live=True)
+    # In T0, u below -v_reverse is a reversal (`fsm`): at least v_start, a start the other way.
+    # Twice v_start, so that the object's rebound when the stopping body pushes it back is not
+    # taken for the partner reversing, while a partner who walks back still ends T0 early.
+    v_reverse: float = num(0.1, gt=0.0, le=1.0, unit="m/s", live=True)
     v_brake: float = num(0.06, gt=0.0, le=1.0, unit="m/s", live=True)  # absolute braking threshold on u
     brake_fraction: float = num(0.5, gt=0.0, le=1.0, unit="-", live=True)  # relative braking threshold
     # Time constant of a first-order low-pass on the v the FSM sees [s]; 0 is the paper's raw v.
