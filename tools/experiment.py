@@ -29,6 +29,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from cfg import Flag, add_flags, check, from_flags, num
 from protocol.client import RigClient
 from protocol.keys import CONTROLLER_TELEMETRY, SIM_STATE, check_name
 from protocol.session import ZenohCfg
@@ -46,6 +47,19 @@ GOAL_DELAY = 0.5  # [s] detection delays
 GOAL_EFFORT_RATIO = 0.5  # leader effort under the proactive follower / under the passive one
 
 
+@dataclass(frozen=True)
+class ExperimentCfg:
+    """`cocarry experiment`'s own numbers."""
+
+    ready_timeout: float = num(120.0, gt=0.0, le=3600.0, unit="s")  # wait this long for the services
+
+    def __post_init__(self) -> None:
+        check(self)
+
+
+FLAGS = (Flag("--ready-timeout", "ready_timeout", "wait this long for the services"),)
+
+
 def add_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("name", choices=("paper",), help="the experiment (paper: Section V's transport task)")
     parser.add_argument("--out", type=Path, default=None, help="output directory (default experiment-<time>/)")
@@ -59,7 +73,7 @@ def add_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--stiffness", choices=tuple(ARM_PRESETS), default=None,
                         help="human-arm impedance preset given to the simulator it starts (default: the "
                              "simulator's own, which is `normal`)")
-    parser.add_argument("--ready-timeout", type=float, default=120.0, help="[s] wait for the services")
+    add_flags(parser, ExperimentCfg(), FLAGS)
 
 
 def profile_names(spec: str) -> list[str]:
@@ -313,6 +327,7 @@ def comparison_table(c: dict[str, Any]) -> str:
 
 def run(args: argparse.Namespace) -> int:
     log = setup_logging("experiment")
+    cfg = from_flags(ExperimentCfg(), args, FLAGS)
     names = profile_names(args.profiles)
     opts = ProfileOpts(short=args.short)
     profiles = [build_profile(n, opts) for n in names]
@@ -344,7 +359,7 @@ def run(args: argparse.Namespace) -> int:
             except (TimeoutError, RuntimeError) as exc:
                 raise RuntimeError(f"`cocarry up`: {exc}") from None
         with RigClient(rig, ZenohCfg(connect=(endpoint,))) as client:
-            client.wait_alive(["sim", "controller"], timeout=args.ready_timeout)
+            client.wait_alive(["sim", "controller"], timeout=cfg.ready_timeout)
             if not client.model().lockstep:
                 raise RuntimeError("the simulator runs in real time: the experiment needs `--lockstep` "
                                    "(its runs would not be reproducible)")

@@ -24,6 +24,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from cfg import Flag, add_flags, check, from_flags, num
 from protocol.client import QueryFailed, RigClient
 from protocol.keys import DEFAULT_RIG
 from protocol.messages import SimState
@@ -160,40 +161,58 @@ def format_progress(name: str, p: Progress) -> str:
             f"fsm {p.fsm:<2}" + ("  FALLEN" if p.state.fallen else ""))
 
 
+@dataclass(frozen=True)
+class LeadCfg:
+    """`cocarry lead`'s own numbers (the profile's are `ProfileOpts`)."""
+
+    rate: float = num(100.0, ge=MIN_RATE, le=1000.0, unit="Hz")  # targets per second
+    wait: float = num(30.0, gt=0.0, le=3600.0, unit="s")  # wait this long for the simulator
+
+    def __post_init__(self) -> None:
+        check(self)
+
+
+FLAGS = (
+    Flag("--rate", "rate", "targets per second"),
+    Flag("--wait", "wait", "wait this long for the simulator"),
+)
+PROFILE_FLAGS = (
+    Flag("--distance", "distance", "how far forward (paper 1.5, trapezoid/minjerk 1.0; hit: the push's height, "
+         "0.05); default: the profile's"),
+    Flag("--speed", "speed", "cruise speed (paper 0.15; minjerk: peak speed, 0.15; trapezoid: overrides "
+         "0.6 x --speed-scale); default: the profile's"),
+    Flag("--speed-scale", "speed_scale", "trapezoid: V = 0.6 m/s (a human's) x this"),
+    Flag("--ramp", "ramp", "time to reach the speed from rest"),
+    Flag("--hold-start", "hold_start", "still before moving; default: the profile's"),
+    Flag("--hold-mid", "hold_mid", "still at the far point (paper 0, minjerk 2); default: the profile's"),
+    Flag("--hold-end", "hold_end", "still at the end; default: the profile's"),
+    Flag("--push-time", "push_time", "hit: duration of the push"),
+)
+
+
 def add_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("profile", help=f"one of {', '.join(BUILTIN)}, or csv:FILE (rows t,x,y,z: offsets "
                         "[s, m] from the leader handle's initial position)")
     g = parser.add_argument_group("profile")
-    g.add_argument("--distance", type=float, help="[m] how far forward (paper 1.5, trapezoid/minjerk 1.0; "
-                   "hit: the push's height, 0.05)")
-    g.add_argument("--speed", type=float, help="[m/s] cruise speed (paper 0.15; minjerk: peak speed, 0.15; "
-                   "trapezoid: overrides 0.6 x --speed-scale)")
-    g.add_argument("--speed-scale", type=float, default=1 / 3,
-                   help="trapezoid: V = 0.6 m/s (a human's) x this (default 1/3: 0.2 m/s)")
-    g.add_argument("--ramp", type=float, default=1.0, help="[s] time to reach the speed from rest (default 1)")
-    g.add_argument("--hold-start", type=float, help="[s] still before moving")
-    g.add_argument("--hold-mid", type=float, help="[s] still at the far point (paper 0, minjerk 2)")
-    g.add_argument("--hold-end", type=float, help="[s] still at the end")
-    g.add_argument("--push-time", type=float, default=0.3, help="[s] hit: duration of the push")
+    add_flags(g, ProfileOpts(), PROFILE_FLAGS)
     g.add_argument("--short", action="store_true", help="shorter defaults (tests)")
     g.add_argument("--stiffness", choices=tuple(ARM_PRESETS), default=None,
                    help="human-arm impedance preset; the simulator owns the arm impedance and takes it at "
                         "start-up only (--leader-stiffness/--leader-damping), so this prints how to set it")
     parser.add_argument("--rig", default=DEFAULT_RIG)
-    parser.add_argument("--rate", type=float, default=100.0, help=f"[Hz] targets per second (>= {MIN_RATE:g})")
-    parser.add_argument("--wait", type=float, default=30.0, help="[s] wait this long for the simulator")
+    add_flags(parser, LeadCfg(), FLAGS)
     parser.add_argument("--quiet", action="store_true", help="no status line")
     add_zenoh_args(parser)
 
 
 def opts_from_args(args: argparse.Namespace) -> ProfileOpts:
-    return ProfileOpts(distance=args.distance, speed=args.speed, speed_scale=args.speed_scale, ramp=args.ramp,
-                       hold_start=args.hold_start, hold_mid=args.hold_mid, hold_end=args.hold_end,
-                       push_time=args.push_time, short=args.short)
+    """The profile options the flags set; ValueError naming the flag and the field's range."""
+    return from_flags(ProfileOpts(short=args.short), args, PROFILE_FLAGS)
 
 
 def run(args: argparse.Namespace) -> int:
     log = setup_logging("lead")
+    cfg = from_flags(LeadCfg(), args, FLAGS)
     profile = build_profile(args.profile, opts_from_args(args))
     if args.stiffness:
         arm = ARM_PRESETS[args.stiffness]
@@ -216,7 +235,7 @@ def run(args: argparse.Namespace) -> int:
         log.info("leading rig '%s' with profile %s (%.2f s of simulation time)", args.rig, profile.name,
                  profile.duration)
         try:
-            result = lead(client, profile, rate=args.rate, wait=args.wait, on_progress=show)
+            result = lead(client, profile, rate=cfg.rate, wait=cfg.wait, on_progress=show)
         except (LeadError, QueryFailed) as exc:
             log.error("%s", exc)
             return 1

@@ -27,6 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
+from cfg import check, flag, num
+
 V_HUMAN = 0.6  # [m/s] a human dyad's transport velocity (Section IV-B: "about 0.6 m/s")
 MIN_JERK_PEAK = 1.875  # peak velocity of a minimum-jerk move of distance D in time T is 1.875 D / T
 BUILTIN = ("paper", "trapezoid", "minjerk", "hit")
@@ -183,23 +185,20 @@ Profile = VelocityKnots | MinJerk | Hit | Table
 
 @dataclass(frozen=True)
 class ProfileOpts:
-    """Command-line options of a profile; None takes the profile's default."""
+    """Options of a profile (`cocarry lead`'s flags); None takes the profile's default."""
 
-    distance: float | None = None  # [m] how far forward (the push's height for `hit`)
-    speed: float | None = None  # [m/s] cruise speed (peak speed for `minjerk`)
-    speed_scale: float = 1 / 3  # [-] `trapezoid`: V = 0.6 m/s x speed_scale
-    ramp: float = 1.0  # [s] time to reach the cruise speed from rest
-    hold_start: float | None = None  # [s] still before moving
-    hold_mid: float | None = None  # [s] still at the far point (`paper`, `minjerk`)
-    hold_end: float | None = None  # [s] still at the end
-    push_time: float = 0.3  # [s] `hit`: duration of the push
-    short: bool = False  # shorter defaults (tests, `cocarry experiment --short`)
+    distance: float | None = num(None, gt=0.0, le=100.0, unit="m")  # how far forward (the push's height for `hit`)
+    speed: float | None = num(None, gt=0.0, le=2.0, unit="m/s")  # cruise speed (peak speed for `minjerk`)
+    speed_scale: float = num(1 / 3, gt=0.0, le=3.0, unit="-")  # `trapezoid`: V = 0.6 m/s x speed_scale
+    ramp: float = num(1.0, gt=0.0, le=60.0, unit="s")  # time to reach the cruise speed from rest
+    hold_start: float | None = num(None, ge=0.0, le=3600.0, unit="s")  # still before moving
+    hold_mid: float | None = num(None, ge=0.0, le=3600.0, unit="s")  # still at the far point (`paper`, `minjerk`)
+    hold_end: float | None = num(None, ge=0.0, le=3600.0, unit="s")  # still at the end
+    push_time: float = num(0.3, gt=0.0, le=60.0, unit="s")  # `hit`: duration of the push
+    short: bool = flag(False)  # shorter defaults (tests, `cocarry experiment --short`)
 
-
-def _positive(name: str, value: float, allow_zero: bool = False) -> float:
-    if not math.isfinite(value) or value < 0 or (value == 0 and not allow_zero):
-        raise ValueError(f"--{name.replace('_', '-')}: must be {'>= 0' if allow_zero else '> 0'}, got {value}")
-    return float(value)
+    def __post_init__(self) -> None:
+        check(self)
 
 
 def _pick(value: float | None, default: float) -> float:
@@ -214,12 +213,12 @@ def paper(opts: ProfileOpts = ProfileOpts()) -> VelocityKnots:
     point `distance` ahead; the hand comes back to the start. A `hold_mid` > 0
     stops at the far point instead (then the velocity is no longer four CVPs).
     """
-    D = _positive("distance", _pick(opts.distance, 0.6 if opts.short else 1.5))
-    V = _positive("speed", _pick(opts.speed, 0.15))
-    r = _positive("ramp", opts.ramp)
-    h0 = _positive("hold_start", _pick(opts.hold_start, 2.0 if opts.short else 3.0), True)
-    hm = _positive("hold_mid", _pick(opts.hold_mid, 0.0), True)
-    h1 = _positive("hold_end", _pick(opts.hold_end, 3.0 if opts.short else 4.0), True)
+    D = _pick(opts.distance, 0.6 if opts.short else 1.5)
+    V = _pick(opts.speed, 0.15)
+    r = opts.ramp
+    h0 = _pick(opts.hold_start, 2.0 if opts.short else 3.0)
+    hm = _pick(opts.hold_mid, 0.0)
+    h1 = _pick(opts.hold_end, 3.0 if opts.short else 4.0)
     # distance covered while ramping, over the forward leg: r/2 at each ramp from or to rest, and
     # over the first half of a reversal 2r (1 - 4 S(1/2)) r (r/2 for linear blends, 0.6875 r here)
     _, S_half = _blend(np.array(0.5), smooth=True)
@@ -238,11 +237,11 @@ def paper(opts: ProfileOpts = ProfileOpts()) -> VelocityKnots:
 def trapezoid(opts: ProfileOpts = ProfileOpts()) -> VelocityKnots:
     """One forward move of `distance` with a trapezoidal velocity: linear ramps of `ramp` s to
     V = 0.6 m/s x speed_scale (or `speed`), cruise, linear ramp down."""
-    D = _positive("distance", _pick(opts.distance, 0.5 if opts.short else 1.0))
-    V = _positive("speed", _pick(opts.speed, V_HUMAN * _positive("speed_scale", opts.speed_scale)))
-    r = _positive("ramp", opts.ramp)
-    h0 = _positive("hold_start", _pick(opts.hold_start, 2.0), True)
-    h1 = _positive("hold_end", _pick(opts.hold_end, 3.0), True)
+    D = _pick(opts.distance, 0.5 if opts.short else 1.0)
+    V = _pick(opts.speed, V_HUMAN * opts.speed_scale)
+    r = opts.ramp
+    h0 = _pick(opts.hold_start, 2.0)
+    h1 = _pick(opts.hold_end, 3.0)
     cruise = D / V - r
     if cruise < 0:
         raise ValueError(f"--distance {D} m is too short for a trapezoid at {V:.3g} m/s with --ramp {r} s: "
@@ -252,13 +251,13 @@ def trapezoid(opts: ProfileOpts = ProfileOpts()) -> VelocityKnots:
 
 def minjerk(opts: ProfileOpts = ProfileOpts()) -> MinJerk:
     """Minimum-jerk point-to-point forward `distance` and back; `speed` is the peak speed."""
-    D = _positive("distance", _pick(opts.distance, 0.5 if opts.short else 1.0))
-    V = _positive("speed", _pick(opts.speed, 0.15))
+    D = _pick(opts.distance, 0.5 if opts.short else 1.0)
+    V = _pick(opts.speed, 0.15)
     return MinJerk(
         "minjerk", D, MIN_JERK_PEAK * D / V,
-        hold_start=_positive("hold_start", _pick(opts.hold_start, 2.0), True),
-        hold_mid=_positive("hold_mid", _pick(opts.hold_mid, 2.0), True),
-        hold_end=_positive("hold_end", _pick(opts.hold_end, 3.0), True),
+        hold_start=_pick(opts.hold_start, 2.0),
+        hold_mid=_pick(opts.hold_mid, 2.0),
+        hold_end=_pick(opts.hold_end, 3.0),
     )
 
 
@@ -266,10 +265,10 @@ def hit(opts: ProfileOpts = ProfileOpts()) -> Hit:
     """The hand still, a push of height `distance` (default 5 cm) for `push_time`, still again."""
     return Hit(
         "hit",
-        amplitude=_positive("distance", _pick(opts.distance, 0.05)),
-        push_time=_positive("push_time", opts.push_time),
-        hold_start=_positive("hold_start", _pick(opts.hold_start, 2.0), True),
-        hold_end=_positive("hold_end", _pick(opts.hold_end, 3.0), True),
+        amplitude=_pick(opts.distance, 0.05),
+        push_time=opts.push_time,
+        hold_start=_pick(opts.hold_start, 2.0),
+        hold_end=_pick(opts.hold_end, 3.0),
     )
 
 

@@ -38,17 +38,22 @@ from cfg import (
 from control.carry import CarryCfg
 from services.launcher import UpCfg
 from services.simulator import SimServiceCfg
+from tools.experiment import ExperimentCfg
+from tools.lead import LeadCfg
+from tools.profiles import ProfileOpts
 from tools.record import RecordCfg, ReplayCfg
 from tools.report import ReportCfg
 from tools.watch import WatchCfg
 from web_ui.app import UiCfg
 
 TOP = {"carry": CarryCfg(), "sim_service": SimServiceCfg(), "ui": UiCfg(), "up": UpCfg(), "record": RecordCfg(),
-       "replay": ReplayCfg(), "watch": WatchCfg(), "report": ReportCfg()}
+       "replay": ReplayCfg(), "watch": WatchCfg(), "report": ReportCfg(), "lead": LeadCfg(), "profile": ProfileOpts(),
+       "experiment": ExperimentCfg()}
 CASES = [pytest.param(top, leaf, id=f"{name}:{leaf.path}") for name, top in TOP.items() for leaf in leaves(top)]
 # the modules that define the project's Cfgs built on the mechanism
 CFG_MODULES = ("control.config", "control.walk_config", "control.carry", "sim.config", "services.simulator",
-               "web_ui.app", "services.launcher", "tools.record", "tools.watch", "tools.report")
+               "web_ui.app", "services.launcher", "tools.record", "tools.watch", "tools.report",
+               "tools.lead", "tools.experiment")
 
 
 def cfg_classes(obj: object) -> set[type]:

@@ -127,9 +127,9 @@ def test_hit_is_still_then_a_brief_push_then_still_again():
 
 
 def test_invalid_options_are_refused_naming_the_option():
-    with pytest.raises(ValueError, match="--speed"):
+    with pytest.raises(ValueError, match=r"^speed=0\.0: out of range, must be > 0"):
         paper(ProfileOpts(speed=0.0))
-    with pytest.raises(ValueError, match="--hold-start"):
+    with pytest.raises(ValueError, match=r"^hold_start=-1\.0: out of range, must be >= 0"):
         minjerk(ProfileOpts(hold_start=-1.0))
     with pytest.raises(ValueError, match="unknown profile 'walk'"):
         build_profile("walk")

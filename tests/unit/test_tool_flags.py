@@ -10,7 +10,7 @@ import pytest
 
 from cfg import from_flags
 from services import launcher
-from tools import record, report, watch
+from tools import lead, profiles, record, report, watch
 
 
 def parser_of(add_args: Callable[[argparse.ArgumentParser], None]) -> argparse.ArgumentParser:
@@ -36,6 +36,12 @@ CASES = [
     (report.add_args, report.ReportCfg, report.FLAGS, ["x.mcap", "--until", "-1"],
      "--until -1: out of range, must be >= 0"),
     (report.add_args, report.ReportCfg, report.FLAGS, ["x.mcap", "--until", "nan"], "--until nan:"),
+    (lead.add_args, lead.LeadCfg, lead.FLAGS, ["paper", "--rate", "10"],
+     "--rate 10: out of range, must be >= 50; rate is a number in [50, 1000] [Hz]"),
+    (lead.add_args, profiles.ProfileOpts, lead.PROFILE_FLAGS, ["paper", "--speed", "0"],
+     "--speed 0: out of range, must be > 0; speed is a number in (0, 2] [m/s], or none"),
+    (lead.add_args, profiles.ProfileOpts, lead.PROFILE_FLAGS, ["paper", "--hold-start", "-1"],
+     "--hold-start -1: out of range, must be >= 0"),
 ]
 
 
@@ -56,3 +62,10 @@ def test_defaults_and_good_values_are_read() -> None:
     assert from_flags(report.ReportCfg(), until, report.FLAGS).until == 12.5
     up = from_flags(launcher.UpCfg(), parser_of(launcher.add_args).parse_args([]), launcher.FLAGS)
     assert (up.ui_port, up.ready_timeout) == (8080, 90.0)
+
+
+def test_lead_profile_flags_left_out_keep_the_profiles_defaults() -> None:
+    args = parser_of(lead.add_args).parse_args(["paper", "--speed", "0.2", "--short"])
+    opts = lead.opts_from_args(args)
+    assert (opts.speed, opts.distance, opts.hold_start, opts.short) == (0.2, None, None, True)
+    assert profiles.paper(opts).duration < profiles.paper(profiles.ProfileOpts()).duration
