@@ -76,7 +76,9 @@ def lead(mode: str) -> Run:
             t0 = state.t
             while state.t - t0 < PROFILE.duration and not state.fallen:
                 dx, dy, dz = PROFILE.offset(state.t - t0)
-                client.send_leader((x0 + dx, y0 + dy, z0 + dz), grip=True)
+                # stamped with the state's simulation time: the lockstep simulator applies it on the
+                # next tick, so the run is the same whatever the machine's load
+                client.send_leader((x0 + dx, y0 + dy, z0 + dz), grip=True, t=state.t)
                 state = client.wait_state(timeout=10)
                 run.states.append(state)
                 run.t.append(state.t - t0)
