@@ -115,12 +115,23 @@ def test_commands_that_stop_make_the_robot_hold_and_are_reported(realtime_sim: R
     assert not later.fallen
 
 
-def _run_lockstep(client: RigClient, q: tuple[float, ...], ticks: int) -> list[SimState]:
-    """Answer `ticks` states with `q`, as a lockstep controller would; returns the states."""
+def _run_lockstep(client: RigClient, q: tuple[float, ...], ticks: int, leader: str | None = None) -> list[SimState]:
+    """Answer `ticks` states with `q`, as a lockstep controller would; returns the states.
+
+    With `leader` ("first" or "after"), a scripted leader answers every state too (its target
+    stamped with the state's simulation time, pulling the hand 1 mm further each tick), its answer
+    sent before the controller's or 20 ms after it."""
     pub = client.session.declare_publisher(client.keys.robot_command)
+    x0, y0, z0 = client.model().leader_handle_pos if leader else (0.0, 0.0, 0.0)
     states = [client.wait_state(predicate=lambda s: s.tick == 0, timeout=10)]
     for k in range(ticks):
-        pub.put(encode(RobotCommand(t=states[-1].t, tick=states[-1].tick, q=q)))
+        s = states[-1]
+        if leader == "first":
+            client.send_leader((x0 + 0.001 * k, y0, z0), grip=True, t=s.t)
+        pub.put(encode(RobotCommand(t=s.t, tick=s.tick, q=q)))
+        if leader == "after":
+            time.sleep(0.02)  # long enough for a simulator that does not wait to step without it
+            client.send_leader((x0 + 0.001 * k, y0, z0), grip=True, t=s.t)
         states.append(client.wait_state(predicate=lambda s, k=k: s.tick == k + 1, timeout=10))
     pub.undeclare()
     return states
@@ -152,26 +163,6 @@ def test_lockstep_steps_only_when_answered_and_is_bit_identical_after_reset(rout
         assert stop(proc) == 0
 
 
-def _lead_lockstep(client: RigClient, q: tuple[float, ...], ticks: int, leader_first: bool) -> list[SimState]:
-    """As `_run_lockstep`, with a scripted leader answering every state too (its target stamped
-    with the state's simulation time, pulling the hand 1 mm further each tick), its answer sent
-    before the controller's or 20 ms after it."""
-    pub = client.session.declare_publisher(client.keys.robot_command)
-    x0, y0, z0 = client.model().leader_handle_pos
-    states = [client.wait_state(predicate=lambda s: s.tick == 0, timeout=10)]
-    for k in range(ticks):
-        s = states[-1]
-        if leader_first:
-            client.send_leader((x0 + 0.001 * k, y0, z0), grip=True, t=s.t)
-        pub.put(encode(RobotCommand(t=s.t, tick=s.tick, q=q)))
-        if not leader_first:
-            time.sleep(0.02)  # long enough for a simulator that does not wait to step without it
-            client.send_leader((x0 + 0.001 * k, y0, z0), grip=True, t=s.t)
-        states.append(client.wait_state(predicate=lambda s, k=k: s.tick == k + 1, timeout=10))
-    pub.undeclare()
-    return states
-
-
 def test_a_lockstep_leader_is_applied_on_the_tick_it_answers_whenever_it_arrives(router: str) -> None:
     proc = cocarry("sim", "--rig", "simlead", "--connect", router, "--lockstep")
     client = RigClient("simlead", ZenohCfg(connect=(router,)))
@@ -180,9 +171,9 @@ def test_a_lockstep_leader_is_applied_on_the_tick_it_answers_whenever_it_arrives
         model = client.model()
         q = tuple(model.standing_q)
         client.reset()
-        first = _lead_lockstep(client, q, 40, leader_first=True)
+        first = _run_lockstep(client, q, 40, leader="first")
         client.reset()
-        second = _lead_lockstep(client, q, 40, leader_first=False)
+        second = _run_lockstep(client, q, 40, leader="after")
         for k in range(1, 41):
             # state k comes from the step from state k-1, with the leader's answer to state k-1
             assert first[k].leader_stamp == first[k - 1].t and second[k].leader_stamp == second[k - 1].t
