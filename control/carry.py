@@ -29,6 +29,13 @@ One tick:
    residual force from making the robot shuffle;
 5. the whole-body IK puts the hands at x and returns the joint targets.
 
+The safety stop (`control.safety`) rides on the same path: its latch sees each tick's state
+first; while it is engaged, the planner is `StopPlanner` (x_0 = x, the hands pure dampers along
+the axis) and the walk command's target is zero whatever the forces (the reach push included),
+so the walker finishes its step and stands (it closes its walk at once, without `stop_delay`);
+at the release the mode's planner starts again from
+where the hands are.
+
 The transport axis is the robot's initial heading, which must be a world axis (the reach box of
 `AdmittanceController.step` is per world axis); the simulator's robot faces +x.
 """
@@ -51,10 +58,11 @@ from control.fsm import FsmEvent
 from control.law import AdmittanceController, LawOutput
 from control.planners import FollowerPlanner, LeaderPlanner, PassivePlanner, Planner, StandalonePlanner
 from control.primitives import CvpSequence, Primitive
+from control.safety import SafetyCfg, SafetyInput, SafetyLatch, StopPlanner, StopState, partner_force
 from control.walk_config import WalkCfg
 from control.walking import ReachLimits, RobotState, WalkCommand, WalkingController, walk_velocity
 from protocol.messages import ControllerTelemetry, Support
-from protocol.vocabulary import FsmState, Mode, PrimitiveKind, values
+from protocol.vocabulary import FsmState, Mode, PrimitiveKind, StopCause, values
 
 # The heading may be this far off a world axis [rad] (the reach box is per world axis).
 _AXIS_TOL = math.radians(2.0)
@@ -105,6 +113,7 @@ class CarryCfg:
     controller: ControllerCfg = field(default_factory=_default_controller)
     walk: WalkCfg = field(default_factory=WalkCfg)
     carry: CouplingCfg = field(default_factory=CouplingCfg)
+    safety: SafetyCfg = field(default_factory=SafetyCfg)
 
     def __post_init__(self) -> None:
         check(self)
@@ -175,6 +184,8 @@ class ObsLike(Protocol):
     def wrench_left(self) -> FloatVec: ...
     @property
     def wrench_right(self) -> FloatVec: ...
+    @property
+    def fallen(self) -> bool: ...
 
 
 @dataclass(frozen=True)
@@ -186,6 +197,7 @@ class TickDiagnostics:
     m: float  # [kg] robot's share of the object mass (nan while estimating)
     reach: float  # [m] hands minus planned CoM along the axis
     events: tuple[FsmEvent, ...]  # FSM transitions of this tick
+    stop: StopState  # the safety latch after this tick, with the causes that engaged in it
 
 
 @dataclass(frozen=True)
@@ -241,6 +253,9 @@ class CarryController:
         self.admittance = AdmittanceController(cfg.controller)
         self.admittance.reset(self._p_hands0, self.axis)
         self._plan = _default_plan(cfg.controller)
+        self.safety = SafetyLatch(cfg.safety)
+        self._stopped = False  # the StopPlanner is in charge
+        self._mode = cfg.carry.mode
         self.set_mode(cfg.carry.mode)
         # Where the walker takes the trunk along the axis: the integral of the walk command since
         # it last stood (the body trails it by about a step and stops within half a step of it).
@@ -256,7 +271,8 @@ class CarryController:
 
     @property
     def mode(self) -> Mode:
-        return self.admittance.planner.mode
+        """The mode asked for: its planner plans unless the safety stop is engaged."""
+        return self._mode
 
     def _set_reach(self, walk: WalkCfg) -> None:
         n = self._reach_nominal
@@ -268,8 +284,9 @@ class CarryController:
         check_live(self.cfg, cfg)
         self.cfg = cfg
         self.admittance.set_cfg(cfg.controller)
-        self.walker.cfg = cfg.walk
+        self.walker.cfg = self._walk_cfg()
         self._set_reach(cfg.walk)
+        self.safety.cfg = cfg.safety
 
     def _planner_for(self, mode: Mode) -> Planner:
         c = self.cfg.controller
@@ -288,7 +305,9 @@ class CarryController:
             mode = Mode(mode)  # a name from outside data may not be a Mode
         except ValueError:
             raise ValueError(f"mode={mode!r}: must be one of {', '.join(values(Mode))}") from None
-        self.admittance.set_planner(self._planner_for(mode))
+        self._mode = mode
+        if not self._stopped:
+            self.admittance.set_planner(self._planner_for(mode))
 
     def set_plan(self, primitives: Sequence[tuple[PrimitiveKind, float, float]], start: bool = True) -> float:
         """Set the CVP sequence of the standalone and leader modes; returns its duration [s].
@@ -306,6 +325,29 @@ class CarryController:
             self.set_mode(self.mode)
         return self._plan.duration
 
+    # ------------------------------------------------------------------------ the safety stop
+
+    def estop(self, engaged: bool, cause: StopCause = StopCause.OPERATOR) -> StopState:
+        """Engage the stop for `cause` (the operator's emergency stop by default), or release
+        the latch (`SafetyLatch.release`: a protective cause whose condition is still present
+        stays); returns the latch."""
+        stop = self.safety.engage(cause) if engaged else self.safety.release()
+        self._sync_stop(stop)
+        return stop
+
+    def _sync_stop(self, stop: StopState) -> None:
+        """Hand the hands to the StopPlanner while `stop` is engaged, back to the mode's after."""
+        if stop.engaged != self._stopped:
+            self._stopped = stop.engaged
+            self.admittance.set_planner(StopPlanner() if stop.engaged else self._planner_for(self._mode))
+            self.walker.cfg = self._walk_cfg()
+
+    def _walk_cfg(self) -> WalkCfg:
+        """The walker's settings: while stopped it closes its walk at the first zero command
+        (no `stop_delay`), so that it finishes the step it is in and stands."""
+        walk = self.cfg.walk
+        return dataclasses.replace(walk, stop_delay=0.0) if self._stopped else walk
+
     # ------------------------------------------------------------------------------ the tick
 
     def step(self, obs: ObsLike) -> TickOutput:
@@ -313,6 +355,13 @@ class CarryController:
         cfg, wc, a = self.cfg, self.walker, self.axis
         wl, wr = obs.wrench_left, obs.wrench_right
         F_meas = np.array([wl[0] + wr[0], wl[1] + wr[1], wl[2] + wr[2]], dtype=float)
+        v_beam = obs.beam_vel
+        stop = self.safety.step(SafetyInput(
+            fallen=bool(obs.fallen),
+            F_partner=partner_force(F_meas, self.admittance.admittance.m, cfg.controller.admittance.g),
+            v_beam=math.sqrt(v_beam[0] ** 2 + v_beam[1] ** 2 + v_beam[2] ** 2),
+        ), self.dt)
+        self._sync_stop(stop)
         s_body = float(a @ wc.p_world_com_target)
         box = self._reach_box(s_body)
         # A walker closing its walk (zero command, still stepping) pushes the beam with its own
@@ -343,7 +392,7 @@ class CarryController:
             dz = math.copysign(max(abs(err) - c.reach_deadband, 0.0), err)
             vx = walk_velocity(V_walk, self.reach.nominal + dz, 0.0, self.reach, cfg.walk.k_c, cfg.walk.v_max)
             target = self._reach_push(vx, law.x - s_body)
-            if abs(target) < c.v_walk_min:
+            if abs(target) < c.v_walk_min or stop.engaged:  # stopped: stand, whatever the forces
                 target = 0.0
             dv = cfg.walk.a_max * self.dt
             vx = min(max(target, self._vx - dv), self._vx + dv)
@@ -376,6 +425,8 @@ class CarryController:
             walk_vx=vx,
             hands_pos=(float(law.x_world[0]), float(law.x_world[1]), float(law.x_world[2])),
             supports=self._supports,
+            estop=stop.engaged,
+            estop_causes=stop.causes,
         )
         diagnostics = TickDiagnostics(
             saturated=law.saturated,
@@ -383,6 +434,7 @@ class CarryController:
             m=law.m,
             reach=law.x - s_body,
             events=law.events,
+            stop=stop,
         )
         return TickOutput(q, telemetry, diagnostics)
 

@@ -1,5 +1,6 @@
 """A small client of protocol v1: open a session on a rig, read the model, stream states and
-telemetry, send leader targets, switch mode, set config, send a plan, reset.
+telemetry, send leader targets, switch mode, set config, send a plan, reset, engage or release
+the emergency stop.
 
     with RigClient(rig="default") as c:
         model = c.model()
@@ -25,6 +26,7 @@ from protocol.messages import (
     ConfigReply,
     ControllerTelemetry,
     ErrorReport,
+    EstopReply,
     LeaderHand,
     ModeReply,
     PauseReply,
@@ -117,6 +119,16 @@ class RigClient:
     def set_mode(self, mode: Mode | str, timeout: float = 5.0) -> Mode:
         """Switch the controller's planner (`controller/mode?set=`); returns the mode now on."""
         return self._query(self.keys.controller_mode, ModeReply, {"set": str(mode)}, timeout=timeout).mode
+
+    def estop(self, engaged: bool = True, timeout: float = 5.0) -> EstopReply:
+        """Engage the controller's emergency stop (`controller/estop?set=true`) or release it
+        (`engaged` False); the reply says whether a stop is still engaged, and why."""
+        return self._query(self.keys.controller_estop, EstopReply, {"set": str(bool(engaged)).lower()},
+                           timeout=timeout)
+
+    def estop_state(self, timeout: float = 5.0) -> EstopReply:
+        """Whether the controller's safety stop is engaged, and why (`controller/estop`)."""
+        return self._query(self.keys.controller_estop, EstopReply, timeout=timeout)
 
     def config(self, timeout: float = 5.0) -> dict[str, float]:
         return dict(self._query(self.keys.controller_config, ConfigReply, timeout=timeout).params)

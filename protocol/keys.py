@@ -21,6 +21,7 @@ CONTROLLER_TELEMETRY = "controller/telemetry"
 CONTROLLER_MODE = "controller/mode"
 CONTROLLER_CONFIG = "controller/config"
 CONTROLLER_PLAN = "controller/plan"
+CONTROLLER_ESTOP = "controller/estop"
 ERRORS = "errors"
 ALIVE = "alive"
 
@@ -112,6 +113,10 @@ class RigKeys:
     @property
     def controller_plan(self) -> str:
         return self.key(CONTROLLER_PLAN)
+
+    @property
+    def controller_estop(self) -> str:
+        return self.key(CONTROLLER_ESTOP)
 
     def errors(self, service: str = "*") -> str:
         return self.key(f"{ERRORS}/{service}")

@@ -25,7 +25,7 @@ import numpy as np
 from msgspec import Meta
 from msgspec.structs import astuple, force_setattr
 
-from protocol.vocabulary import FootSide, FsmState, Mode, PrimitiveKind, values
+from protocol.vocabulary import FootSide, FsmState, Mode, PrimitiveKind, StopCause, values
 
 PROTOCOL_VERSION = 1  # the `v` of every message, written first
 MAX_VECTOR_LEN = 512
@@ -35,6 +35,7 @@ MAX_T = 1e10  # [s] time stamps past the year 2286 (wall clock) are refused as n
 MODES = values(Mode)
 FSM_STATES = values(FsmState)
 PRIMITIVE_KINDS = values(PrimitiveKind)
+STOP_CAUSES = values(StopCause)
 
 _DBL_MAX = sys.float_info.max
 Float = Annotated[float, Meta(ge=-_DBL_MAX, le=_DBL_MAX)]  # any finite float
@@ -47,6 +48,7 @@ Vec3 = Annotated[tuple[Float, ...], Meta(min_length=3, max_length=3)]
 Vec6 = Annotated[tuple[Float, ...], Meta(min_length=6, max_length=6)]
 Quat = Annotated[tuple[Annotated[float, Meta(ge=-1.0, le=1.0)], ...], Meta(min_length=4, max_length=4)]
 Texts = Annotated[tuple[Text, ...], Meta(max_length=MAX_VECTOR_LEN)]
+StopCauses = Annotated[tuple[StopCause, ...], Meta(max_length=len(StopCause))]  # latched causes, first engaged first
 
 
 class Item(msgspec.Struct, frozen=True):
@@ -172,6 +174,8 @@ class ControllerTelemetry(Message, frozen=True):
     walk_vx: Float = 0.0  # [m/s] walking velocity command
     hands_pos: Vec3 = (0.0, 0.0, 0.0)  # [m] admittance output x (3-axis)
     supports: Annotated[tuple[Support, ...], Meta(max_length=MAX_LIST_LEN)] = ()  # current and planned footprints
+    estop: bool = False  # the safety stop is engaged: standing, the hands pure dampers along the axis
+    estop_causes: StopCauses = ()  # why, while engaged
 
 
 class ModeReply(Message, frozen=True):
@@ -179,6 +183,14 @@ class ModeReply(Message, frozen=True):
 
     t: Time
     mode: Mode
+
+
+class EstopReply(Message, frozen=True):
+    """`controller/estop` reply (`?set=true|false`): whether the safety stop is engaged, and why."""
+
+    t: Time
+    engaged: bool
+    causes: StopCauses = ()
 
 
 class ConfigReply(Message, frozen=True):
@@ -234,6 +246,7 @@ MESSAGE_OF_KEY: dict[str, type[Message]] = {
     "controller/mode": ModeReply,
     "controller/config": ConfigReply,
     "controller/plan": Plan,
+    "controller/estop": EstopReply,
 }
 
 
@@ -273,6 +286,13 @@ def _items(x: Any) -> tuple[Any, ...]:
     return x if x.__class__ is tuple else tuple(x)
 
 
+def _enums(cls: type) -> Callable[[Any], tuple[Any, ...]]:
+    def convert(x: Any) -> tuple[Any, ...]:
+        return x if x.__class__ is tuple and all(v.__class__ is cls for v in x) else tuple(map(cls, x))
+
+    return convert
+
+
 def _float_map(x: Any) -> dict[str, float]:
     if all(n.__class__ is str and v.__class__ is float for n, v in x.items()):
         return x
@@ -296,6 +316,8 @@ def _conversion(field: msgspec.inspect.Field) -> _Conversion:
     if isinstance(t, mi.StrType):
         return field.name, str, _as_given
     if isinstance(t, mi.VarTupleType):
+        if isinstance(t.item_type, mi.EnumType):
+            return field.name, None, _enums(t.item_type.cls)
         item = type(t.item_type)
         return field.name, None, {mi.FloatType: _floats, mi.BoolType: _bools, mi.StrType: _texts}.get(item, _items)
     if isinstance(t, mi.DictType):

@@ -1,5 +1,5 @@
 """The names the wire and the control core share: controller modes, the follower FSM's states
-(Section IV-B), motion-primitive kinds (Section IV-A) and foot sides.
+(Section IV-B), motion-primitive kinds (Section IV-A), safety-stop causes and foot sides.
 
 Each is a `StrEnum`: inside the program it is a type (`FsmState.TV is not "TV"` to a type
 checker), on the wire and in text (`str`, f-strings, logs) it is the string the protocol
@@ -35,6 +35,15 @@ class PrimitiveKind(StrEnum):
 
     CHANGE = "change"  # change to V within T
     STAY = "stay"  # stay at V for T
+
+
+class StopCause(StrEnum):
+    """Why the controller's safety stop is engaged (`control.safety`)."""
+
+    OPERATOR = "operator"  # the emergency stop: controller/estop, `cocarry estop`, the UI's button
+    FALLEN = "fallen"  # the robot has fallen
+    FORCE = "force"  # the partner's force stayed above its limit
+    BEAM_SPEED = "beam_speed"  # the beam moved faster than its limit
 
 
 class FootSide(StrEnum):

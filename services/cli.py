@@ -33,6 +33,7 @@ COMMANDS: dict[str, Command] = {
     "ui": Command("web_ui.app", "run the viser web UI"),
     "watch": Command("tools.watch", "print live decoded messages and per-key rates"),
     "lead": Command("tools.lead", "lead the robot from a scripted profile"),
+    "estop": Command("tools.estop", "engage the controller's emergency stop (--release lets it follow again)"),
     "record": Command("tools.record", "record every message of a rig into an MCAP file",
                       add_args="add_record_args", run="run_record"),
     "replay": Command("tools.record", "republish a recording", add_args="add_replay_args", run="run_replay"),

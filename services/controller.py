@@ -1,7 +1,8 @@
 """`cocarry controller`: the controller service. A thin zenoh shell around `CarryController`.
 
 Reads `sim/state`, answers each tick with `robot/command` and `controller/telemetry`, and serves
-`controller/mode`, `controller/config` and `controller/plan`. Slow work (walking replans) runs
+`controller/mode`, `controller/config`, `controller/plan` and `controller/estop` (the safety
+stop: a protective stop's cause also goes to `errors/controller`). Slow work (walking replans) runs
 after the tick's command is out, so it never delays a tick. Re-initialises when the simulator's
 ticks restart (a reset or a new simulator) and, when itself restarted, picks up from the current
 `sim/state`.
@@ -15,13 +16,14 @@ import time
 import msgspec
 import zenoh
 
-from control.carry import CarryCfg, CarryController, apply_updates, params
+from control.carry import CarryCfg, CarryController, TickOutput, apply_updates, params
 from protocol.client import QueryFailed, RigClient
 from protocol.codec import ProtocolError, decode, encode
 from protocol.keys import DEFAULT_RIG
 from protocol.messages import (
     ConfigReply,
     ControllerTelemetry,
+    EstopReply,
     ModeReply,
     Plan,
     PlanReply,
@@ -30,7 +32,7 @@ from protocol.messages import (
     SimState,
 )
 from protocol.session import ZenohCfg, add_zenoh_args, zenoh_cfg_from_args
-from protocol.vocabulary import Mode, PrimitiveKind, values
+from protocol.vocabulary import Mode, PrimitiveKind, StopCause, values
 from robot.description import load_description
 from services.runtime import Inbox, LatestSlot, Received, Service, reply, reply_error, setup_logging
 
@@ -75,7 +77,7 @@ class ControllerService:
         self.states: LatestSlot[Received] = LatestSlot()
         self.queries: Inbox[zenoh.Query] = Inbox(maxlen=64)
         self.svc.subscribe(keys.sim_state, self.states.put)
-        for key in (keys.controller_mode, keys.controller_config, keys.controller_plan):
+        for key in (keys.controller_mode, keys.controller_config, keys.controller_plan, keys.controller_estop):
             self.svc.queryable(key, self.queries)
         self.command_pub = self.svc.publisher(keys.robot_command)
         self.telemetry_pub = self.svc.publisher(keys.controller_telemetry)
@@ -84,6 +86,8 @@ class ControllerService:
         self.last_tick = -1
         self.t_sim = 0.0  # [s] simulation time of the last answered state
         self.plan: tuple[tuple[PrimitiveKind, float, float], ...] = ()
+        # the safety latch's causes: kept across a re-initialisation (a reset releases no stop)
+        self.stop_causes: tuple[StopCause, ...] = ()
 
     # -- set-up -----------------------------------------------------------------------------
     def _fetch_model(self) -> SimModel | None:
@@ -105,6 +109,8 @@ class ControllerService:
             self.core.set_mode(self.mode)
         if self.plan:
             self.core.set_plan(self.plan)
+        for cause in self.stop_causes:
+            self.core.estop(True, cause)
         self.log.info("controller initialised from sim/state tick %d in %.2f s (mode %s)", state.tick,
                       time.perf_counter() - t0, self.mode)
 
@@ -119,6 +125,8 @@ class ControllerService:
                     self._config_query(query, t)
                 elif suffix == "controller/plan":
                     self._plan_query(query, t)
+                elif suffix == "controller/estop":
+                    self._estop_query(query, t)
             except (ValueError, ProtocolError) as exc:
                 reason = exc.reason if isinstance(exc, ProtocolError) else str(exc)
                 field = f"field '{exc.field}': " if isinstance(exc, ProtocolError) and exc.field else ""
@@ -164,6 +172,34 @@ class ControllerService:
         self.log.info("plan of %d primitives (%.1f s) accepted", len(prims), duration)
         reply(query, PlanReply(t=t, ok=True, n=len(prims), duration=float(duration)))
 
+    def _estop_query(self, query: zenoh.Query, t: float) -> None:
+        """`?set=true` engages the operator's stop, `?set=false` releases the latch (a protective
+        cause whose condition is still present stays); the reply says what is engaged now."""
+        value = query.parameters.get("set")
+        if value is not None:
+            if value not in ("true", "false"):
+                raise ValueError(f"parameter 'set': {value!r} is not true or false")
+            before = self.stop_causes
+            if self.core is not None:
+                self.stop_causes = self.core.estop(value == "true").causes
+            elif value == "true":
+                self.stop_causes = tuple(dict.fromkeys((*before, StopCause.OPERATOR)))
+            else:
+                self.stop_causes = ()  # no state yet: nothing but the request to judge it by
+            if self.stop_causes != before:
+                self.log.warning("safety stop %s", f"engaged ({', '.join(self.stop_causes)})"
+                                 if self.stop_causes else "released")
+            elif value == "false" and self.stop_causes:
+                self.log.warning("safety stop release refused: %s still present", ", ".join(self.stop_causes))
+        reply(query, EstopReply(t=t, engaged=bool(self.stop_causes), causes=self.stop_causes))
+
+    def _track_stop(self, out: TickOutput, t: float) -> None:
+        """Publish each protective stop's cause on `errors/controller` and remember the latch."""
+        stop = out.diagnostics.stop
+        for trip in stop.trips:
+            self.svc.report(self.svc.keys.controller_estop, trip.reason, t)
+        self.stop_causes = stop.causes
+
     # -- loop -------------------------------------------------------------------------------
     def run(self) -> None:
         self.svc.install_signal_handlers()
@@ -194,6 +230,7 @@ class ControllerService:
             # the numpy array as it is: the encoder converts float arrays in C
             self.command_pub.put(encode(RobotCommand(t=state.t, tick=state.tick, q=out.q_target)))  # type: ignore[arg-type]
             self.telemetry_pub.put(encode(with_cycle_ms(out.telemetry, cycle_ms)))
+            self._track_stop(out, state.t)
             self.last_tick = state.tick
             self.t_sim = state.t
             failed = self.core.walker.n_failed_plans

@@ -25,7 +25,7 @@ from protocol.vocabulary import FsmState, Mode
 mi = msgspec.inspect
 ALL_MESSAGES = [
     m.SimState, m.SimModel, m.ResetReply, m.PauseReply, m.RobotCommand, m.LeaderHand,
-    m.ControllerTelemetry, m.ModeReply, m.ConfigReply, m.Plan, m.PlanReply, m.ErrorReport,
+    m.ControllerTelemetry, m.ModeReply, m.ConfigReply, m.Plan, m.PlanReply, m.ErrorReport, m.EstopReply,
 ]
 
 
@@ -57,7 +57,8 @@ def _strategy(t: mi.Type) -> st.SearchStrategy:
         n, item = t.min_length if t.min_length == t.max_length else None, t.item_type
         default_max = {mi.BoolType: 10, mi.StructType: 8}.get(type(item), 40)
         items = st.text(max_size=20) if isinstance(item, mi.StrType) else _strategy(item)
-        return st.lists(items, min_size=n or 0, max_size=n or default_max).map(tuple)
+        longest = default_max if t.max_length is None else min(default_max, t.max_length)
+        return st.lists(items, min_size=n or 0, max_size=n or longest).map(tuple)
     if isinstance(t, mi.DictType):
         return st.dictionaries(st.text(min_size=1, max_size=20), _strategy(t.value_type), max_size=10)
     if isinstance(t, mi.StructType):
@@ -149,6 +150,9 @@ def representative_messages() -> list[tuple[str, object]]:
         ("ControllerTelemetry_defaults", m.ControllerTelemetry(
             t=0, tick=0, mode="passive", fsm="0", x=0, x_d=0, x_0=0, X=0, xdot=0, v_d=0, V=0, F=0, F_passive=0,
             cycle_ms=0)),
+        ("ControllerTelemetry_estop", m.ControllerTelemetry(
+            t=20.0, tick=4000, mode="follower", fsm="0", x=1.09, x_d=1.09, x_0=1.09, X=1.09, xdot=0.0, v_d=0.0,
+            V=0.0, F=-0.5, F_passive=-0.5, cycle_ms=0.9, estop=True, estop_causes=("operator", "force"))),
         ("ModeReply", m.ModeReply(t=4.0, mode="standalone")),
         ("ConfigReply", m.ConfigReply(t=5.0, params={"k_xy": 40.0, "b_xy": 60, "follower.T": 0.5, "V_default": -0.2})),
         ("ConfigReply_empty", m.ConfigReply(t=5.0, params={})),
@@ -158,6 +162,8 @@ def representative_messages() -> list[tuple[str, object]]:
         ("PlanReply", m.PlanReply(t=6.5, ok=True, n=3, duration=8.0)),
         ("ErrorReport", m.ErrorReport(t=7.0, service="sim", key="cocarry/default/robot/command",
                                       reason="field 'q': expected 32 elements, got 31 " + "·" * 20)),
+        ("EstopReply", m.EstopReply(t=8.0, engaged=True, causes=("fallen", "operator"))),
+        ("EstopReply_released", m.EstopReply(t=8.5, engaged=False)),
     ]
 
 
