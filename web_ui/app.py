@@ -14,7 +14,8 @@ publishes):
   hands the arbiter's `Refuse`/`MoveGizmo` decisions and a `LeaderStatus` to the view loop
   (`from_leader`) and each `Publish` to `sent` (the latency clock); it touches no viser handle;
 - the *worker* (`_worker`) runs the queries that can block (a `Query` from `jobs`) and puts each
-  `Answer` on `answers`; it owns nothing else;
+  `Answer` on `answers`; it owns nothing else. A second one serves `urgent`, the e-stop's
+  queries, which the panel's callback puts there itself: a stop never waits behind a reset;
 - the *view loop* (`_view_loop`, the main thread, 30 Hz) owns everything viser shows and what it
   is computed from: the `Scene` (the gizmo included) and the `Panel` handles, the viser clients'
   notifications, `Health`, `History`, the model, the last state and telemetry, the last
@@ -55,6 +56,7 @@ from web_ui.panel import Panel, set_value
 from web_ui.requests import (
     Answer,
     Disconnect,
+    Estop,
     GizmoEvent,
     Home,
     LeaderInput,
@@ -160,6 +162,7 @@ class App:
         self.to_leader: Inbox[LeaderInput] = Inbox(1024)  # drained by the leader thread
         self.leader_wake = threading.Event()
         self.jobs: queue.Queue[Query | None] = queue.Queue()  # drained by the worker; None stops it
+        self.urgent: queue.Queue[Query | None] = queue.Queue()  # the e-stop's, drained by a worker of its own
         # the leader thread's: read by `run` only once that thread has ended
         self._published = 0
         # the view loop's
@@ -224,6 +227,8 @@ class App:
         """The panel's callbacks: the grip goes straight to the leader thread, the rest to the view loop."""
         if isinstance(item, SetGrip):
             self._to_leader(item)
+        elif isinstance(item, Estop):
+            self.urgent.put(item)
         else:
             self.requests.put(item)
 
@@ -243,12 +248,14 @@ class App:
                 return c.reset(timeout=10.0)
             case Pause(paused):
                 return c.pause(paused, timeout=3.0)
+            case Estop(engaged):
+                return c.estop(engaged, timeout=3.0)
             case _:
                 assert_never(q)
 
-    def _worker(self) -> None:
+    def _worker(self, jobs: queue.Queue[Query | None]) -> None:
         while True:
-            q = self.jobs.get()
+            q = jobs.get()
             if q is None:
                 return
             try:
@@ -381,6 +388,12 @@ class App:
                     self.panel.sim_status.content = f"pause failed: {_reason(a.error)}"
                 else:
                     self.panel.set_paused(bool(a.value))
+            case Estop(engaged):
+                if failed:
+                    word = "E-STOP" if engaged else "release"
+                    self.panel.estop_status.content = f"**{word} failed:** {_reason(a.error)}"
+                else:
+                    self.panel.set_estop(a.value.engaged, a.value.causes)
             case _:
                 assert_never(a.query)
 
@@ -398,6 +411,8 @@ class App:
                 self.jobs.put(Pause(not self.panel.paused))
             case SetGrip():
                 self._to_leader(req)
+            case Estop():
+                self.urgent.put(req)
             case _:
                 assert_never(req)
 
@@ -451,7 +466,8 @@ class App:
     def _update_panel(self) -> None:
         p, h = self.panel, self.health
         if self.tel is not None:
-            set_value(p.fsm, f"{self.tel.fsm} · {self.tel.mode}")
+            set_value(p.fsm, f"{self.tel.fsm} · {self.tel.mode}" + (" · STOPPED" if self.tel.estop else ""))
+            p.set_estop(self.tel.estop, self.tel.estop_causes)
             if p.mode.value != self.tel.mode and time.monotonic() - self._mode_request_wall > 2.0:
                 set_value(p.mode, self.tel.mode)  # changed elsewhere (another tab, `cocarry` CLI)
         if self.state is not None and self.state.paused != p.paused:
@@ -531,7 +547,8 @@ class App:
         try:
             self._start_server()
             self._subscribe()
-            threads = [threading.Thread(target=self._worker, name="ui-worker", daemon=True),
+            threads = [threading.Thread(target=self._worker, args=(self.jobs,), name="ui-worker", daemon=True),
+                       threading.Thread(target=self._worker, args=(self.urgent,), name="ui-estop", daemon=True),
                        threading.Thread(target=self._leader_loop, name="ui-leader", daemon=True)]
             for t in threads:
                 t.start()
@@ -542,6 +559,7 @@ class App:
         finally:
             self.stop.set()
             self.jobs.put(None)
+            self.urgent.put(None)
             for t in threads:
                 t.join(timeout=3.0)
             s = self.health.latency.stats_ms("drag")

@@ -15,13 +15,28 @@ import viser
 import viser.uplot as uplot
 
 from protocol.messages import FSM_STATES, MODES
-from protocol.vocabulary import Mode
+from protocol.vocabulary import Mode, StopCause
 from web_ui.history import FIGURES, Figure
-from web_ui.requests import PanelInput, Reset, SetGrip, SetMode, SetParam, TogglePause
+from web_ui.requests import Estop, PanelInput, Reset, SetGrip, SetMode, SetParam, TogglePause
 
 SERIES_COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd")
 FSM_COLORS = {"0": "#7f7f7f", "TV": "#ff7f0e", "V": "#17becf", "T0": "#bcbd22"}
 PAPER_PARAMS = ("k", "b", "m", "T", "V_default")  # the paper's symbols, shown first
+
+
+def estop_markdown(engaged: bool, causes: tuple[StopCause, ...]) -> str:
+    """The safety stop in words: what stopped the robot, or that it follows."""
+    if not engaged:
+        return "following (**E-STOP** stops it)"
+    return f"**STOPPED**: {', '.join(STOP_CAUSE_TEXT.get(c, str(c)) for c in causes) or 'engaged'}"
+
+
+STOP_CAUSE_TEXT = {
+    StopCause.OPERATOR: "e-stop pressed",
+    StopCause.FALLEN: "the robot has fallen",
+    StopCause.FORCE: "force over its limit",
+    StopCause.BEAM_SPEED: "beam speed over its limit",
+}
 
 
 def set_value(handle: Any, value: object) -> None:
@@ -69,6 +84,12 @@ class Panel:
         with gui.add_folder("Controller"):
             self.fsm = gui.add_text("FSM", "—", disabled=True, hint="Finite-state machine state (Sec. IV) · mode")
             self.mode = gui.add_dropdown("mode", MODES, initial_value=MODES[0])
+        with gui.add_folder("Safety stop"):
+            self.estop = gui.add_button("E-STOP", color="red", icon=viser.Icon.HAND_STOP,
+                                        hint="controller/estop: the robot finishes its step and stands; "
+                                             "its hands become dampers (latching)")
+            self.release = gui.add_button("Release", disabled=True, hint="follow again from where the robot stands")
+            self.estop_status = gui.add_markdown("_waiting for controller/telemetry_")
         with gui.add_folder("Simulator"):
             self.reset = gui.add_button("Reset", hint="sim/reset: back to the initial scene")
             self.pause = gui.add_button("Pause", hint="sim/pause")
@@ -98,6 +119,14 @@ class Panel:
         def _(event: viser.GuiEvent) -> None:
             if event.client_id is not None:
                 self._submit(SetGrip(event.client_id, bool(self.grip.value)))
+
+        @self.estop.on_click
+        def _(event: viser.GuiEvent) -> None:
+            self._submit(Estop(True))
+
+        @self.release.on_click
+        def _(event: viser.GuiEvent) -> None:
+            self._submit(Estop(False))
 
         @self.reset.on_click
         def _(event: viser.GuiEvent) -> None:
@@ -157,6 +186,11 @@ class Panel:
     def revert_param(self, name: str) -> None:
         if name in self.params and name in self.param_values:
             set_value(self.params[name], self.param_values[name])
+
+    def set_estop(self, engaged: bool, causes: tuple[StopCause, ...]) -> None:
+        """Show the safety stop; Release is offered only while it is engaged."""
+        self.estop_status.content = estop_markdown(engaged, causes)
+        self.release.disabled = not engaged
 
     def set_paused(self, paused: bool) -> None:
         self.paused = paused

@@ -2,7 +2,7 @@
 matched on type by the loop that drains them (see `web_ui.app` for who owns which inbox).
 
 - `PanelInput`: a person's input in the panel, from viser's callback threads (`SetGrip` goes to
-  the leader thread, the rest to the view loop);
+  the leader thread, `Estop` straight to the e-stop worker, the rest to the view loop);
 - `Query`: a blocking query the view loop hands the worker, which answers with an `Answer`;
 - `LeaderInput`: a drag, a grip, a tab gone, a new start point, for the leader thread;
 - `LeaderStatus`: what the leader thread tells the view loop to show (with the arbiter's
@@ -64,6 +64,14 @@ class TogglePause:
 
 
 @dataclass(frozen=True)
+class Estop:
+    """Engage (`engaged`) or release the controller's safety stop (the panel's E-STOP and Release
+    buttons: two buttons, so that pressing E-STOP never releases, whatever the panel last showed)."""
+
+    engaged: bool
+
+
+@dataclass(frozen=True)
 class SetGrip:
     """The grip checkbox changed in tab `client_id`."""
 
@@ -71,8 +79,8 @@ class SetGrip:
     grip: bool
 
 
-PanelInput = SetMode | SetParam | Reset | TogglePause | SetGrip
-Query = ReadModel | ReadConfig | SetMode | SetParam | Reset | Pause
+PanelInput = SetMode | SetParam | Reset | TogglePause | SetGrip | Estop
+Query = ReadModel | ReadConfig | SetMode | SetParam | Reset | Pause | Estop
 
 
 @dataclass(frozen=True)

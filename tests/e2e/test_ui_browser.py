@@ -1,6 +1,6 @@
 """The web UI end to end: `cocarry up` (router, simulator, controller, UI) and one headless Chromium
-page driving it as a person would: drag the leader's handle, switch the mode in the panel, survive
-bad payloads, stop leading when the tab closes.
+page driving it as a person would: drag the leader's handle, switch the mode in the panel, press
+E-STOP and Release, survive bad payloads, stop leading when the tab closes.
 
 Software WebGL is slow (a mouse step of a drag takes seconds on two cores), so the whole module
 shares one set of services and one page, and a drag has few steps. Tests run in file order.
@@ -161,6 +161,19 @@ def test_mode_is_switched_from_the_panel(rig: Rig) -> None:
     assert c.set_mode("follower") == "follower"
     _wait(lambda: "follower" in page.evaluate(INPUT_VALUES_JS), 20.0, "the mode selector showing follower",
           poll=0.5)
+
+
+def test_the_estop_button_stops_the_robot_and_release_lets_it_follow(rig: Rig) -> None:
+    page, c = rig.page, rig.client
+    page.get_by_role("button", name="E-STOP").click(force=True)
+    tel = c.wait_telemetry(timeout=20.0, predicate=lambda t: t.estop)
+    assert tel.estop_causes == ("operator",)
+    _wait(lambda: "STOPPED: e-stop pressed" in page.inner_text("body"), 20.0, "the panel showing the stop",
+          poll=0.5)
+    page.screenshot(path=str(rig.artifacts / "ui-estop.png"))
+    page.get_by_role("button", name="Release").click(force=True)  # enabled with the STOPPED text
+    assert not c.wait_telemetry(timeout=20.0, predicate=lambda t: not t.estop).estop_causes
+    _wait(lambda: "following" in page.inner_text("body"), 20.0, "the panel showing the release", poll=0.5)
 
 
 def test_bad_payloads_are_refused_and_the_ui_keeps_working(rig: Rig) -> None:
