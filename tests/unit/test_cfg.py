@@ -51,8 +51,8 @@ TOP = {"carry": CarryCfg(), "sim_service": SimServiceCfg(), "ui": UiCfg(), "up":
        "experiment": ExperimentCfg()}
 CASES = [pytest.param(top, leaf, id=f"{name}:{leaf.path}") for name, top in TOP.items() for leaf in leaves(top)]
 # the modules that define the project's Cfgs built on the mechanism
-CFG_MODULES = ("control.config", "control.walk_config", "control.carry", "control.safety", "sim.config", "services.simulator",
-               "web_ui.app", "services.launcher", "tools.record", "tools.watch", "tools.report",
+CFG_MODULES = ("control.config", "control.walk_config", "control.carry", "control.safety", "sim.config",
+               "services.simulator", "web_ui.app", "services.launcher", "tools.record", "tools.watch", "tools.report",
                "tools.lead", "tools.experiment")
 
 
