@@ -1,6 +1,6 @@
 """The safety stop over zenoh, against the real simulator in lockstep: `controller/estop` and
-`cocarry estop [--release|--status]`, a refused `?set=`, and a protective stop whose cause reaches
-`errors/controller` and the telemetry.
+`cocarry estop [--release|--status]`, a refused `?set=`, the latch kept across a simulator reset,
+and a protective stop whose cause reaches `errors/controller` and the telemetry.
 
 The force limit is lowered to 20 N through `controller/config`, and the leader pulls a robot the
 operator has stopped: its arm pulls 350 N/m × its 0.3 m lead, about 100 N, and the force falls
@@ -95,6 +95,10 @@ def test_estop_query_cli_and_protective_stop(rig) -> None:
     tel = client.wait_telemetry(timeout=30, predicate=lambda m: m.estop)
     assert tel.estop_causes == (StopCause.OPERATOR,)
     assert estop_cli(router, "--status").stdout.strip() == "safety stop engaged (operator)"
+    assert client.reset()  # a reset releases no stop: the controller re-initialised on the new ticks keeps it
+    after = client.wait_telemetry(timeout=30, predicate=lambda m: m.tick < tel.tick)
+    assert after.estop and after.estop_causes == (StopCause.OPERATOR,)
+    beam_x0 = client.wait_state().beam_pos[0]
 
     assert client.set_config(F_limit=20.0)["F_limit"] == 20.0
     leader = Leader(client, client.model().leader_handle_pos)
