@@ -33,8 +33,7 @@ The safety stop (`control.safety`) rides on the same path: its latch sees each t
 first; while it is engaged, the planner is `StopPlanner` (x_0 = x, the hands pure dampers along
 the axis) and the walk command's target is zero whatever the forces (the reach push included),
 so the walker finishes its step and stands (it closes its walk at once, without `stop_delay`);
-at the release the mode's planner starts again from
-where the hands are.
+at the release the mode's planner starts again from where the hands are.
 
 The transport axis is the robot's initial heading, which must be a world axis (the reach box of
 `AdmittanceController.step` is per world axis); the simulator's robot faces +x.

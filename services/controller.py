@@ -1,9 +1,9 @@
 """`cocarry controller`: the controller service. A thin zenoh shell around `CarryController`.
 
 Reads `sim/state`, answers each tick with `robot/command` and `controller/telemetry`, and serves
-`controller/mode`, `controller/config`, `controller/plan` and `controller/estop` (the safety
-stop: a protective stop's cause also goes to `errors/controller`). Slow work (walking replans) runs
-after the tick's command is out, so it never delays a tick. Re-initialises when the simulator's
+`controller/mode`, `controller/config`, `controller/plan` and `controller/estop` (the safety stop;
+a protective stop's cause also goes to `errors/controller`). Slow work (walking replans) runs after
+the tick's command is out, so it never delays a tick. Re-initialises when the simulator's
 ticks restart (a reset or a new simulator) and, when itself restarted, picks up from the current
 `sim/state`.
 """

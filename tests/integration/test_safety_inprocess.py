@@ -118,8 +118,8 @@ def test_a_release_resumes_following_from_where_the_robot_stands(estop_run):
 
 def test_a_force_above_the_limit_for_longer_than_t_limit_is_a_protective_stop():
     """The leader's hand jumps 0.6 m ahead of a standing robot, with an arm that may pull up to
-    400 N: the pull goes over 140 N for longer than 0.2 s (the robot then falls, stopped or not:
-    it cannot take such a yank)."""
+    400 N: the pull goes over 140 N for longer than 0.2 s. The robot then falls, stopped or not (it
+    cannot take such a yank), and the next tick adds the fall to the causes."""
     cfg = SimCfg()
     sim = Simulator(dataclasses.replace(cfg, leader=dataclasses.replace(cfg.leader, max_force=400.0)))
     sim.reset()
@@ -134,3 +134,7 @@ def test_a_force_above_the_limit_for_longer_than_t_limit_is_a_protective_stop():
     run_start = max(j for j in range(i + 1) if not over[j]) + 1
     assert i - run_start == n  # ... and tripped on the first tick past t_limit, not later
     assert all(t.out.telemetry.estop and StopCause.FORCE in t.out.telemetry.estop_causes for t in ticks[i:])
+    assert ticks[-1].fallen  # the loop ends at the fall
+    fall = cc.step(sim.state()).diagnostics.stop
+    assert [t.cause for t in fall.trips] == [StopCause.FALLEN] and "fallen" in fall.trips[0].reason
+    assert fall.causes[0] is StopCause.FORCE and StopCause.FALLEN in fall.causes
