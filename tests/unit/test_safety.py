@@ -10,6 +10,8 @@ from __future__ import annotations
 import math
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from cfg import CfgError
 from control.carry import CarryCfg, apply_updates, params
@@ -112,3 +114,34 @@ def test_the_stop_planner_is_a_pure_damper_from_where_the_hands_are():
     out = p.step(PlannerObs(x=1.2, v=0.15, F=-10.0), DT)
     assert out.x_0 == 1.2 and out.x_d == 1.2  # eq. (1) with x_0 = x: F = -b·v
     assert out.V == 0.0 and out.v_d == 0.0 and out.a_d == 0.0
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(st.booleans(), st.sampled_from([0.0, 100.0, 141.0, 500.0]), st.sampled_from([0.0, 2.0]),
+                          st.sampled_from(["tick", "engage", "release"])), max_size=150))
+def test_the_latch_trips_only_on_held_conditions_and_never_releases_a_present_one(steps):
+    cfg = SafetyCfg()
+    latch, n = SafetyLatch(cfg), round(cfg.t_limit / DT)
+    seen: list[SafetyInput] = []
+    for fallen, F, v, action in steps:
+        if action == "engage":
+            assert StopCause.OPERATOR in latch.engage().causes
+            continue
+        if action == "release":  # what stays: the latched causes whose condition holds at the last tick
+            before, last = set(latch.state.causes), seen[-1] if seen else SafetyInput(False, 0.0, 0.0)
+            present = {cause for cause, holds in ((StopCause.FALLEN, last.fallen),
+                                                  (StopCause.FORCE, last.F_partner > cfg.F_limit),
+                                                  (StopCause.BEAM_SPEED, last.v_beam > cfg.v_beam_limit)) if holds}
+            assert set(latch.release().causes) == before & present
+            continue
+        inp = SafetyInput(fallen, F, v)
+        seen.append(inp)
+        stop = latch.step(inp, DT)
+        assert stop.engaged == bool(stop.causes) and len(set(stop.causes)) == len(stop.causes)
+        for trip in stop.trips:
+            if trip.cause is StopCause.FORCE:
+                assert len(seen) > n and all(s.F_partner > cfg.F_limit for s in seen[-n - 1:])
+            if trip.cause is StopCause.BEAM_SPEED:
+                assert len(seen) > n and all(s.v_beam > cfg.v_beam_limit for s in seen[-n - 1:])
+            if trip.cause is StopCause.FALLEN:
+                assert fallen
