@@ -35,7 +35,6 @@ MAX_T = 1e10  # [s] time stamps past the year 2286 (wall clock) are refused as n
 MODES = values(Mode)
 FSM_STATES = values(FsmState)
 PRIMITIVE_KINDS = values(PrimitiveKind)
-STOP_CAUSES = values(StopCause)
 
 _DBL_MAX = sys.float_info.max
 Float = Annotated[float, Meta(ge=-_DBL_MAX, le=_DBL_MAX)]  # any finite float

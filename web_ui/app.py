@@ -389,9 +389,11 @@ class App:
                 else:
                     self.panel.set_paused(bool(a.value))
             case Estop(engaged):
-                if failed:
-                    word = "E-STOP" if engaged else "release"
-                    self.panel.estop_status.content = f"**{word} failed:** {_reason(a.error)}"
+                if failed:  # every tab is told, until someone closes the notice: the robot may not be stopped
+                    title = "E-STOP FAILED" if engaged else "Release failed"
+                    for client in (self.server.get_clients().values() if self.server else ()):
+                        client.add_notification(title, _reason(a.error), color="red")
+                    self.log.error("%s: %s", title, a.error)
                 else:
                     self.panel.set_estop(a.value.engaged, a.value.causes)
             case _:

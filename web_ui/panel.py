@@ -189,8 +189,10 @@ class Panel:
 
     def set_estop(self, engaged: bool, causes: tuple[StopCause, ...]) -> None:
         """Show the safety stop; Release is offered only while it is engaged."""
-        self.estop_status.content = estop_markdown(engaged, causes)
-        self.release.disabled = not engaged
+        text = estop_markdown(engaged, causes)
+        if text != self.estop_status.content:  # the panel refreshes at 5 Hz: send changes only
+            self.estop_status.content = text
+            self.release.disabled = not engaged
 
     def set_paused(self, paused: bool) -> None:
         self.paused = paused
