@@ -110,10 +110,15 @@ def test_estop_query_cli_and_protective_stop(rig) -> None:
         tel = client.wait_telemetry(timeout=30, predicate=lambda m: StopCause.FORCE in m.estop_causes)
         assert tel.estop_causes == (StopCause.OPERATOR, StopCause.FORCE)
 
-        leader.dx = client.wait_state().beam_pos[0] - beam_x0  # the leader holds the beam where it is
-        client.wait_state(timeout=60, predicate=lambda s: abs(s.leader_force[0]) < 5.0)
-        released = estop_cli(router, "--release")
-        assert released.returncode == 0 and released.stdout.strip() == "safety stop released", released
+        def release_once_the_leader_holds_the_beam() -> subprocess.CompletedProcess | None:
+            leader.dx = client.wait_state().beam_pos[0] - beam_x0  # where the beam is now
+            client.wait_state(timeout=60, predicate=lambda s: abs(s.leader_force[0]) < 5.0
+                              and abs(s.beam_vel[0]) < 0.02)
+            done = estop_cli(router, "--release")  # refused (status 1) if the beam moved on meanwhile
+            return done if done.returncode == 0 else None
+
+        released = wait_for(release_once_the_leader_holds_the_beam, timeout=120)
+        assert released.stdout.strip() == "safety stop released", released
         tel = client.wait_telemetry(timeout=30, predicate=lambda m: not m.estop)
         assert tel.estop_causes == ()
         assert not client.wait_state(timeout=30).fallen
