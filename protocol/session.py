@@ -1,11 +1,17 @@
 """Opening a zenoh session the zenoh way: an optional JSON5 file, then `--mode`, `--connect`,
 `--listen` overrides; multicast scouting off and loopback by default.
+
+Listening beyond loopback is refused unless the session's configuration file secures it (TLS,
+user-password authentication and an access control list, as `cocarry up --secure` writes) or
+`--insecure` says so: anyone who reaches an open zenoh port can publish `robot/command`.
 """
 
 from __future__ import annotations
 
 import argparse
+import ipaddress
 import json
+import logging
 import re
 import threading
 from dataclasses import dataclass
@@ -18,6 +24,35 @@ DEFAULT_ROUTER_ENDPOINT = "tcp/127.0.0.1:7447"
 MODES = ("client", "peer", "router")
 PEER_LOOPBACK_ENDPOINT = "tcp/127.0.0.1:0"
 _ENDPOINT_RE = re.compile(r"^(tcp|udp|tls|quic|ws|unixsock-stream)/\S+$")
+_ENCRYPTED = ("tls", "quic")  # the link protocols that authenticate the router and encrypt
+
+
+def is_loopback_host(host: str) -> bool:
+    """True for `localhost` and loopback addresses (127.0.0.0/8, ::1, bracketed or not); False
+    for anything else: a wildcard (0.0.0.0, ::), an interface's address or another host name."""
+    h = host.strip()
+    if h.startswith("[") and h.endswith("]"):
+        h = h[1:-1]
+    if h.lower() == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(h).is_loopback
+    except ValueError:
+        return False
+
+
+def is_loopback_endpoint(endpoint: str) -> bool:
+    """True when a zenoh endpoint can only be reached from this machine: `PROTO/HOST:PORT` with a
+    loopback HOST (`tcp/127.0.0.1:7447`, `tls/[::1]:7447`, `tcp/localhost:7447`), or a Unix
+    socket; the endpoint's `?config` and `#metadata` parts are ignored."""
+    proto, sep, rest = endpoint.partition("/")
+    if not sep:
+        return False
+    if proto == "unixsock-stream":
+        return True
+    address = re.split(r"[?#]", rest, maxsplit=1)[0]
+    host, sep, port = address.rpartition(":")
+    return bool(sep and port) and is_loopback_host(host)
 
 
 @dataclass(frozen=True)
@@ -29,6 +64,8 @@ class ZenohCfg:
     listen: tuple[str, ...] = ()
     config_file: Path | None = None
     multicast_scouting: bool = False
+    insecure: bool = False  # listen beyond loopback without the file securing it
+
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -41,21 +78,38 @@ class ZenohCfg:
                     )
         if self.config_file is not None and not Path(self.config_file).is_file():
             raise ValueError(f"--zenoh-config: file {str(self.config_file)!r} does not exist")
+        if not self.insecure and (open_ := self.exposed()):
+            why = ("is not TLS (the configuration file secures TLS endpoints only)" if self._secured_file()
+                   else "is reachable from other machines, where anyone could drive the robot")
+            raise ValueError(
+                f"--listen: {open_[0]} {why}; run the rig with `cocarry up --secure DIR`, listen on "
+                "loopback (tcp/127.0.0.1:PORT), or pass --insecure to listen there anyway"
+            )
+
+    def exposed(self) -> list[str]:
+        """The listen endpoints reachable from other machines and not secured by the configuration
+        file (TLS endpoints of a file with user-password authentication and access control)."""
+        outside = [e for e in self.listen if not is_loopback_endpoint(e)]
+        if outside and self._secured_file():
+            outside = [e for e in outside if e.partition("/")[0] not in _ENCRYPTED]
+        return outside
+
+    def _secured_file(self) -> bool:
+        if self.config_file is None:
+            return False
+        conf = _load(self.config_file)
+        return (json.loads(conf.get_json("transport/auth/usrpwd/dictionary_file")) is not None
+                and json.loads(conf.get_json("access_control/enabled")) is True
+                and json.loads(conf.get_json("access_control/default_permission")) == "deny")
 
     def to_zenoh(self) -> zenoh.Config:
-        if self.config_file is not None:
-            try:
-                conf = zenoh.Config.from_file(str(self.config_file))
-            except Exception as exc:
-                raise ValueError(f"--zenoh-config: {self.config_file}: {exc}") from None
-        else:
-            conf = zenoh.Config()
+        conf = _load(self.config_file) if self.config_file is not None else zenoh.Config()
         conf.insert_json5("mode", json.dumps(self.mode))
         if self.connect:
             conf.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
         if self.listen:
             conf.insert_json5("listen/endpoints", json.dumps(list(self.listen)))
-        elif self.mode != "client" and self.config_file is None:
+        elif self.mode != "client":
             # zenoh's default for a peer or router is every interface (tcp/[::]:...): loopback
             # unless told otherwise (a peer takes any free port; others learn it by gossip)
             conf.insert_json5("listen/endpoints", json.dumps([PEER_LOOPBACK_ENDPOINT]))
@@ -63,42 +117,93 @@ class ZenohCfg:
         return conf
 
 
+def _load(path: Path) -> zenoh.Config:
+    try:
+        return zenoh.Config.from_file(str(path))
+    except Exception as exc:
+        raise ValueError(f"--zenoh-config: {path}: {exc}") from None
+
+
+def _endpoints(conf: zenoh.Config, what: str, mode: str) -> tuple[str, ...]:
+    """`connect` or `listen` endpoints a configuration sets itself (a list, or one per mode);
+    () where it leaves zenoh's default."""
+    value = json.loads(conf.get_json(f"{what}/endpoints"))
+    if value == json.loads(zenoh.Config().get_json(f"{what}/endpoints")):
+        return ()
+    if isinstance(value, dict):
+        value = value.get(mode) or []
+    return tuple(str(e) for e in value)
+
+
 def add_zenoh_args(parser: argparse.ArgumentParser, default_mode: str = "client") -> None:
     g = parser.add_argument_group("zenoh")
-    g.add_argument("--mode", choices=MODES, default=default_mode, help="zenoh session mode")
+    g.add_argument("--mode", choices=MODES, default=None,
+                   help=f"zenoh session mode (default: the --zenoh-config file's, else {default_mode})")
     g.add_argument("--connect", action="append", metavar="ENDPOINT",
-                   help=f"endpoint to connect to (repeatable; default {DEFAULT_ROUTER_ENDPOINT})")
-    g.add_argument("--listen", action="append", metavar="ENDPOINT", help="endpoint to listen on (repeatable)")
-    g.add_argument("--zenoh-config", type=Path, metavar="FILE.json5", help="zenoh JSON5 configuration file")
+                   help="endpoint to connect to (repeatable; default: the --zenoh-config file's, else "
+                        f"{DEFAULT_ROUTER_ENDPOINT})")
+    g.add_argument("--listen", action="append", metavar="ENDPOINT",
+                   help="endpoint to listen on (repeatable; default: the --zenoh-config file's, else loopback "
+                        "for a peer)")
+    g.add_argument("--zenoh-config", type=Path, metavar="FILE.json5",
+                   help="zenoh JSON5 configuration file (e.g. DIR/<role>.json5 from `cocarry up --secure DIR`); "
+                        "the flags above override it")
     g.add_argument("--multicast-scouting", action="store_true",
                    help="enable multicast scouting (off by default)")
+    g.add_argument("--insecure", action="store_true",
+                   help="allow listening beyond loopback without TLS and credentials: anyone who reaches the "
+                        "port can drive the robot")
+    parser.set_defaults(zenoh_default_mode=default_mode)
+
+
+def resolve_zenoh_cfg(*, config_file: Path | None, mode: str | None, connect: list[str] | None,
+                      listen: list[str] | None, default_mode: str = "client",
+                      default_listen: tuple[str, ...] = (), multicast_scouting: bool = False,
+                      insecure: bool = False) -> ZenohCfg:
+    """The session a process's flags describe: the configuration file's mode and endpoints, each
+    overridden by its flag when given; then the defaults (a client connects to
+    `DEFAULT_ROUTER_ENDPOINT`)."""
+    conf = None
+    if config_file is not None:
+        if not Path(config_file).is_file():
+            raise ValueError(f"--zenoh-config: file {str(config_file)!r} does not exist")
+        conf = _load(config_file)
+    file_mode = json.loads(conf.get_json("mode")) if conf is not None else None
+    m = mode or file_mode or default_mode
+    c = tuple(connect) if connect else (_endpoints(conf, "connect", m) if conf is not None else ())
+    if not c and m == "client" and conf is None:
+        c = (DEFAULT_ROUTER_ENDPOINT,)
+    ls = tuple(listen) if listen else (_endpoints(conf, "listen", m) if conf is not None else ())
+    return ZenohCfg(mode=m, connect=c, listen=ls or default_listen, config_file=config_file,
+                    multicast_scouting=multicast_scouting, insecure=insecure)
 
 
 def zenoh_cfg_from_args(args: argparse.Namespace) -> ZenohCfg:
-    connect = tuple(args.connect) if args.connect else ()
-    if not connect and args.mode == "client":
-        connect = (DEFAULT_ROUTER_ENDPOINT,)
-    return ZenohCfg(
-        mode=args.mode,
-        connect=connect,
-        listen=tuple(args.listen or ()),
-        config_file=args.zenoh_config,
-        multicast_scouting=args.multicast_scouting,
-    )
+    return resolve_zenoh_cfg(config_file=args.zenoh_config, mode=args.mode, connect=args.connect,
+                             listen=args.listen, default_mode=args.zenoh_default_mode,
+                             multicast_scouting=args.multicast_scouting, insecure=args.insecure)
 
 
 class Unreachable(ConnectionError):
-    """No zenoh node answered at any of the endpoints a session had to connect to."""
+    """No zenoh node answered at any of the endpoints a session had to connect to (or, on TLS,
+    one refused this session's certificate authority or credentials: zenoh says the same)."""
 
     def __init__(self, endpoints: tuple[str, ...], reason: str) -> None:
-        super().__init__(f"no zenoh router answers at {', '.join(endpoints) or '(no endpoint)'}")
+        where = ', '.join(endpoints) or '(no endpoint)'
+        refused = (" (or it refused this session's certificate authority or credentials)"
+                   if any(e.partition("/")[0] in _ENCRYPTED for e in endpoints) else "")
+        super().__init__(f"no zenoh router answers at {where}{refused}")
         self.endpoints = endpoints
         self.reason = reason  # zenoh's own words
 
 
 def open_session(cfg: ZenohCfg) -> zenoh.Session:
     """Open a session as `cfg` says; raise `Unreachable` when a client finds none of its
-    `connect` endpoints (zenoh tries each once, then gives up)."""
+    `connect` endpoints (zenoh tries each once, then gives up). Listening beyond loopback
+    without security (`--insecure`) is logged as a warning."""
+    for endpoint in cfg.exposed():
+        logging.getLogger("cocarry.zenoh").warning(
+            "listening on %s without --secure: anyone who can reach this port can drive the robot", endpoint)
     try:
         return zenoh.open(cfg.to_zenoh())
     except zenoh.ZError as exc:

@@ -28,6 +28,8 @@ class Command:
 COMMANDS: dict[str, Command] = {
     "up": Command("services.launcher", "start the router, simulator, controller and web UI; print the UI address"),
     "router": Command("services.router", "run a zenoh router (a Python session in router mode)"),
+    "secure-init": Command("services.security", "make (or reuse) a secured rig's CA, certificates, credentials "
+                           "and per-role zenoh configurations in DIR"),
     "sim": Command("services.simulator", "run the MuJoCo simulator service"),
     "controller": Command("services.controller", "run the controller service (admittance + FSM + walking)"),
     "ui": Command("web_ui.app", "run the viser web UI"),
