@@ -1,6 +1,7 @@
 # cocarry as containers: a zenoh router (official image) and the three services built from the
 # repository's Dockerfile, each connecting to the router by endpoint. The UI is published on
-# 127.0.0.1 only: anyone who reaches its port can lead the robot.
+# 127.0.0.1 only: anyone who reaches its port can lead the robot. Inside its container the UI binds
+# every interface so that the published port reaches it, hence its `--insecure`.
 name: cocarry
 
 x-service: &service
@@ -31,6 +32,6 @@ services:
 
   ui:
     <<: *service
-    command: ["ui", "--rig", "default", "--connect", "tcp/router:7447", "--host", "0.0.0.0", "--port", "8080"]
+    command: ["ui", "--rig", "default", "--connect", "tcp/router:7447", "--host", "0.0.0.0", "--insecure", "--port", "8080"]
     ports:
       - "127.0.0.1:8080:8080"

@@ -1,6 +1,10 @@
 """`cocarry up`: start the zenoh router, then the simulator, the controller and (unless
 `--headless`) the web UI as child processes connected to it; wait for their liveliness tokens;
 print the UI address; stop them all on Ctrl-C or SIGTERM, leaving no process behind.
+
+`--secure DIR` runs the rig behind zenoh's own security (`services.security`): the router on TLS
+with passwords and access control, each service a client of it with its role's configuration.
+Without it, listening beyond loopback (`--listen`, `--ui-host`) needs `--insecure`.
 """
 
 from __future__ import annotations
@@ -11,11 +15,13 @@ import signal
 import subprocess
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from cfg import Flag, add_flags, check, from_flags, integer, num
 from protocol.client import QueryFailed, RigClient
 from protocol.keys import DEFAULT_RIG, check_name
-from protocol.session import DEFAULT_ROUTER_ENDPOINT, ZenohCfg
+from protocol.session import DEFAULT_ROUTER_ENDPOINT, ZenohCfg, is_loopback_endpoint, is_loopback_host
+from services import security
 from services.processes import cocarry_argv, spawn, wait_port
 from services.runtime import setup_logging, stop_on_signals
 
@@ -44,13 +50,24 @@ def add_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--lockstep", action="store_true",
                         help="the simulator steps only when the controller answers (deterministic)")
     parser.add_argument("--rig", default=DEFAULT_RIG, help="rig name (keys live under cocarry/<rig>/)")
-    parser.add_argument("--listen", default=DEFAULT_ROUTER_ENDPOINT, metavar="ENDPOINT",
-                        help=f"the router's endpoint (default {DEFAULT_ROUTER_ENDPOINT})")
-    parser.add_argument("--ui-host", default="127.0.0.1", help="web UI bind address (default 127.0.0.1)")
-    parser.add_argument("--service-mode", choices=("client", "peer"), default="peer",
-                        help="zenoh mode of the services: peers (default) find each other through the "
+    parser.add_argument("--listen", default=None, metavar="ENDPOINT",
+                        help=f"the router's endpoint (default {DEFAULT_ROUTER_ENDPOINT}, with --secure "
+                             f"{security.DEFAULT_SECURE_ENDPOINT}); beyond loopback it needs --secure or --insecure")
+    parser.add_argument("--ui-host", default="127.0.0.1",
+                        help="web UI bind address (default 127.0.0.1); any other needs --insecure: the UI has no "
+                             "login, and anyone who reaches it can lead the robot")
+    parser.add_argument("--service-mode", choices=("client", "peer"), default=None,
+                        help="zenoh mode of the services: peers (the default) find each other through the "
                              "router and then talk directly, on loopback (one hop less per message); "
-                             "clients send everything through the router")
+                             "clients send everything through the router (the only mode under --secure)")
+    parser.add_argument("--secure", type=Path, default=None, metavar="DIR",
+                        help="run behind zenoh's security: the router on TLS with user-password authentication "
+                             "and access control, the services as its clients; DIR receives (first use) or "
+                             "holds (later ones) the CA, certificates, credentials and one zenoh client "
+                             "configuration per role (DIR/<role>.json5)")
+    parser.add_argument("--insecure", action="store_true",
+                        help="allow --listen or --ui-host beyond loopback without --secure: anyone who reaches "
+                             "the port can drive the robot")
     parser.add_argument("--no-router", action="store_true",
                         help="connect to a router already listening on --listen instead of starting one")
     add_flags(parser, UpCfg(), FLAGS)
@@ -87,8 +104,8 @@ class Child:
 
 def _endpoint_host_port(endpoint: str) -> tuple[str, int]:
     proto, _, addr = endpoint.partition("/")
-    if proto != "tcp":
-        raise ValueError(f"--listen: only tcp endpoints are supported by `cocarry up`, got {endpoint!r}")
+    if proto not in ("tcp", "tls"):
+        raise ValueError(f"--listen: only tcp and tls endpoints are supported by `cocarry up`, got {endpoint!r}")
     host, _, port = addr.rpartition(":")
     try:
         return host.strip("[]"), int(port)
@@ -116,26 +133,86 @@ def stop_children(children: list[Child], log) -> None:
                 log.warning("%s did not stop on %s", c.name, sig.name)
 
 
+def listen_endpoint(args: argparse.Namespace) -> str:
+    """The router's endpoint, checked: TLS under --secure; loopback otherwise, unless --insecure."""
+    if args.secure is not None:
+        listen = args.listen or security.DEFAULT_SECURE_ENDPOINT
+        security.split_tls_endpoint(listen)
+        if args.service_mode == "peer":
+            raise ValueError("--service-mode peer: under --secure the services are clients of the router, "
+                             "since peers talking directly would bypass its access control")
+        return listen
+    listen = args.listen or DEFAULT_ROUTER_ENDPOINT
+    if not is_loopback_endpoint(listen) and not args.insecure:
+        raise ValueError(f"--listen: {listen} is reachable from other machines, where anyone could drive the "
+                         "robot; pass --secure DIR (TLS, passwords, access control), or --insecure to listen "
+                         "there anyway")
+    return listen
+
+
+def check_ui_host(args: argparse.Namespace) -> None:
+    if not args.headless and not is_loopback_host(args.ui_host) and not args.insecure:
+        raise ValueError(f"--ui-host: {args.ui_host!r} is not a loopback address, and the UI has no login: "
+                         "anyone who reaches it could lead the robot; pass --insecure to bind it anyway")
+
+
 def plan_children(args: argparse.Namespace) -> list[Child]:
     """The processes `cocarry up` starts, in order (none started yet)."""
-    common = ["--rig", args.rig, "--connect", args.listen, "--mode", args.service_mode]
+    listen = listen_endpoint(args)
+    if args.secure is not None:
+        return secure_plan(args, security.SecureDir(args.secure.absolute()))
+    insecure = ["--insecure"] if args.insecure else []
+    common = ["--rig", args.rig, "--connect", listen, "--mode", args.service_mode or "peer"]
     children: list[Child] = []
     if not args.no_router:
-        children.append(Child("router", cocarry_argv("router", "--listen", args.listen)))
+        children.append(Child("router", cocarry_argv("router", "--listen", listen, *insecure)))
     lockstep = ["--lockstep"] if args.lockstep else []
     children.append(Child("sim", cocarry_argv("sim", *common, *lockstep, *args.sim_arg)))
     children.append(Child("controller", cocarry_argv("controller", *common, *args.controller_arg)))
     if not args.headless:
         children.append(Child("ui", cocarry_argv("ui", *common, "--port", str(args.ui_port), "--host",
-                                                 args.ui_host, *args.ui_arg)))
+                                                 args.ui_host, *insecure, *args.ui_arg)))
     return children
+
+
+def secure_plan(args: argparse.Namespace, d: security.SecureDir) -> list[Child]:
+    """The processes of a secured rig: the router with `DIR/router.json5`, each service a client
+    of it with its role's `DIR/<role>.json5` (whose endpoint, CA and credentials it takes)."""
+    def role(name: str) -> list[str]:
+        return ["--rig", args.rig, "--zenoh-config", str(d.role_config(name))]
+
+    children: list[Child] = []
+    if not args.no_router:
+        children.append(Child("router", cocarry_argv("router", "--zenoh-config", str(d.router_config))))
+    lockstep = ["--lockstep"] if args.lockstep else []
+    children.append(Child("sim", cocarry_argv("sim", *role("sim"), *lockstep, *args.sim_arg)))
+    children.append(Child("controller", cocarry_argv("controller", *role("controller"), *args.controller_arg)))
+    if not args.headless:
+        insecure = ["--insecure"] if args.insecure else []
+        children.append(Child("ui", cocarry_argv("ui", *role("ui"), "--port", str(args.ui_port), "--host",
+                                                 args.ui_host, *insecure, *args.ui_arg)))
+    return children
+
+
+def readiness_zenoh(args: argparse.Namespace, listen: str) -> ZenohCfg:
+    """How the launcher itself joins the rig to wait for the services: a client of the router
+    (under --secure, with the `observer` role)."""
+    if args.secure is not None:
+        d = security.SecureDir(args.secure.absolute())
+        return ZenohCfg(mode="client", connect=(security.client_endpoint(listen),),
+                        config_file=d.role_config("observer"))
+    return ZenohCfg(mode="client", connect=(listen,))
 
 
 def run(args: argparse.Namespace) -> int:
     log = setup_logging("up")
     check_name("rig", args.rig)
     cfg = from_flags(UpCfg(), args, FLAGS)
-    host, port = _endpoint_host_port(args.listen)
+    listen = listen_endpoint(args)
+    check_ui_host(args)
+    if args.secure is not None:
+        security.ensure(args.secure, listen, say=log.info)
+    host, port = _endpoint_host_port(listen)
     children = plan_children(args)
 
     stop = stop_on_signals()
@@ -148,11 +225,11 @@ def run(args: argparse.Namespace) -> int:
                 wait_port(port, 15.0, host, alive=children[0].alive)
             except (TimeoutError, RuntimeError) as exc:
                 raise RuntimeError(f"router {children[0].why()}: {exc}") from None
-            log.info("router listening on %s", args.listen)
+            log.info("router listening on %s", listen)
         for c in children:
             if c.proc is None:
                 log.info("started %s (pid %d)", c.name, c.start().pid)
-        client = RigClient(args.rig, ZenohCfg(mode="client", connect=(args.listen,)))
+        client = RigClient(args.rig, readiness_zenoh(args, listen))
         services = [c.name for c in children if c.name != "router"]
         deadline = time.monotonic() + cfg.ready_timeout
         up: set[str] = set()

@@ -25,7 +25,6 @@ publishes):
 from __future__ import annotations
 
 import argparse
-import ipaddress
 import json
 import logging
 import math
@@ -44,7 +43,7 @@ from cfg import Flag, add_flags, check, from_flags, integer, num, text
 from protocol.client import QueryFailed, RigClient
 from protocol.keys import DEFAULT_RIG, check_name, service_of
 from protocol.messages import ControllerTelemetry, ErrorReport, SimModel, SimState
-from protocol.session import ZenohCfg, add_zenoh_args, zenoh_cfg_from_args
+from protocol.session import ZenohCfg, add_zenoh_args, is_loopback_host, zenoh_cfg_from_args
 from robot.description import load_description
 from services.processes import rss_mb
 from services.runtime import Inbox, Schedule, Service, setup_logging
@@ -108,7 +107,8 @@ FLAGS = (
 def add_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rig", default=DEFAULT_RIG, help="rig name (keys live under cocarry/<rig>/)")
     parser.add_argument("--host", default="127.0.0.1",
-                        help="bind address (default 127.0.0.1; anyone who reaches the port can lead the robot)")
+                        help="bind address (default 127.0.0.1); any other needs --insecure: the UI has no "
+                             "login, and anyone who reaches the port can lead the robot")
     add_flags(parser, UiCfg(), FLAGS)
     parser.add_argument("--stats-file", default="", metavar="FILE.json",
                         help="rewrite the UI's figures (update rate, drag latency, RSS) to this file every second")
@@ -120,20 +120,14 @@ def run(args: argparse.Namespace) -> int:
     log = setup_logging("ui", args.verbose)
     cfg = from_flags(UiCfg(rig=args.rig, host=args.host, stats_file=args.stats_file), args, FLAGS)
     zcfg = zenoh_cfg_from_args(args)
-    if not _is_loopback(cfg.host):
+    if not is_loopback_host(cfg.host):
+        if not args.insecure:
+            raise ValueError(f"--host: {cfg.host!r} is not a loopback address, and the UI has no login: anyone "
+                             f"who reaches port {cfg.port} could lead the robot; pass --insecure to bind it anyway")
         log.warning("binding %s: anyone who can reach port %d can lead the robot", cfg.host, cfg.port)
     app = App(cfg, zcfg, log)
     app.service.install_signal_handlers()
     return app.run()
-
-
-def _is_loopback(host: str) -> bool:
-    if host == "localhost":
-        return True
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return False
 
 
 class App:
