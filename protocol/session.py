@@ -156,13 +156,14 @@ def add_zenoh_args(parser: argparse.ArgumentParser, default_mode: str = "client"
     parser.set_defaults(zenoh_default_mode=default_mode)
 
 
-def resolve_zenoh_cfg(*, config_file: Path | None, mode: str | None, connect: list[str] | None,
-                      listen: list[str] | None, default_mode: str = "client",
+def resolve_zenoh_cfg(*, config_file: Path | None = None, mode: str | None = None,
+                      connect: list[str] | None = None, listen: list[str] | None = None, default_mode: str = "client",
                       default_listen: tuple[str, ...] = (), multicast_scouting: bool = False,
                       insecure: bool = False) -> ZenohCfg:
     """The session a process's flags describe: the configuration file's mode and endpoints, each
     overridden by its flag when given; then the defaults (a client connects to
-    `DEFAULT_ROUTER_ENDPOINT`)."""
+    `DEFAULT_ROUTER_ENDPOINT`). `resolve_zenoh_cfg(config_file=DIR / "leader.json5")` is a
+    role's session as `cocarry up --secure DIR` made it."""
     conf = None
     if config_file is not None:
         if not Path(config_file).is_file():

@@ -20,7 +20,13 @@ from pathlib import Path
 from cfg import Flag, add_flags, check, from_flags, integer, num
 from protocol.client import QueryFailed, RigClient
 from protocol.keys import DEFAULT_RIG, check_name
-from protocol.session import DEFAULT_ROUTER_ENDPOINT, ZenohCfg, is_loopback_endpoint, is_loopback_host
+from protocol.session import (
+    DEFAULT_ROUTER_ENDPOINT,
+    ZenohCfg,
+    is_loopback_endpoint,
+    is_loopback_host,
+    resolve_zenoh_cfg,
+)
 from services import security
 from services.processes import cocarry_argv, spawn, wait_port
 from services.runtime import setup_logging, stop_on_signals
@@ -199,8 +205,7 @@ def readiness_zenoh(args: argparse.Namespace, listen: str) -> ZenohCfg:
     (under --secure, with the `observer` role)."""
     if args.secure is not None:
         d = security.SecureDir(args.secure.absolute())
-        return ZenohCfg(mode="client", connect=(security.client_endpoint(listen),),
-                        config_file=d.role_config("observer"))
+        return resolve_zenoh_cfg(config_file=d.role_config("observer"), connect=[security.client_endpoint(listen)])
     return ZenohCfg(mode="client", connect=(listen,))
 
 

@@ -99,6 +99,9 @@ ROLE_NAMES = tuple(r.name for r in ROLES)
 
 READ_DECLARE = ("declare_subscriber", "declare_liveliness_subscriber", "liveliness_query")  # from a reader
 READ_DELIVER = ("put", "reply", "liveliness_token")  # to a reader
+# to every session, the subscribers and queryables that match its publishers and queriers: zenoh
+# filters on the writing side, so a publisher never told of a subscriber sends its first put only
+DISCOVER = ("declare_subscriber", "declare_queryable")
 
 
 def _keys(suffixes: tuple[str, ...]) -> list[str]:
@@ -113,6 +116,8 @@ def access_control(roles: tuple[Role, ...] = ROLES) -> dict[str, Any]:
         {"id": "read-declare", "permission": "allow", "flows": ["ingress"], "messages": list(READ_DECLARE),
          "key_exprs": everything},
         {"id": "read-deliver", "permission": "allow", "flows": ["egress"], "messages": list(READ_DELIVER),
+         "key_exprs": everything},
+        {"id": "discover", "permission": "allow", "flows": ["egress"], "messages": list(DISCOVER),
          "key_exprs": everything},
     ]
     policies = []
@@ -130,7 +135,7 @@ def access_control(roles: tuple[Role, ...] = ROLES) -> dict[str, Any]:
                             "messages": messages, "key_exprs": _keys(suffixes)})
         rules.extend(own)
         policies.append({"id": role.name, "subjects": [role.name],
-                         "rules": ["read-declare", "read-deliver", *(r["id"] for r in own)]})
+                         "rules": ["read-declare", "read-deliver", "discover", *(r["id"] for r in own)]})
     return {
         "enabled": True,
         "default_permission": "deny",

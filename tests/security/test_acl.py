@@ -67,22 +67,25 @@ class Receiver:
 
     def __init__(self, session: zenoh.Session, prefix: str) -> None:
         self.session = session
-        self.log: set[tuple[str, str]] = set()
+        self.log: list[tuple[str, str]] = []
         self._lock = threading.Lock()
         self.sub = session.declare_subscriber("cocarry/**", lambda s: self._add("put", str(s.key_expr)))
         self.queryable = session.declare_queryable(f"cocarry/*/{prefix}/*", self._answer)
 
     def _add(self, kind: str, key: str) -> None:
         with self._lock:
-            self.log.add((kind, key))
+            self.log.append((kind, key))
 
     def _answer(self, query: zenoh.Query) -> None:
         self._add("query", str(query.key_expr))
         query.reply(query.key_expr, b"answered")
 
     def got(self, kind: str, key: str) -> bool:
+        return self.count(kind, key) > 0
+
+    def count(self, kind: str, key: str) -> int:
         with self._lock:
-            return (kind, key) in self.log
+            return self.log.count((kind, key))
 
 
 class Rig:
@@ -137,11 +140,16 @@ def marker(session: zenoh.Session, keys: RigKeys, receiver: str) -> None:
 
 @pytest.mark.parametrize(("role", "suffix"), list(itertools.product(ROLES, PUT_KEYS)))
 def test_a_role_puts_only_on_its_own_keys(rig: Rig, parties, role: str, suffix: str) -> None:
+    """Through a declared publisher, several times: zenoh filters on the writing side, and a
+    publisher the router never tells of a subscriber sends its first put only."""
     actors, sim_rx, _ = parties
     keys = fresh_keys()
-    actors[role].put(keys.key(suffix), b"x")
-    marker(actors[role], keys, "sim")
-    assert sim_rx.got("put", keys.key(suffix)) == (suffix in MAY_PUT[role])
+    pub = actors[role].declare_publisher(keys.key(suffix))
+    for _ in range(3):
+        pub.put(b"x")
+        marker(actors[role], keys, "sim")
+    pub.undeclare()
+    assert sim_rx.count("put", keys.key(suffix)) == (3 if suffix in MAY_PUT[role] else 0)
 
 
 @pytest.mark.parametrize(("role", "suffix"), list(itertools.product(ROLES, SIM_QUERIES + CONTROLLER_QUERIES)))
@@ -154,6 +162,19 @@ def test_a_role_queries_only_what_it_may(rig: Rig, parties, role: str, suffix: s
     marker(actors[role], keys, "sim" if receiver is sim_rx else "controller")
     assert receiver.got("query", keys.key(suffix)) == allowed
     assert got == ([b"answered"] if allowed else [])
+
+
+@pytest.mark.parametrize("role", ROLES)
+def test_a_declared_querier_keeps_reaching_the_e_stop(rig: Rig, parties, role: str) -> None:
+    """A querier, like a publisher, is filtered on the writing side: it must be told of the
+    queryable to send more than its first query."""
+    actors, _, ctl_rx = parties
+    keys = fresh_keys()
+    querier = actors[role].declare_querier(keys.key("controller/estop"), target=zenoh.QueryTarget.ALL,
+                                           consolidation=zenoh.ConsolidationMode.NONE, timeout=REPLY_TIMEOUT)
+    answers = [[r.ok.payload.to_bytes() for r in querier.get() if r.ok is not None] for _ in range(3)]
+    querier.undeclare()
+    assert answers == [[b"answered"]] * 3 and ctl_rx.count("query", keys.key("controller/estop")) == 3
 
 
 @pytest.mark.parametrize("role", ["controller", "ui", "leader", "observer"])
