@@ -156,7 +156,7 @@ def add_zenoh_args(parser: argparse.ArgumentParser, default_mode: str = "client"
     parser.set_defaults(zenoh_default_mode=default_mode)
 
 
-def resolve_zenoh_cfg(*, config_file: Path | None = None, mode: str | None = None,
+def resolve_zenoh_cfg(*, config_file: str | Path | None = None, mode: str | None = None,
                       connect: list[str] | None = None, listen: list[str] | None = None, default_mode: str = "client",
                       default_listen: tuple[str, ...] = (), multicast_scouting: bool = False,
                       insecure: bool = False) -> ZenohCfg:
@@ -166,7 +166,8 @@ def resolve_zenoh_cfg(*, config_file: Path | None = None, mode: str | None = Non
     role's session as `cocarry up --secure DIR` made it."""
     conf = None
     if config_file is not None:
-        if not Path(config_file).is_file():
+        config_file = Path(config_file)
+        if not config_file.is_file():
             raise ValueError(f"--zenoh-config: file {str(config_file)!r} does not exist")
         conf = _load(config_file)
     file_mode = json.loads(conf.get_json("mode")) if conf is not None else None

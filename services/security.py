@@ -90,7 +90,7 @@ ROLES: tuple[Role, ...] = (
          answer=(CONTROLLER_ANY,), token=(f"{ALIVE}/controller",)),
     Role("ui", "the web UI", put=(LEADER_HAND, f"{ERRORS}/ui"), query=(SIM_ANY, CONTROLLER_ANY),
          token=(f"{ALIVE}/ui",)),
-    Role("leader", "a scripted leader (`cocarry lead`, `cocarry experiment`)", put=(LEADER_HAND,),
+    Role("leader", "a scripted leader (`cocarry lead`)", put=(LEADER_HAND,),
          query=(SIM_ANY, CONTROLLER_ANY)),
     Role("observer", "read only (`cocarry watch`, `cocarry record`, the launcher's readiness check)",
          query=(SIM_MODEL, CONTROLLER_ESTOP)),
@@ -429,12 +429,12 @@ def ensure(directory: Path, listen: str = DEFAULT_SECURE_ENDPOINT,
         write(d.router_cert, cert.public_bytes(serialization.Encoding.PEM), False,
               f"router certificate for {', '.join(hosts)}")
 
-    users = {}
+    users: dict[str, str] = {}
     if d.users.exists():
         _check_private(d.users)
         users = read_users(d.users)
-    for role in ROLE_NAMES:
-        users.setdefault(role, secrets.token_urlsafe(24))  # letters, digits, '-', '_': never ':'
+    for name in ROLE_NAMES:
+        users.setdefault(name, secrets.token_urlsafe(24))  # letters, digits, '-', '_': never ':'
     write(d.users, "".join(f"{u}:{p}\n" for u, p in users.items()).encode(), True, "the router's passwords")
 
     write(d.router_config, _json5("cocarry router behind TLS, passwords and access control\n"
