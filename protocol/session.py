@@ -57,7 +57,9 @@ def is_loopback_endpoint(endpoint: str) -> bool:
 
 @dataclass(frozen=True)
 class ZenohCfg:
-    """How a process joins the zenoh network."""
+    """How a process joins the zenoh network: the settings in force, which override the
+    configuration file's. `resolve_zenoh_cfg` reads a file's own mode and endpoints into them;
+    built directly, the defaults below apply whatever the file says."""
 
     mode: str = "client"
     connect: tuple[str, ...] = (DEFAULT_ROUTER_ENDPOINT,)

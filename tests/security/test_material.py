@@ -4,6 +4,7 @@ the directory is used again (no zenoh session is opened here)."""
 from __future__ import annotations
 
 import json
+import re
 import stat
 from pathlib import Path
 
@@ -124,3 +125,14 @@ def test_the_access_control_names_every_role_and_denies_by_default() -> None:
     rules = {r["id"] for r in acl["rules"]}
     assert all(set(p["rules"]) <= rules for p in acl["policies"])
     assert all(r["permission"] == "allow" for r in acl["rules"])  # nothing beyond the roles' own grants
+
+
+def test_protocol_readme_states_the_roles_as_they_are() -> None:
+    """Its roles table is what other-language clients read: each row as `ROLES` has it."""
+    text = (Path(__file__).resolve().parents[2] / "protocol" / "README.md").read_text()
+    rows = {}
+    for line in text.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) == 6 and re.fullmatch(r"`\w+`", cells[0]) and cells[0].strip("`") in ROLES:
+            rows[cells[0].strip("`")] = [set(re.findall(r"`([^`]+)`", c)) for c in cells[2:]]
+    assert {r.name: [set(r.put), set(r.query), set(r.answer), set(r.token)] for r in security.ROLES} == rows
