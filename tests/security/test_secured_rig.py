@@ -36,7 +36,7 @@ from tests.conftest import REPO, free_port, stop, wait_port
 
 RIG = "secured"
 SETTLED = 0.1  # [rad] a head joint driven 0.3 rad by its position actuator settles well within this
-_stamps = itertools.count(1)
+_stamps = itertools.count(1)  # distinct leader/hand stamps
 
 
 class Errors:
@@ -106,21 +106,23 @@ def observer(rig: SecuredRig) -> tuple[RigClient, Errors]:
     return client, Errors(client)
 
 
-def bad_hand(tag: int) -> bytes:
-    """A `leader/hand` the simulator refuses, and reports with `tag` in the reason (a 2-vector)."""
-    return msgpack.packb({"v": 1, "t": 0.0, "pos": [float(tag), 0.0], "grip": True})
+MARK = "expected 3 elements, got 2"  # how the simulator refuses `bad_hand()`
+
+
+def bad_hand() -> bytes:
+    """A `leader/hand` the simulator refuses, reporting `MARK` (its `pos` has 2 elements)."""
+    return msgpack.packb({"v": 1, "t": 0.0, "pos": [0.0, 0.0], "grip": True})
 
 
 def leader_marker(client: RigClient, errors: Errors) -> None:
-    tag = next(_stamps)
-    client.session.put(client.keys.leader_hand, bad_hand(tag))
-    errors.wait_for("expected 3 elements, got 2")
-    n = len(errors.about("expected 3 elements, got 2"))
-    client.session.put(client.keys.leader_hand, bad_hand(tag))
-    deadline = time.monotonic() + 30.0
-    while len(errors.about("expected 3 elements, got 2")) <= n:
-        assert time.monotonic() < deadline, "the simulator did not report the second marker"
-        time.sleep(0.02)
+    """Two markers, each waited for: the simulator's report of each of two `bad_hand()`."""
+    for _ in range(2):
+        n = len(errors.about(MARK))
+        client.session.put(client.keys.leader_hand, bad_hand())
+        deadline = time.monotonic() + 30.0
+        while len(errors.about(MARK)) <= n:
+            assert time.monotonic() < deadline, "the simulator did not report a marker"
+            time.sleep(0.02)
 
 
 def bad_command(tick: int) -> bytes:
@@ -156,7 +158,7 @@ def test_the_observer_cannot_move_the_leader(rig: SecuredRig, observer: tuple[Ri
     x, y, z = model.leader_handle_pos
     before = len(errors.items)
     intruder.session.put(intruder.keys.leader_hand, encode(LeaderHand(t=stamp, pos=(x + 0.3, y, z), grip=True)))
-    intruder.session.put(intruder.keys.leader_hand, bad_hand(0))
+    intruder.session.put(intruder.keys.leader_hand, bad_hand())
     intruder.model(timeout=30.0)  # markers: queries, answered by the simulator in the order they came
     intruder.model(timeout=30.0)
     after = watcher.wait_state(timeout=30.0)
@@ -174,7 +176,7 @@ def test_the_leader_cannot_command_the_robot(rig: SecuredRig, observer: tuple[Ri
     watcher, errors = observer
     leader = rig.client("leader")
     tick = watcher.wait_state(timeout=30.0).tick
-    before = len(errors.about("expected"))
+    before = len(errors.items)
     leader.session.put(leader.keys.robot_command, bad_command(tick))
     leader_marker(leader, errors)
     refused = [e for e in errors.items[before:] if e.key.endswith("robot/command") and "expected" in e.reason]
