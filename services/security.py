@@ -33,6 +33,7 @@ import datetime
 import ipaddress
 import json
 import os
+import re
 import secrets
 import socket
 import stat
@@ -146,6 +147,9 @@ def access_control(roles: tuple[Role, ...] = ROLES) -> dict[str, Any]:
 
 
 # -- endpoints ---------------------------------------------------------------------------------
+_HOST_RE = re.compile(r"[A-Za-z0-9](?:[A-Za-z0-9.-]{0,251}[A-Za-z0-9])?")
+
+
 def split_tls_endpoint(endpoint: str, flag: str = "--listen") -> tuple[str, int]:
     """(host, port) of a `tls/HOST:PORT` endpoint (IPv6 hosts in brackets); ValueError otherwise."""
     proto, _, address = endpoint.partition("/")
@@ -165,6 +169,9 @@ def split_tls_endpoint(endpoint: str, flag: str = "--listen") -> tuple[str, int]
             ipaddress.IPv6Address(bare)
         except ValueError:
             raise ValueError(f"{flag}: {endpoint!r}: {host!r} is not an IPv6 address") from None
+    elif not _HOST_RE.fullmatch(bare):
+        raise ValueError(f"{flag}: {endpoint!r}: {host!r} is neither an IP address nor a host name "
+                         "(letters, digits, '-' and '.')")
     return bare, p
 
 

@@ -49,6 +49,27 @@ def test_a_host_is_loopback_exactly_when_its_address_is(ip) -> None:
     assert is_loopback_host(f"[{ip}]") == ip.is_loopback
 
 
+@given(st.text())
+def test_any_text_is_judged_without_error(text: str) -> None:
+    assert isinstance(is_loopback_endpoint(text), bool) and isinstance(is_loopback_host(text), bool)
+
+
+@given(st.text())
+def test_a_secure_listen_endpoint_is_a_tls_host_and_port_or_refused_by_name(text: str) -> None:
+    try:
+        host, port = security.split_tls_endpoint(text)
+    except ValueError as exc:
+        assert str(exc).startswith("--listen: ")
+    else:
+        assert text.startswith("tls/") and 1 <= port <= 65535 and host
+
+
+@pytest.mark.parametrize("endpoint", ["tls/ho st:7447", "tls/a_b:7447", "tls/[::1:7447", "tls/-x:7447", "tls/:7447"])
+def test_a_secure_listen_host_that_no_certificate_could_name_is_refused(endpoint: str) -> None:
+    with pytest.raises(ValueError, match="--listen: "):
+        security.split_tls_endpoint(endpoint)
+
+
 def test_a_session_listening_beyond_loopback_is_refused_unless_insecure(caplog) -> None:
     with pytest.raises(ValueError, match=r"--listen: tcp/0\.0\.0\.0:7447 is reachable from other machines.*"
                                          r"--secure DIR.*--insecure"):
