@@ -68,7 +68,6 @@ class ZenohCfg:
     multicast_scouting: bool = False
     insecure: bool = False  # listen beyond loopback without the file securing it
 
-
     def __post_init__(self) -> None:
         if self.mode not in MODES:
             raise ValueError(f"--mode: {self.mode!r} is not one of {', '.join(MODES)}")
