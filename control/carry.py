@@ -89,12 +89,16 @@ class CouplingCfg:
 
 
 def _default_controller() -> ControllerCfg:
-    """The paper's gains; the FSM sees v low-passed over 0.25 s (each step shakes the object's
-    velocity) and plans at most 0.4 m/s, a person's brisk carrying pace: the hands ride on a body
-    that trails the plan by about a step, and it catches up only while the plan is slower than
-    its cap (`WalkCfg.v_max`); a faster V only winds x_d up against the reach box."""
+    """The paper's gains; the FSM sees v low-passed over 0.1 s (each step shakes the object's
+    velocity), and over 0.25 s for a start in the 3 s after a stop and to confirm a reversal (the
+    body walking its last steps shakes it more); it brakes below 0.075 m/s (or half of V), eases
+    the braking plan's rest point onto the object over 0.25 s, and plans at most 0.4 m/s, a
+    person's brisk carrying pace: the hands ride on a body that trails the plan by about a step,
+    and it catches up only while the plan is slower than its cap (`WalkCfg.v_max`); a faster V
+    only winds x_d up against the reach box."""
     c = ControllerCfg()
-    follower = dataclasses.replace(c.follower, v_filter_tau=0.25, V_max=0.4)
+    follower = dataclasses.replace(c.follower, v_filter_tau=0.1, v_slow_tau=0.25, settle_time=3.0,
+                                   v_brake=0.075, brake_tau=0.25, V_max=0.4)
     return dataclasses.replace(c, follower=follower)
 
 

@@ -89,6 +89,16 @@ class FollowerCfg:
     # Stepping shakes the object velocity (the paper's Fig. 6 oscillations): one noisy sample of v
     # would become V for a whole T.
     v_filter_tau: float = num(0.0, ge=0.0, le=5.0, unit="s", live=True)
+    # Time constant of a second, slower low-pass of v [s]; 0 is v itself. For settle_time after a
+    # stop (T0 → 0 on timeout) a start is tested on it, and a reversal must show on it as well:
+    # the body that walks its last step pushes the object by up to ±0.1 m/s for about a step.
+    v_slow_tau: float = num(0.0, ge=0.0, le=5.0, unit="s", live=True)
+    settle_time: float = num(1.0, ge=0.0, le=60.0, unit="s", live=True)
+    # In T0, x_d's rest point (where the braking plan comes to rest) eases onto the object with this
+    # time constant [s]; 0 leaves it where the plan would stop (the paper's). The brake is seen once
+    # the object has slowed, while the plan still runs at V: braking from there, the plan would
+    # stop 0.3·V·T past a partner who already stands, and they would hold k·(x_d - x) against it.
+    brake_tau: float = num(0.0, ge=0.0, le=60.0, unit="s", live=True)
 
     def __post_init__(self) -> None:
         check(self)

@@ -7,15 +7,19 @@ speed along it, u = s·v, so negative motion mirrors positive motion exactly.
 
 Transitions (δt is the time spent in the current state):
 
-- 0 → TV when |v| > v_start: s = sign(v), V = s·V_default.
+- 0 → TV when |v| > v_start: s = sign(v), V = s·V_default. For `settle_time` after a stop
+  (T0 → 0 on timeout; hold steps not counted) the test is made on `v_slow`, a slower view of v
+  (`FollowerCfg.v_slow_tau`): the body walking its last steps pushes the object by up to
+  ±0.1 m/s, which v, filtered for speed, passes. A tick after a reversal, v itself starts the
+  motion the other way.
 - TV → V when δt ≥ T: V = v, clipped to ±V_max.
 - V: every T seconds V = v, clipped to ±V_max.
 - TV or V → T0 on braking, u < min(v_brake, brake_fraction·U), as soon as it is detected
   (regardless of T, IV-B). U is |V| in state V; in TV, V_default is not yet realised, so U is the
   peak of u since entering TV. A reversal makes u negative, so it brakes first.
 - T0 → 0 when δt ≥ T, or at once when the object already moves the other way, u < -v_reverse
-  (cause "reversal"; v_reverse ≥ v_start). A reversal thus goes V → T0 → 0 → TV with the other sign, the 0 → TV a
-  tick after the T0 → 0.
+  and, on the slower view, s·v_slow < -v_start (cause "reversal"; v_reverse ≥ v_start). A
+  reversal thus goes V → T0 → 0 → TV with the other sign, the 0 → TV a tick after the T0 → 0.
 
 Departure from the paper: its T0 always lasts T, so a direct reversal (the task of Section II,
 forward then straight back) is detected only T after the brake. IV-B itself says a primitive is
@@ -81,6 +85,8 @@ class FollowerFsm:
         self._since_sample = 0.0  # [s]
         self._sign = 0.0
         self._u_peak = 0.0  # [m/s]
+        self._settle_left = 0.0  # [s] of settling left after a stop
+        self._reversed = False  # in state 0 after a reversal
 
     def _braking(self, u: float, U: float) -> bool:
         return u < min(self.cfg.v_brake, self.cfg.brake_fraction * U)
@@ -96,13 +102,16 @@ class FollowerFsm:
         return event
 
     def step(self, v: float, dt: float, saturated: bool = False, hold: bool = False,
-             v_sample: float | None = None) -> FsmOutput:
+             v_sample: float | None = None, v_slow: float | None = None) -> FsmOutput:
         """Advance by dt [s] with the object velocity v [m/s] along the transport axis.
 
         `v_sample` [m/s], when given, is the velocity a sample of V takes (TV → V and the
-        re-sampling in V) instead of v; thresholds are always tested on v."""
+        re-sampling in V) instead of v. `v_slow` [m/s], when given, is a slower view of v: a start
+        while the body settles after a stop is tested on it, and a reversal must show on it too.
+        The other thresholds are tested on v."""
         cfg = self.cfg
         v_V = v if v_sample is None else v_sample
+        v_S = v if v_slow is None else v_slow
         self.t += dt
         self._in_state += dt
         self._since_sample += dt
@@ -112,14 +121,25 @@ class FollowerFsm:
         if self.state is FsmState.T0:
             if due:
                 event = self._go(FsmState.ZERO, 0.0, v, "timeout")
-            elif not hold and u < -cfg.v_reverse:
+                self._settle_left = cfg.settle_time
+            elif not hold and u < -cfg.v_reverse and self._sign * v_S < -cfg.v_start:
                 event = self._go(FsmState.ZERO, 0.0, v, "reversal")
+                self._reversed = True
         elif hold:
             pass
         elif self.state is FsmState.ZERO:
-            if abs(v) > cfg.v_start:
-                self._sign = math.copysign(1.0, v)
+            # Right after a reversal the start the other way is already seen; while the body
+            # settles after a stop (hold steps not counted), its own shake is tested on the
+            # slower view.
+            self._settle_left -= dt
+            v_test = v_S if self._settle_left > _TIME_EPS else v
+            if self._reversed and -self._sign * v > cfg.v_start:
+                v_test = v
+            if abs(v_test) > cfg.v_start:
+                self._sign = math.copysign(1.0, v_test)
                 self._u_peak = abs(v)
+                self._reversed = False
+                self._settle_left = 0.0
                 event = self._go(FsmState.TV, self._sign * cfg.V_default, v, "start")
         elif saturated:
             pass

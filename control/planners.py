@@ -19,7 +19,7 @@ from typing import Protocol, runtime_checkable
 
 from control.config import ControllerCfg, FollowerCfg, LeaderCfg, PrimitiveCfg
 from control.fsm import FollowerFsm, FsmEvent
-from control.primitives import CvpSequence, Interpolator
+from control.primitives import CvpSequence, Interpolator, omega0_from_T
 from protocol.vocabulary import FsmState, Mode, PrimitiveKind
 
 # The sequence clock sums dt's; this absorbs the rounding of, e.g., 300 × 0.01 against 3 s.
@@ -75,6 +75,14 @@ class ShiftablePlanner(Planner, Protocol):
         """Move x_d by dx [m] (the reach anti-windup); returns the shifted output of this step."""
 
 
+def _low_pass(y: float, v: float, tau: float, dt: float, hold: bool) -> float:
+    """One step of an exact first-order low-pass of v with time constant tau [s] (tau 0: v), held
+    on `hold` steps."""
+    if tau <= 0.0:
+        return v
+    return y if hold else y + (v - y) * -math.expm1(-dt / tau)
+
+
 def _plan(interp: Interpolator, **extra) -> PlanOutput:
     return PlanOutput(interp.x_d, interp.v_d, interp.a_d, interp.X, interp.V, **extra)
 
@@ -85,7 +93,15 @@ class FollowerPlanner:
     Every primitive, FSM-made, lasts the FSM's T (`FollowerCfg.T`). While the hands are
     saturated the FSM sees `v_free`, the velocity they would take unclamped, instead of the clamped
     v. With `FollowerCfg.v_filter_tau` > 0 it sees that through an exact first-order low-pass,
-    started at v_d and held on `hold` steps.
+    started at v_d and held on `hold` steps; `v_slow_tau` makes the slower view `v_slow` the
+    same way (`fsm`: starts after a stop, confirmation of a reversal).
+
+    With `FollowerCfg.brake_tau` > 0, in T0 x_d's rest point (where the eq. (9) transition to
+    V = 0 would bring x_d to rest) eases onto the object x: the brake is seen once the object has
+    slowed, and the plan, still at V then, would stop about 0.3·V·T past a partner who already
+    stands (0.05 m at 0.15 m/s), leaving them k·(x_d - x) to hold. x_d moves continuously (a
+    `shift` per tick); held on `hold` and saturated steps. The rest point is exact for the
+    critically damped interpolator and an estimate for the minimum-jerk one.
 
     Departure from the paper: a sample of V (IV-B: "V is set to the current object velocity v")
     takes the object's mean velocity over the last T, (x(t) - x(t - T))/T, once the plan has run
@@ -101,12 +117,13 @@ class FollowerPlanner:
         self.fsm = FollowerFsm(follower)
         self.interp = Interpolator(primitive)
         self.v_filtered = 0.0  # [m/s]
+        self.v_slow = 0.0  # [m/s]
         self._x_past: deque[float] = deque()  # the hands' positions over the last T [m]
 
     def reset(self, x_d: float, v_d: float = 0.0, a_d: float = 0.0) -> None:
         self.fsm.reset()
         self.interp.reset(x_d, v_d, a_d)
-        self.v_filtered = float(v_d)
+        self.v_filtered = self.v_slow = float(v_d)
         self._x_past.clear()
 
     def shift_x_d(self, dx: float) -> PlanOutput:
@@ -114,25 +131,32 @@ class FollowerPlanner:
         self.interp.shift(dx)
         return dataclasses.replace(self._out, x_d=self.interp.x_d)
 
+    def _rest_point(self) -> float:
+        """Where x_d comes to rest [m] on the current eq. (9) transition to V = 0: with e = v_d,
+        e(t) = (e0 + c t) e^{-ω0 t}, c = a_d + ω0 e0, the remaining travel is ∫e = e0/ω0 + c/ω0²."""
+        i = self.interp
+        w = omega0_from_T(i.T, i.cfg.settle_fraction)
+        return i.x_d + 2.0 * i.v_d / w + i.a_d / (w * w)
+
     def set_cfg(self, cfg: ControllerCfg) -> None:
         self.fsm.cfg = cfg.follower
         self.interp.cfg = cfg.primitive
 
     def step(self, obs: PlannerObs, dt: float) -> PlanOutput:
-        tau = self.fsm.cfg.v_filter_tau
+        cfg = self.fsm.cfg
         v = obs.v if obs.v_free is None else obs.v_free
-        if tau <= 0.0:
-            self.v_filtered = v
-        elif not obs.hold:
-            self.v_filtered += (v - self.v_filtered) * -math.expm1(-dt / tau)
+        self.v_filtered = _low_pass(self.v_filtered, v, cfg.v_filter_tau, dt, obs.hold)
+        self.v_slow = _low_pass(self.v_slow, v, cfg.v_slow_tau, dt, obs.hold)
         n = max(1, round(self.fsm.cfg.T / dt))
         self._x_past.append(obs.x)
         while len(self._x_past) > n + 1:
             self._x_past.popleft()
         v_mean = (obs.x - self._x_past[0]) / (n * dt) if len(self._x_past) == n + 1 else None
-        out = self.fsm.step(self.v_filtered, dt, obs.saturated, obs.hold, v_mean)
-        self.interp.set_target(out.V, self.fsm.cfg.T)
+        out = self.fsm.step(self.v_filtered, dt, obs.saturated, obs.hold, v_mean, self.v_slow)
+        self.interp.set_target(out.V, cfg.T)
         self.interp.step(dt)
+        if out.state is FsmState.T0 and cfg.brake_tau > 0.0 and not (obs.hold or obs.saturated):
+            self.interp.shift((obs.x - self._rest_point()) * -math.expm1(-dt / cfg.brake_tau))
         self._out = _plan(self.interp, fsm_state=out.state, v_fsm=self.v_filtered, events=out.events)
         return self._out
 

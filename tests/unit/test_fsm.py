@@ -193,3 +193,74 @@ def test_negative_motion_mirrors_positive_motion(levels, hold):
     assert s_pos == s_neg
     np.testing.assert_array_equal(V_neg, -V_pos)
     assert [(e.t, e.dst) for e in e_pos] == [(e.t, e.dst) for e in e_neg]
+
+
+def simulate_two_views(v_of_t, v_slow_of_t, t_end, cfg):
+    """Like `simulate`, with a separate slower view of v (`FollowerFsm.step`'s v_slow)."""
+    fsm = FollowerFsm(cfg)
+    events = []
+    for i in range(round(t_end / DT)):
+        t = (i + 1) * DT
+        events.extend(fsm.step(v_of_t(t), DT, v_slow=v_slow_of_t(t)).events)
+    return events
+
+
+SETTLE = dataclasses.replace(CFG, settle_time=2.0)
+# +0.2 m/s, a stop to rest at 4.5 s (T0 times out at about 5.4 s), then the body's own shake:
+# 0.08 m/s on v, 0.03 m/s on the slower view, from 5.6 s to 6.4 s.
+STOP = ramp(*START, (4.0, 0.2), (4.5, 0.0))
+
+
+def shaken(t):
+    return STOP(t) + (0.08 if 5.6 <= t < 6.4 else 0.0)
+
+
+def shaken_slow(t):
+    return STOP(t) + (0.03 if 5.6 <= t < 6.4 else 0.0)
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_after_a_stop_a_start_is_tested_on_the_slow_view_for_settle_time(sign):
+    events = simulate_two_views(lambda t: sign * shaken(t), lambda t: sign * shaken_slow(t), 9.0, SETTLE)
+    assert [e.cause for e in events] == ["start", "sampled", "brake", "timeout"]
+    # the same shake once the body has settled (settle_time after the timeout) is a start
+    late = 1.0 + events[-1].t + SETTLE.settle_time  # [s] the shake starts here, past settling
+
+    def v(t):
+        return STOP(t) + (0.08 if late <= t < late + 0.8 else 0.0)
+
+    def v_slow(t):
+        return STOP(t) + (0.03 if late <= t < late + 0.8 else 0.0)
+
+    events = simulate_two_views(lambda t: sign * v(t), lambda t: sign * v_slow(t), late + 2.0, SETTLE)
+    assert [e.cause for e in events][:5] == ["start", "sampled", "brake", "timeout", "start"]
+    assert events[4].t == pytest.approx(late, abs=DT)
+    assert events[4].V == sign * CFG.V_default
+
+
+def test_without_a_slow_view_the_shake_after_a_stop_is_a_start():
+    # the same trace with v as its own slow view: settle_time alone changes nothing
+    events = simulate_two_views(shaken, shaken, 9.0, SETTLE)
+    assert [e.cause for e in events][:5] == ["start", "sampled", "brake", "timeout", "start"]
+
+
+def test_a_reversal_must_show_on_the_slow_view():
+    # A quick back-swing on v (-0.15 m/s for 0.2 s) the slow view sees only as -0.03 m/s: no
+    # reversal, T0 runs to its timeout; the same swing on both views is a reversal.
+    v = ramp(*START, (4.0, 0.2), (4.3, 0.0))
+
+    def swing(depth):
+        return lambda t: v(t) - (depth if 4.4 <= t < 4.6 else 0.0)
+
+    events = simulate_two_views(swing(0.15), swing(0.03), 7.0, CFG)
+    assert [e.cause for e in events] == ["start", "sampled", "brake", "timeout"]
+    events = simulate_two_views(swing(0.15), swing(0.15), 7.0, CFG)
+    assert [e.cause for e in events][:4] == ["start", "sampled", "brake", "reversal"]
+
+
+def test_the_start_after_a_reversal_comes_a_tick_later_on_v():
+    # the slow view lags the reversal, but the start the other way is the same event
+    v = ramp(*START, (4.0, 0.2), (4.6, -0.2))
+    events = simulate_two_views(v, lambda t: max(v(t), -0.06), 10.0, CFG)
+    assert [e.cause for e in events][:5] == ["start", "sampled", "brake", "reversal", "start"]
+    assert events[4].t == pytest.approx(events[3].t + DT) and events[4].V == -CFG.V_default

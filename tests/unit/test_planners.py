@@ -5,6 +5,7 @@ applies on the beam (what the wrist sensors send) is minus the partner's, and th
 render the robot's share m of the object (eq. (2)).
 """
 
+import dataclasses
 import math
 
 import numpy as np
@@ -266,3 +267,23 @@ def test_set_cfg_changes_gains_without_a_reset():
     for _ in range(4000):
         tel = c.step(beam(8.0), DT)
     assert tel.x - X_START[0] == pytest.approx(8.0 / 80.0, abs=1e-6)
+
+
+@pytest.mark.parametrize("brake_tau", [0.0, 0.25])
+def test_brake_tau_brings_the_braking_plan_to_rest_on_the_object(brake_tau):
+    # The brake is seen once the object has slowed; eq. (9) from v_d = V then runs on by
+    # 2V/ω0 ≈ 0.3·V·T past a leader who already stands. Easing the rest point onto x (brake_tau)
+    # leaves a small part of that, and x_d moves no faster than the plan did.
+    V, T = 0.2, CFG.follower.T
+    cfg = dataclasses.replace(CFG, follower=dataclasses.replace(CFG.follower, brake_tau=brake_tau))
+    c = controller(FollowerPlanner(cfg.follower, cfg.primitive), cfg=cfg)
+    rows = run_with_partner(c, Partner(trapezoid(1.0, V, 1.0, 7.0)), 16.0)
+    assert [e.cause for tel, _ in rows for e in tel.events] == ["start", "sampled", "brake", "timeout"]
+    run_on = 2 * V / omega0_from_T(T, cfg.primitive.settle_fraction)  # [m]
+    end, _ = rows[-1]
+    if brake_tau > 0.0:
+        assert abs(end.x_d - end.x) < 0.25 * run_on
+    else:
+        assert abs(end.x_d - end.x) > 0.5 * run_on
+    steps = np.abs(np.diff([tel.x_d for tel, _ in rows]))
+    assert steps.max() <= 1.05 * V * DT
