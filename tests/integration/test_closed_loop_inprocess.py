@@ -18,6 +18,7 @@ import pytest
 
 from control.carry import CarryCfg, CarryController
 from sim import Simulator
+from tools import metrics
 from tools.profiles import ProfileOpts, minjerk, paper
 
 V_PEAK, DIST = 0.2, 1.0  # [m/s], [m]
@@ -45,6 +46,7 @@ def closed_loop(sim: Simulator, mode: str, profile=PROFILE) -> dict:
     cc.set_mode(mode)
     p0 = np.array(info.leader_handle_pos)
     t, F, tilt, pitch, base, events, sat, gap = [], [], [], [], [], [], [], []
+    lead, fsm, V = [], [], []
     for _ in range(round(profile.duration / info.dt_control)):
         sim.set_leader_target(p0 + np.array(profile.offset(state.t)))
         out = cc.step(state)
@@ -60,6 +62,9 @@ def closed_loop(sim: Simulator, mode: str, profile=PROFILE) -> dict:
         tilt.append(tilt_deg(state.base_quat))
         pitch.append(pitch_deg(state.beam_quat))
         base.append(state.base_pos[0])
+        lead.append(state.leader_target[0])
+        fsm.append(out.telemetry.fsm.value)
+        V.append(out.telemetry.V)
         if state.fallen:
             break
     return dict(
@@ -71,6 +76,9 @@ def closed_loop(sim: Simulator, mode: str, profile=PROFILE) -> dict:
         events=events,
         saturated=np.array(sat),
         x_d_minus_x=np.array(gap),
+        leader_x=np.array(lead),  # the leader's (smoothed) hand along x [m]
+        fsm=fsm,
+        V=np.array(V),
         fallen=state.fallen,
         cfg=cc.cfg,
     )
@@ -194,3 +202,23 @@ def test_direct_reversal_ends_the_brake_before_T(reversal):
     back = next(tt for tt, e in r["events"] if e.dst.value == "TV" and e.V < 0)
     print(f"\nmove-back start {back - brake:.3f} s after the brake")
     assert brake < back < brake + T
+
+
+def test_direct_reversal_detects_start_move_back_and_stop_within_half_a_second(reversal):
+    # The report's definitions (tools.metrics): the leader's onsets from its hand's velocity, the
+    # FSM's detections from its state trace. Half a second is a human follower's reaction to a
+    # partner's change of pace through the object (the paper detects all three on HRP-2).
+    r = reversal
+    onsets = metrics.leader_onsets(r["t"], metrics.velocity(r["t"], r["leader_x"]))
+    found = metrics.fsm_detections(metrics.fsm_switches(r["t"], r["fsm"], r["V"]))
+    delays = metrics.delays(onsets, found)
+    print(f"\ndetection delays [s]: {delays}")
+    for name, d in delays.items():
+        assert d is not None, name
+        assert 0.0 <= d <= 0.5, (name, d)
+
+
+def test_direct_reversal_peak_force_stays_a_followers(reversal):
+    # Issue 12's bound for a follower in the paper's task: 30 N, a push or pull a person makes
+    # with one relaxed arm; a leader who drags the robot through a late turn pays far more.
+    assert reversal["F"].max() <= 30.0
