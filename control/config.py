@@ -90,8 +90,8 @@ class FollowerCfg:
     # would become V for a whole T.
     v_filter_tau: float = num(0.0, ge=0.0, le=5.0, unit="s", live=True)
     # Time constant of a second, slower low-pass of v [s]; 0 is v itself. For settle_time after a
-    # stop (T0 → 0 on timeout) a start is tested on it, and a reversal must show on it as well:
-    # the body that walks its last step pushes the object by up to ±0.1 m/s for about a step.
+    # stop (T0 → 0 on timeout) a start is |v_slow| > v_reverse, and a reversal must show on it
+    # as well: the body that walks its last steps pushes the object by up to ±0.1 m/s.
     v_slow_tau: float = num(0.0, ge=0.0, le=5.0, unit="s", live=True)
     settle_time: float = num(1.0, ge=0.0, le=60.0, unit="s", live=True)
     # In T0, x_d's rest point (where the braking plan comes to rest) eases onto the object with this

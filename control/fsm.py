@@ -8,10 +8,10 @@ speed along it, u = s·v, so negative motion mirrors positive motion exactly.
 Transitions (δt is the time spent in the current state):
 
 - 0 → TV when |v| > v_start: s = sign(v), V = s·V_default. For `settle_time` after a stop
-  (T0 → 0 on timeout; hold steps not counted) the test is made on `v_slow`, a slower view of v
-  (`FollowerCfg.v_slow_tau`): the body walking its last steps pushes the object by up to
-  ±0.1 m/s, which v, filtered for speed, passes. A tick after a reversal, v itself starts the
-  motion the other way.
+  (T0 → 0 on timeout) it is |v_slow| > v_reverse instead, on a slower
+  view of v (`FollowerCfg.v_slow_tau`): the body walking its last steps pushes the object by up
+  to ±0.1 m/s, which v, filtered for speed, passes. A tick after a reversal, v itself starts
+  the motion the other way (|v| > v_start).
 - TV → V when δt ≥ T: V = v, clipped to ±V_max.
 - V: every T seconds V = v, clipped to ±V_max.
 - TV or V → T0 on braking, u < min(v_brake, brake_fraction·U), as soon as it is detected
@@ -117,6 +117,7 @@ class FollowerFsm:
         self._since_sample += dt
         u = self._sign * v
         due = self._in_state + _TIME_EPS >= cfg.T
+        self._settle_left -= dt
         event = None
         if self.state is FsmState.T0:
             if due:
@@ -129,13 +130,12 @@ class FollowerFsm:
             pass
         elif self.state is FsmState.ZERO:
             # Right after a reversal the start the other way is already seen; while the body
-            # settles after a stop (hold steps not counted), its own shake is tested on the
-            # slower view.
-            self._settle_left -= dt
-            v_test = v_S if self._settle_left > _TIME_EPS else v
+            # settles after a stop, its own shake is tested on the slower view.
+            settling = self._settle_left > _TIME_EPS
+            v_test, v_thr = (v_S, cfg.v_reverse) if settling else (v, cfg.v_start)
             if self._reversed and -self._sign * v > cfg.v_start:
-                v_test = v
-            if abs(v_test) > cfg.v_start:
+                v_test, v_thr = v, cfg.v_start
+            if abs(v_test) > v_thr:
                 self._sign = math.copysign(1.0, v_test)
                 self._u_peak = abs(v)
                 self._reversed = False

@@ -75,12 +75,9 @@ class ShiftablePlanner(Planner, Protocol):
         """Move x_d by dx [m] (the reach anti-windup); returns the shifted output of this step."""
 
 
-def _low_pass(y: float, v: float, tau: float, dt: float, hold: bool) -> float:
-    """One step of an exact first-order low-pass of v with time constant tau [s] (tau 0: v), held
-    on `hold` steps."""
-    if tau <= 0.0:
-        return v
-    return y if hold else y + (v - y) * -math.expm1(-dt / tau)
+def _low_pass(y: float, v: float, tau: float, dt: float) -> float:
+    """One step of an exact first-order low-pass of v with time constant tau [s] (tau 0: v)."""
+    return v if tau <= 0.0 else y + (v - y) * -math.expm1(-dt / tau)
 
 
 def _plan(interp: Interpolator, **extra) -> PlanOutput:
@@ -93,7 +90,7 @@ class FollowerPlanner:
     Every primitive, FSM-made, lasts the FSM's T (`FollowerCfg.T`). While the hands are
     saturated the FSM sees `v_free`, the velocity they would take unclamped, instead of the clamped
     v. With `FollowerCfg.v_filter_tau` > 0 it sees that through an exact first-order low-pass,
-    started at v_d and held on `hold` steps; `v_slow_tau` makes the slower view `v_slow` the
+    started at v_d; `v_slow_tau` makes the slower view `v_slow` the
     same way (`fsm`: starts after a stop, confirmation of a reversal).
 
     With `FollowerCfg.brake_tau` > 0, in T0 x_d's rest point (where the eq. (9) transition to
@@ -145,8 +142,8 @@ class FollowerPlanner:
     def step(self, obs: PlannerObs, dt: float) -> PlanOutput:
         cfg = self.fsm.cfg
         v = obs.v if obs.v_free is None else obs.v_free
-        self.v_filtered = _low_pass(self.v_filtered, v, cfg.v_filter_tau, dt, obs.hold)
-        self.v_slow = _low_pass(self.v_slow, v, cfg.v_slow_tau, dt, obs.hold)
+        self.v_filtered = _low_pass(self.v_filtered, v, cfg.v_filter_tau, dt)
+        self.v_slow = _low_pass(self.v_slow, v, cfg.v_slow_tau, dt)
         n = max(1, round(self.fsm.cfg.T / dt))
         self._x_past.append(obs.x)
         while len(self._x_past) > n + 1:

@@ -238,10 +238,14 @@ def test_after_a_stop_a_start_is_tested_on_the_slow_view_for_settle_time(sign):
     assert events[4].V == sign * CFG.V_default
 
 
-def test_without_a_slow_view_the_shake_after_a_stop_is_a_start():
-    # the same trace with v as its own slow view: settle_time alone changes nothing
-    events = simulate_two_views(shaken, shaken, 9.0, SETTLE)
-    assert [e.cause for e in events][:5] == ["start", "sampled", "brake", "timeout", "start"]
+@pytest.mark.parametrize("pull, started", [(0.08, False), (0.15, True)])
+def test_while_settling_a_start_needs_the_slow_view_beyond_v_reverse(pull, started):
+    # the same v on both views: the body's 0.08 m/s is no start, a partner's 0.15 m/s is
+    def v(t):
+        return STOP(t) + (pull if 5.6 <= t < 6.4 else 0.0)
+
+    events = simulate_two_views(v, v, 9.0, SETTLE)
+    assert ([e.cause for e in events][4:5] == ["start"]) is started
 
 
 def test_a_reversal_must_show_on_the_slow_view():
