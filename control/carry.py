@@ -91,7 +91,7 @@ class CouplingCfg:
 def _default_controller() -> ControllerCfg:
     """The paper's gains; the FSM sees v low-passed over 0.1 s (each step shakes the object's
     velocity), and over 0.25 s for a start in the 3 s after a stop and to confirm a reversal (the
-    body walking its last steps shakes it more); it brakes below 0.075 m/s (or half of V), eases
+    body walking its last steps shakes it more); it brakes below both 0.075 m/s and V/2, eases
     the braking plan's rest point onto the object over 0.25 s, and plans at most 0.4 m/s, a
     person's brisk carrying pace: the hands ride on a body that trails the plan by about a step,
     and it catches up only while the plan is slower than its cap (`WalkCfg.v_max`); a faster V

@@ -93,7 +93,7 @@ class FollowerCfg:
     # stop (T0 → 0 on timeout) a start is |v_slow| > v_reverse, and a reversal must show on it
     # as well: the body that walks its last steps pushes the object by up to ±0.1 m/s.
     v_slow_tau: float = num(0.0, ge=0.0, le=5.0, unit="s", live=True)
-    settle_time: float = num(1.0, ge=0.0, le=60.0, unit="s", live=True)
+    settle_time: float = num(1.0, ge=0.0, le=60.0, unit="s", live=True)  # after a stop, see v_slow_tau
     # In T0, x_d's rest point (where the braking plan comes to rest) eases onto the object with this
     # time constant [s]; 0 leaves it where the plan would stop (the paper's). The brake is seen once
     # the object has slowed, while the plan still runs at V: braking from there, the plan would
