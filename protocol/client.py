@@ -160,22 +160,27 @@ class RigClient:
         stream = _Stream()
 
         def on_sample(sample: zenoh.Sample) -> None:
-            try:
-                msg: Any = decode(key, cls, sample.payload.to_bytes())
-            except ProtocolError as exc:
-                self.rejected += 1
-                self.last_rejection = exc
-                return
-            with stream.cond:
-                stream.latest = msg
-                stream.count += 1
-                stream.cond.notify_all()
-            for cb in list(stream.callbacks):
-                cb(msg)
+            self._receive(key, cls, stream, sample.payload.to_bytes())
 
         self._declared.append(self.session.declare_subscriber(key, on_sample))
         self._streams[key] = stream
         return stream
+
+    def _receive(self, key: str, cls: type, stream: _Stream, payload: bytes) -> None:
+        """Decode a payload received on `key`: the stream's latest value and its callbacks, or a
+        rejection counted (and kept in `last_rejection`)."""
+        try:
+            msg: Any = decode(key, cls, payload)
+        except ProtocolError as exc:
+            self.rejected += 1
+            self.last_rejection = exc
+            return
+        with stream.cond:
+            stream.latest = msg
+            stream.count += 1
+            stream.cond.notify_all()
+        for cb in list(stream.callbacks):
+            cb(msg)
 
     def on_state(self, callback: Callable[[SimState], None]) -> None:
         self._stream(self.keys.sim_state, SimState).callbacks.append(callback)

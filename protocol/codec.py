@@ -69,6 +69,8 @@ def decode(key: str, cls: type[M], payload: bytes | bytearray | memoryview) -> M
         raise _refusal(key, cls, payload, str(exc)) from None
     except msgspec.DecodeError as exc:
         raise ProtocolError(key, "", f"not a valid msgpack payload ({exc})") from None
+    except UnicodeDecodeError as exc:  # msgspec raises it, not DecodeError, for a string that is not UTF-8
+        raise ProtocolError(key, "", f"not a valid msgpack payload (a string that is not UTF-8: {exc.reason})") from None
 
 
 def _version_reason(version: Any) -> str:
@@ -95,6 +97,8 @@ def _refusal(key: str, cls: type, payload: Any, text: str) -> ProtocolError:
         value = msgspec.msgpack.decode(payload)
     except msgspec.DecodeError:  # a map key msgspec skipped unread in an unknown field
         return in_words
+    except UnicodeDecodeError as exc:  # a string msgspec skipped unread, that is not UTF-8
+        return ProtocolError(key, "", f"not a valid msgpack payload (a string that is not UTF-8: {exc.reason})")
     t, field = _type_info(cls), ""
     for name, index in _STEP.findall(path.removeprefix("$")):
         if name and isinstance(t, mi.StructType) and isinstance(value, dict) and name in value:

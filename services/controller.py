@@ -32,7 +32,17 @@ from protocol.messages import (
 from protocol.session import ZenohCfg, add_zenoh_args, zenoh_cfg_from_args
 from protocol.vocabulary import Mode, PrimitiveKind, values
 from robot.description import load_description
-from services.runtime import Inbox, LatestSlot, Received, Service, reply, reply_error, setup_logging
+from services.runtime import (
+    Inbox,
+    LatestSlot,
+    Received,
+    Service,
+    check_query,
+    reason_text,
+    reply,
+    reply_error,
+    setup_logging,
+)
 
 
 def add_args(parser: argparse.ArgumentParser) -> None:
@@ -59,6 +69,11 @@ def parse_assignments(items: list[str]) -> dict[str, str]:
 def with_cycle_ms(tel: ControllerTelemetry, cycle_ms: float) -> ControllerTelemetry:
     """The core's telemetry stamped with the tick's compute time [ms], which only the shell reads."""
     return msgspec.structs.replace(tel, cycle_ms=cycle_ms)
+
+
+# what the mode and plan queryables take: parameters, and whether a payload (config takes the
+# names of its parameters, checked by `apply_updates`)
+QUERIES = {"controller/mode": (("set",), False), "controller/plan": ((), True)}
 
 
 class ControllerService:
@@ -111,21 +126,27 @@ class ControllerService:
     # -- queries ----------------------------------------------------------------------------
     def _answer_queries(self, t: float) -> None:
         for query in self.queries.drain():
-            suffix = self.svc.keys.suffix_of(str(query.key_expr))
-            try:
-                if suffix == "controller/mode":
-                    self._mode_query(query, t)
-                elif suffix == "controller/config":
-                    self._config_query(query, t)
-                elif suffix == "controller/plan":
-                    self._plan_query(query, t)
-            except (ValueError, ProtocolError) as exc:
-                reason = exc.reason if isinstance(exc, ProtocolError) else str(exc)
-                field = f"field '{exc.field}': " if isinstance(exc, ProtocolError) and exc.field else ""
-                self.svc.report(str(query.key_expr), f"{field}{reason}", t)
-                reply_error(query, "controller", f"{field}{reason}", t)
-            finally:
-                query.drop()
+            self._answer_query(query, t)
+
+    def _answer_query(self, query: zenoh.Query, t: float) -> None:
+        """Answer one query on a queryable of the controller; a refused one gets an error reply
+        (and a report) and changes nothing."""
+        key = str(query.key_expr)
+        suffix = self.svc.keys.suffix_of(key)
+        try:
+            if suffix in QUERIES:
+                check_query(query, *QUERIES[suffix])
+            if suffix == "controller/mode":
+                self._mode_query(query, t)
+            elif suffix == "controller/config":
+                self._config_query(query, t)
+            elif suffix == "controller/plan":
+                self._plan_query(query, t)
+        except ValueError as exc:  # a ProtocolError included
+            self.svc.report(key, exc, t)
+            reply_error(query, "controller", reason_text(exc), t)
+        finally:
+            query.drop()
 
     def _mode_query(self, query: zenoh.Query, t: float) -> None:
         value = query.parameters.get("set")
@@ -170,37 +191,50 @@ class ControllerService:
         self.svc.announce()
         waiting_logged = False
         while not self.svc.stop.is_set():
-            item = self.states.wait(0.1)
+            items = self.states.wait_all(0.1)
             self._answer_queries(self.t_sim)
-            if item is None:
+            self.svc.flush_reports()
+            if not items:
                 if not waiting_logged and self.core is None:
                     self.log.info("waiting for sim/state on %s", self.svc.keys.sim_state)
                     waiting_logged = True
                 continue
+            state = self._newest_state(items)
+            if state is not None:
+                self._answer_state(state)
+
+    def _newest_state(self, items: list[Received]) -> SimState | None:
+        """The newest of `items` that is a valid `sim/state` (the ones after it are refused, the
+        older ones superseded unread)."""
+        for item in reversed(items):
             state = self.svc.decode_or_report(item, SimState)
-            if state is None:
-                continue
-            if state.tick == self.last_tick:
-                continue  # a republished state (paused, or lockstep waiting): already answered
-            if self.core is None or state.tick < self.last_tick:
-                if self.core is not None:
-                    self.log.info("sim ticks restarted (%d -> %d): re-initialising", self.last_tick, state.tick)
-                self._init_core(state)
-                if self.core is None:
-                    continue
-            t0 = time.perf_counter()
-            out = self.core.step(state)
-            cycle_ms = 1e3 * (time.perf_counter() - t0)
-            # the numpy array as it is: the encoder converts float arrays in C
-            self.command_pub.put(encode(RobotCommand(t=state.t, tick=state.tick, q=out.q_target)))  # type: ignore[arg-type]
-            self.telemetry_pub.put(encode(with_cycle_ms(out.telemetry, cycle_ms)))
-            self.last_tick = state.tick
-            self.t_sim = state.t
-            failed = self.core.walker.n_failed_plans
-            self.core.do_pending_work()
-            if self.core.walker.n_failed_plans != failed:
-                self.svc.repeated.warning("replan", f"walking replan refused by placo at t = {state.t:.3f} s "
-                                       f"({self.core.walker.last_plan_error or 'no reason given'}); walking on")
+            if state is not None:
+                return state
+        return None
+
+    def _answer_state(self, state: SimState) -> None:
+        """Step the core on `state` and publish the command and telemetry answering it."""
+        if state.tick == self.last_tick:
+            return  # a republished state (paused, or lockstep waiting): already answered
+        if self.core is None or state.tick < self.last_tick:
+            if self.core is not None:
+                self.log.info("sim ticks restarted (%d -> %d): re-initialising", self.last_tick, state.tick)
+            self._init_core(state)
+            if self.core is None:
+                return
+        t0 = time.perf_counter()
+        out = self.core.step(state)
+        cycle_ms = 1e3 * (time.perf_counter() - t0)
+        # the numpy array as it is: the encoder converts float arrays in C
+        self.command_pub.put(encode(RobotCommand(t=state.t, tick=state.tick, q=out.q_target)))  # type: ignore[arg-type]
+        self.telemetry_pub.put(encode(with_cycle_ms(out.telemetry, cycle_ms)))
+        self.last_tick = state.tick
+        self.t_sim = state.t
+        failed = self.core.walker.n_failed_plans
+        self.core.do_pending_work()
+        if self.core.walker.n_failed_plans != failed:
+            self.svc.repeated.warning("replan", f"walking replan refused by placo at t = {state.t:.3f} s "
+                                   f"({self.core.walker.last_plan_error or 'no reason given'}); walking on")
 
     def close(self) -> None:
         self.svc.close()

@@ -1,5 +1,6 @@
 """The thin shell every cocarry service shares: a zenoh session on one rig, a liveliness token,
-error reports on `errors/<service>`, inboxes that zenoh callbacks only fill, an absolute-time
+error reports on `errors/<service>` (at most one per key per second, with the count of those
+held back), inboxes that zenoh callbacks only fill, an absolute-time
 loop schedule that counts overruns, log lines that repeat at tick rate logged with their counts,
 and clean shutdown on SIGINT/SIGTERM.
 """
@@ -20,7 +21,7 @@ import zenoh
 
 from protocol.codec import ProtocolError, decode, encode
 from protocol.keys import RigKeys, check_name
-from protocol.messages import ErrorReport
+from protocol.messages import MAX_STRING_LEN, MAX_T, ErrorReport
 from protocol.session import ZenohCfg, close_session, open_session, undeclare_all
 
 T = TypeVar("T")
@@ -102,6 +103,67 @@ class _Kind:
     pending: int = 0  # since the last line
 
 
+class ReportLimiter:
+    """At most one `errors/<service>` report per key per `period` [s], however fast bad input comes.
+
+    `admit` says whether a refusal on a key is reported now: the first at once; those that follow
+    within the period are held back, counted, and the latest of them is reported once the period
+    is up (by `due`, which the service's loop calls every tick), saying how many more came. A
+    refusal after a quiet period is again reported at once. `refused` counts every refusal per
+    key, reported or not.
+    """
+
+    def __init__(self, period: float = 1.0, clock: Callable[[], float] = time.monotonic) -> None:
+        self.period = period
+        self._clock = clock
+        self.refused: collections.Counter[str] = collections.Counter()
+        self._last: dict[str, float] = {}  # [s] when a report on the key last went out
+        self._held: dict[str, _Held] = {}  # refusals since then, not reported
+
+    def admit(self, key: str, text: str, t: float = 0.0) -> str | None:
+        """The text to report now for a refusal on `key` (`text`, with the count of those held
+        back before it), or None: held back, to be reported by `due`."""
+        now = self._clock()
+        self.refused[key] += 1
+        last = self._last.get(key)
+        if last is not None and now - last < self.period:
+            held = self._held.get(key)
+            if held is None:
+                self._held[key] = _Held(text, t)
+            else:
+                held.n, held.text, held.t = held.n + 1, text, t
+            return None
+        self._last[key] = now
+        held = self._held.pop(key, None)
+        return text if held is None or last is None else _with_count(text, held.n, now - last)
+
+    def due(self, every: bool = False) -> list[tuple[str, str, float]]:
+        """(key, text, t) of the held-back refusals whose key's period is up (`every`: all of
+        them), the latest of each key with the count of the others."""
+        if not self._held:
+            return []
+        now = self._clock()
+        out = []
+        for key, held in list(self._held.items()):
+            last = self._last[key]
+            if every or now - last >= self.period:
+                del self._held[key]
+                self._last[key] = now
+                out.append((key, _with_count(held.text, held.n - 1, now - last), held.t))
+        return out
+
+
+@dataclass
+class _Held:
+    text: str  # the latest refusal held back
+    t: float  # [s] its time stamp
+    n: int = 1  # refusals held back
+
+
+def _with_count(text: str, others: int, since: float) -> str:
+    return f"{text} (and {others} more refused on this key in the last {since:.1f} s)" if others else text
+
+
 @dataclass(frozen=True)
 class Received:
     """A raw sample as a callback saw it: decoded later, in the service's loop."""
@@ -141,6 +203,24 @@ class LatestSlot(Generic[T]):
             except queue.Empty:  # trimmed by put() meanwhile (only ever past `backlog` values)
                 break
         return value
+
+    def take_all(self) -> list[T]:
+        """Every value not taken yet (at most `backlog`), oldest first."""
+        values, q = [], self._queue
+        while q.qsize():
+            try:
+                values.append(q.get_nowait())
+            except queue.Empty:
+                break
+        return values
+
+    def wait_all(self, timeout: float) -> list[T]:
+        """As `take_all`, waiting up to `timeout` [s] for a first value (empty on timeout)."""
+        try:
+            first = self._queue.get(timeout=timeout)
+        except queue.Empty:
+            return []
+        return [first, *self.take_all()]
 
     def take(self) -> T | None:
         """The newest value if it was not taken yet, else None."""
@@ -229,6 +309,8 @@ class Service:
             self.keys.errors(name), congestion_control=zenoh.CongestionControl.BLOCK
         )
         self.repeated = RepeatedLog(log)
+        self.limiter = ReportLimiter()
+        self.last_refusal = ""  # the text of the last refusal, reported or held back
 
     def announce(self) -> None:
         """Declare the liveliness token `alive/<service>`: call once the service is ready."""
@@ -257,12 +339,29 @@ class Service:
         return self.declare(self.session.declare_publisher(key, congestion_control=cc, express=express))
 
     def report(self, key: str, reason: str | Exception, t: float = 0.0) -> None:
-        """Publish an `errors/<service>` report for a refused input and log it (rate-limited)."""
-        if isinstance(reason, ProtocolError):
-            text = f"field '{reason.field}': {reason.reason}" if reason.field else reason.reason
-        else:
-            text = str(reason)
-        msg = ErrorReport(t=max(0.0, float(t)), service=self.name, key=key, reason=text)
+        """Publish an `errors/<service>` report and log it (rate-limited).
+
+        An exception is a refused input (a `ProtocolError`, or a `ValueError` saying what is
+        wrong): at most one report per key per second goes out (`ReportLimiter`), saying how
+        many more were held back. A sentence is a condition the service noticed itself (a
+        watchdog, a timeout): rare, so always sent.
+        """
+        text = reason_text(reason)
+        if isinstance(reason, Exception):
+            self.last_refusal = text
+            admitted = self.limiter.admit(key, text, t)
+            if admitted is None:
+                return
+            text = admitted
+        self._publish_report(key, text, t)
+
+    def flush_reports(self, every: bool = False) -> None:
+        """Report the refusals held back whose period is up (`every`: all): call every tick."""
+        for key, text, t in self.limiter.due(every):
+            self._publish_report(key, text, t)
+
+    def _publish_report(self, key: str, text: str, t: float) -> None:
+        msg = ErrorReport(t=_stamp(t), service=self.name, key=_fit(key), reason=_fit(text))
         try:
             self._errors_pub.put(encode(msg))
         except Exception as exc:  # the session may be closing
@@ -280,10 +379,42 @@ class Service:
         stop_on_signals(self.stop, self.log)
 
     def close(self) -> None:
+        self.flush_reports(every=True)  # the tail of a burst
         undeclare_all(self._declared)
         close_session(self.session)  # one that never returns is reported by `cocarry` as it exits
         self.repeated.close()
         self.log.info("stopped")
+
+
+def reason_text(reason: str | Exception) -> str:
+    """The words of a refusal: a `ProtocolError`'s field and reason (its key is said apart)."""
+    if isinstance(reason, ProtocolError):
+        return f"field '{reason.field}': {reason.reason}" if reason.field else reason.reason
+    return str(reason)
+
+
+def _fit(text: str) -> str:
+    """`text` cut to what an `ErrorReport` field holds: a refused value quoted at length would
+    make receivers refuse the report itself."""
+    return text if len(text) <= MAX_STRING_LEN else text[: MAX_STRING_LEN - 1] + "…"
+
+
+def _stamp(t: float) -> float:
+    return min(max(0.0, float(t)), MAX_T)
+
+
+def check_query(query: zenoh.Query, takes: tuple[str, ...], payload: bool) -> None:
+    """Refuse (ValueError) a query with a parameter other than `takes` (zenoh's own, which start
+    with '_', aside) or, unless `payload`, with a payload: a reset with garbage attached is not a
+    reset."""
+    key = str(query.key_expr)
+    if not payload and query.payload is not None and len(query.payload):
+        raise ValueError(f"{key} takes no payload, got {len(query.payload)} bytes")
+    # zenoh 1.10's stub types Parameters.__iter__ as returning a list (it yields pairs)
+    for name, _ in query.parameters:  # type: ignore[attr-defined]
+        if name not in takes and not name.startswith("_"):
+            known = f"only {', '.join(repr(k) for k in takes)}" if takes else "none"
+            raise ValueError(f"parameter {name[:64]!r} is not one that {key} takes ({known})")
 
 
 def reply(query: zenoh.Query, msg: Any) -> None:
@@ -291,4 +422,5 @@ def reply(query: zenoh.Query, msg: Any) -> None:
 
 
 def reply_error(query: zenoh.Query, service: str, reason: str, t: float = 0.0) -> None:
-    query.reply_err(encode(ErrorReport(t=t, service=service, key=str(query.key_expr), reason=reason)))
+    query.reply_err(encode(ErrorReport(t=_stamp(t), service=service, key=_fit(str(query.key_expr)),
+                                       reason=_fit(reason))))

@@ -39,7 +39,17 @@ from protocol.codec import ProtocolError, decode, encode
 from protocol.keys import DEFAULT_RIG
 from protocol.messages import LeaderHand, PauseReply, ResetReply, RobotCommand, SimModel, SimState
 from protocol.session import ZenohCfg, add_zenoh_args, zenoh_cfg_from_args
-from services.runtime import Inbox, LatestSlot, Received, Schedule, Service, reply, reply_error, setup_logging
+from services.runtime import (
+    Inbox,
+    LatestSlot,
+    Received,
+    Schedule,
+    Service,
+    check_query,
+    reply,
+    reply_error,
+    setup_logging,
+)
 from sim import SimCfg, Simulator, SimulatorState
 from sim.simulator import RawState
 
@@ -179,6 +189,10 @@ class StatePublisher:
             self._thread.join(timeout=5.0)
 
 
+COMMAND_BACKLOG = 256  # robot/command samples kept between two ticks
+QUERY_PARAMETERS = {"sim/model": (), "sim/reset": (), "sim/pause": ("set",)}  # what each queryable takes (no payload)
+
+
 class SimService:
     """The zenoh shell around one `Simulator`."""
 
@@ -193,7 +207,8 @@ class SimService:
                  info.dt_physics, info.dt_control)
         self.svc = Service("sim", cfg.rig, zcfg, log)
         keys = self.svc.keys
-        self.commands: LatestSlot[Received] = LatestSlot()
+        # room for a flood of garbage between two ticks: the newest command that is valid wins
+        self.commands: LatestSlot[Received] = LatestSlot(backlog=COMMAND_BACKLOG)
         self.leader_inbox: Inbox[Received] = Inbox(maxlen=256)
         self.leader_arrived = threading.Event()  # set by the leader/hand callback: lockstep may wait on it
         self.queries: Inbox[zenoh.Query] = Inbox(maxlen=64)
@@ -281,6 +296,14 @@ class SimService:
         self.leader_lockstep = True
         return True
 
+    def _apply_newest_command(self, items: list[Received], expected_tick: int | None) -> bool:
+        """Apply the newest of `items` that is valid (answering `expected_tick`, if given); the
+        ones after it are refused, the older ones superseded unread. True if one was applied."""
+        for item in reversed(items):
+            if self._apply_command(item, expected_tick):
+                return True
+        return False
+
     def _apply_command(self, item: Received, expected_tick: int | None) -> bool:
         """Validate and apply one command; True if it was applied."""
         key = self.svc.keys.robot_command
@@ -304,36 +327,43 @@ class SimService:
 
     def _answer_queries(self) -> None:
         for query in self.queries.drain():
-            suffix = self.svc.keys.suffix_of(str(query.key_expr))
-            t = float(self.sim.data.time)
-            try:
-                if suffix == "sim/model":
-                    reply(query, msgspec.structs.replace(self.model_msg, t=t))
-                elif suffix == "sim/reset":
-                    self.publisher.flush()  # every state from before the reset is out before the reply
-                    self.sim.reset()
-                    self.leader_stamp = 0.0
-                    self.leader_last_wall = None
-                    self.leader_stale_reported = True
-                    self.leader_lockstep = False
-                    self.leader_answered = -1
-                    self.commanded = False  # the targets it set are gone with the reset
-                    self.log.info("reset: scene back at its initial state")
-                    reply(query, ResetReply(t=0.0, ok=True))
-                    self._publish_state()
-                elif suffix == "sim/pause":
-                    value = query.parameters.get("set")
-                    if value is not None:
-                        if value not in ("true", "false"):
-                            raise ValueError(f"parameter 'set': {value!r} is not true or false")
-                        self.paused = value == "true"
-                        self.log.info("physics %s", "paused" if self.paused else "resumed")
-                    reply(query, PauseReply(t=t, paused=self.paused))
-            except ValueError as exc:
-                self.svc.report(str(query.key_expr), exc, t)
-                reply_error(query, "sim", str(exc), t)
-            finally:
-                query.drop()
+            self._answer_query(query)
+
+    def _answer_query(self, query: zenoh.Query) -> None:
+        """Answer one query on a queryable of the simulator; a refused one gets an error reply
+        (and a report) and changes nothing."""
+        key = str(query.key_expr)
+        suffix = self.svc.keys.suffix_of(key)
+        t = float(self.sim.data.time)
+        try:
+            check_query(query, QUERY_PARAMETERS.get(suffix, ()), payload=False)
+            if suffix == "sim/model":
+                reply(query, msgspec.structs.replace(self.model_msg, t=t))
+            elif suffix == "sim/reset":
+                self.publisher.flush()  # every state from before the reset is out before the reply
+                self.sim.reset()
+                self.leader_stamp = 0.0
+                self.leader_last_wall = None
+                self.leader_stale_reported = True
+                self.leader_lockstep = False
+                self.leader_answered = -1
+                self.commanded = False  # the targets it set are gone with the reset
+                self.log.info("reset: scene back at its initial state")
+                reply(query, ResetReply(t=0.0, ok=True))
+                self._publish_state()
+            elif suffix == "sim/pause":
+                value = query.parameters.get("set")
+                if value is not None:
+                    if value not in ("true", "false"):
+                        raise ValueError(f"parameter 'set': {value!r} is not true or false")
+                    self.paused = value == "true"
+                    self.log.info("physics %s", "paused" if self.paused else "resumed")
+                reply(query, PauseReply(t=t, paused=self.paused))
+        except ValueError as exc:
+            self.svc.report(key, exc, t)
+            reply_error(query, "sim", str(exc), t)
+        finally:
+            query.drop()
 
     # -- loop -------------------------------------------------------------------------------
     def _publish_state(self) -> None:
@@ -365,9 +395,8 @@ class SimService:
         now = time.monotonic()
         self._answer_queries()
         self._apply_leader_inputs(now)
-        item = self.commands.take()
-        if item is not None:
-            self._apply_command(item, None)
+        self.svc.flush_reports()
+        self._apply_newest_command(self.commands.take_all(), None)
         return now
 
     def _run_realtime(self) -> None:
@@ -408,6 +437,7 @@ class SimService:
         reported = False
         while not self._done():
             self._answer_queries()
+            self.svc.flush_reports()
             if self.paused:
                 self.svc.stop.wait(self.cfg.paused_state_period)
                 self._apply_leader_inputs(time.monotonic())  # a lockstep leader may join while paused
@@ -415,8 +445,7 @@ class SimService:
                 waiting_since = time.monotonic()
                 continue
             if not self.commanded:
-                item = self.commands.wait(0.05)
-                self.commanded = item is not None and self._apply_command(item, self.sim.tick)
+                self.commanded = self._apply_newest_command(self.commands.wait_all(0.05), self.sim.tick)
                 if self.commanded:
                     waiting_since = time.monotonic()  # the leader, if it is awaited, has its own timeout
             else:  # only the leader's answer is missing

@@ -193,6 +193,8 @@ KEY = "cocarry/default/leader/hand"
         (_hand(v=...), "v", "missing"),
         (_hand(pos=[True, 0.0, 0.0]), "pos[0]", "expected a number"),
         (b"\xc1\xc1\xc1", "", "not a valid msgpack payload"),
+        (b"\xa4\x00\x00\x00\x80", "", "a string that is not UTF-8"),  # found by tests/property
+        (b"\x81\xa1v\xa1\x80", "", "a string that is not UTF-8"),
         (msgpack.packb([1, 2, 3]), "", "expected a msgpack map"),
     ],
 )
