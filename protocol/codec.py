@@ -45,6 +45,7 @@ class _Version(msgspec.Struct):
 _ENCODER = msgspec.msgpack.Encoder()
 _VERSION = msgspec.msgpack.Decoder(_Version)
 _DECODERS: dict[type, msgspec.msgpack.Decoder[Any]] = {}
+_NOT_UTF8 = "not a valid msgpack payload (a string that is not UTF-8: {})"
 
 
 def encode(msg: Message) -> bytes:
@@ -70,7 +71,7 @@ def decode(key: str, cls: type[M], payload: bytes | bytearray | memoryview) -> M
     except msgspec.DecodeError as exc:
         raise ProtocolError(key, "", f"not a valid msgpack payload ({exc})") from None
     except UnicodeDecodeError as exc:  # msgspec raises it, not DecodeError, for a string that is not UTF-8
-        raise ProtocolError(key, "", f"not a valid msgpack payload (a string that is not UTF-8: {exc.reason})") from None
+        raise ProtocolError(key, "", _NOT_UTF8.format(exc.reason)) from None
 
 
 def _version_reason(version: Any) -> str:
@@ -98,7 +99,7 @@ def _refusal(key: str, cls: type, payload: Any, text: str) -> ProtocolError:
     except msgspec.DecodeError:  # a map key msgspec skipped unread in an unknown field
         return in_words
     except UnicodeDecodeError as exc:  # a string msgspec skipped unread, that is not UTF-8
-        return ProtocolError(key, "", f"not a valid msgpack payload (a string that is not UTF-8: {exc.reason})")
+        return ProtocolError(key, "", _NOT_UTF8.format(exc.reason))
     t, field = _type_info(cls), ""
     for name, index in _STEP.findall(path.removeprefix("$")):
         if name and isinstance(t, mi.StructType) and isinstance(value, dict) and name in value:

@@ -71,9 +71,11 @@ def with_cycle_ms(tel: ControllerTelemetry, cycle_ms: float) -> ControllerTeleme
     return msgspec.structs.replace(tel, cycle_ms=cycle_ms)
 
 
-# what the mode and plan queryables take: parameters, and whether a payload (config takes the
-# names of its parameters, checked by `apply_updates`)
-QUERIES = {"controller/mode": (("set",), False), "controller/plan": ((), True)}
+# what each queryable takes: its parameters' names (config: any, which `apply_updates` checks),
+# and whether a payload
+QUERIES: dict[str, tuple[tuple[str, ...] | None, bool]] = {
+    "controller/mode": (("set",), False), "controller/config": (None, False), "controller/plan": ((), True),
+}
 
 
 class ControllerService:

@@ -403,13 +403,15 @@ def _stamp(t: float) -> float:
     return min(max(0.0, float(t)), MAX_T)
 
 
-def check_query(query: zenoh.Query, takes: tuple[str, ...], payload: bool) -> None:
-    """Refuse (ValueError) a query with a parameter other than `takes` (zenoh's own, which start
-    with '_', aside) or, unless `payload`, with a payload: a reset with garbage attached is not a
-    reset."""
+def check_query(query: zenoh.Query, takes: tuple[str, ...] | None, payload: bool) -> None:
+    """Refuse (ValueError) a query with a parameter other than `takes` (None: any name; zenoh's
+    own, which start with '_', aside) or, unless `payload`, with a payload: a reset with garbage
+    attached is not a reset."""
     key = str(query.key_expr)
     if not payload and query.payload is not None and len(query.payload):
         raise ValueError(f"{key} takes no payload, got {len(query.payload)} bytes")
+    if takes is None:
+        return
     # zenoh 1.10's stub types Parameters.__iter__ as returning a list (it yields pairs)
     for name, _ in query.parameters:  # type: ignore[attr-defined]
         if name not in takes and not name.startswith("_"):

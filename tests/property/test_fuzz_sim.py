@@ -18,7 +18,7 @@ from collections.abc import Iterator
 from typing import Any
 
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from protocol.codec import decode, encode
@@ -26,7 +26,7 @@ from protocol.messages import MAX_STRING_LEN, ErrorReport, LeaderHand, RobotComm
 from protocol.session import ZenohCfg
 from services.runtime import Received
 from services.simulator import SimService, SimServiceCfg
-from tests.property.payloads import FUZZ, Bad, FakeQuery, bad_payloads, parameters
+from tests.property.payloads import FUZZ, PAYLOADS, Bad, FakeQuery, bad_payloads, parameters
 
 ISOLATED = ZenohCfg(mode="peer", connect=(), listen=())
 
@@ -91,7 +91,7 @@ def test_garbage_after_a_command_does_not_displace_it(service: SimService) -> No
     key = service.svc.keys.robot_command
     q = service.model_msg.standing_q
 
-    @FUZZ
+    @settings(FUZZ, max_examples=1_000)  # a property of the order of arrival, not of each payload
     @given(st.lists(command_payloads(service), min_size=1, max_size=5))
     def check(garbage: list[Bad]) -> None:
         now = time.monotonic()
@@ -127,7 +127,7 @@ def test_refused_queries_change_nothing_and_get_an_error_reply(service: SimServi
     key = service.svc.keys.key(suffix)
 
     @FUZZ
-    @given(parameters(), st.one_of(st.none(), st.binary(max_size=32)))
+    @given(parameters(), PAYLOADS)
     def check(params: str, payload: bytes | None) -> None:
         before, refused = fingerprint(service), service.svc.limiter.refused[key]
         query = FakeQuery.of(key, params, payload)
