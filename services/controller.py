@@ -33,8 +33,8 @@ from protocol.session import ZenohCfg, add_zenoh_args, zenoh_cfg_from_args
 from protocol.vocabulary import Mode, PrimitiveKind, values
 from robot.description import load_description
 from services.runtime import (
-    Inbox,
     LatestSlot,
+    QueryInbox,
     Received,
     Service,
     check_query,
@@ -90,7 +90,7 @@ class ControllerService:
         keys = self.svc.keys
         self.client = RigClient(rig, session=self.svc.session)
         self.states: LatestSlot[Received] = LatestSlot()
-        self.queries: Inbox[zenoh.Query] = Inbox(maxlen=64)
+        self.queries = QueryInbox()
         self.svc.subscribe(keys.sim_state, self.states.put)
         for key in (keys.controller_mode, keys.controller_config, keys.controller_plan):
             self.svc.queryable(key, self.queries)
@@ -127,7 +127,7 @@ class ControllerService:
 
     # -- queries ----------------------------------------------------------------------------
     def _answer_queries(self, t: float) -> None:
-        for query in self.queries.drain():
+        for query in self.svc.take_queries(self.queries):
             self._answer_query(query, t)
 
     def _answer_query(self, query: zenoh.Query, t: float) -> None:

@@ -26,6 +26,8 @@ from protocol.session import ZenohCfg, close_session, open_session, undeclare_al
 
 T = TypeVar("T")
 
+QUERIES_PER_TICK = 4  # a loop answers at most this many queries a tick (800/s at 200 Hz)
+
 
 def setup_logging(name: str, verbose: bool = False) -> logging.Logger:
     logging.basicConfig(
@@ -263,6 +265,30 @@ class Inbox(Generic[T]):
         return items
 
 
+class QueryInbox:
+    """The queries waiting on some queryables, drained by the loop.
+
+    Each queryable queues its queries in a zenoh ring channel of `capacity` (the oldest dropped
+    unanswered beyond it): zenoh fills it without running Python, so a flood of queries does not
+    make zenoh's receiving thread wait for the interpreter, which would hold up the samples
+    behind them (a controller's `sim/state`: its commands would come late).
+    """
+
+    def __init__(self, capacity: int = 64) -> None:
+        self.capacity = capacity
+        self._queryables: list[zenoh.Queryable[Any]] = []
+
+    def add(self, queryable: zenoh.Queryable[Any]) -> None:
+        self._queryables.append(queryable)
+
+    def drain(self) -> list[zenoh.Query]:
+        out = []
+        for q in self._queryables:
+            while (query := q.try_recv()) is not None:
+                out.append(query)
+        return out
+
+
 class Schedule:
     """An absolute-time loop schedule: `next_t += dt`; a tick that overruns is counted and the
     schedule re-anchors instead of catching up."""
@@ -330,9 +356,9 @@ class Service:
 
         self.declare(self.session.declare_subscriber(key, on_sample))
 
-    def queryable(self, key: str, inbox: Inbox[zenoh.Query]) -> None:
+    def queryable(self, key: str, inbox: QueryInbox) -> None:
         """Queries on `key` are queued on `inbox` and answered from the service's loop."""
-        self.declare(self.session.declare_queryable(key, inbox.put))
+        inbox.add(self.declare(self.session.declare_queryable(key, zenoh.handlers.RingChannel(inbox.capacity))))
 
     def publisher(self, key: str, block: bool = True, express: bool = True) -> zenoh.Publisher:
         cc = zenoh.CongestionControl.BLOCK if block else zenoh.CongestionControl.DROP
@@ -367,6 +393,17 @@ class Service:
         except Exception as exc:  # the session may be closing
             self.log.debug("could not publish error report: %s", exc)
         self.repeated.warning(f"errors/{key}", f"errors/{self.name}: {key}: {text}")
+
+    def take_queries(self, inbox: QueryInbox, limit: int = QUERIES_PER_TICK) -> list[zenoh.Query]:
+        """The oldest `limit` queries waiting on `inbox`, to answer this tick; the others are
+        dropped unanswered (their queriers see no reply) and reported, so that a flood of
+        queries costs a tick a bounded time."""
+        queries = inbox.drain()
+        for query in queries[limit:]:
+            key = str(query.key_expr)
+            query.drop()
+            self.report(key, ValueError(f"dropped unanswered: more than {limit} queries in one tick"))
+        return queries[:limit]
 
     def decode_or_report(self, item: Received, cls: type[T]) -> T | None:
         try:

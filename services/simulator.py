@@ -42,6 +42,7 @@ from protocol.session import ZenohCfg, add_zenoh_args, zenoh_cfg_from_args
 from services.runtime import (
     Inbox,
     LatestSlot,
+    QueryInbox,
     Received,
     Schedule,
     Service,
@@ -211,7 +212,7 @@ class SimService:
         self.commands: LatestSlot[Received] = LatestSlot(backlog=COMMAND_BACKLOG)
         self.leader_inbox: Inbox[Received] = Inbox(maxlen=256)
         self.leader_arrived = threading.Event()  # set by the leader/hand callback: lockstep may wait on it
-        self.queries: Inbox[zenoh.Query] = Inbox(maxlen=64)
+        self.queries = QueryInbox()
         self.svc.subscribe(keys.robot_command, self.commands.put)
         self.svc.subscribe(keys.leader_hand, self._on_leader_hand)
         for key in (keys.sim_model, keys.sim_reset, keys.sim_pause):
@@ -326,7 +327,7 @@ class SimService:
         return True
 
     def _answer_queries(self) -> None:
-        for query in self.queries.drain():
+        for query in self.svc.take_queries(self.queries):
             self._answer_query(query)
 
     def _answer_query(self, query: zenoh.Query) -> None:

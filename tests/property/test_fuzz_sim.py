@@ -24,7 +24,7 @@ from hypothesis import strategies as st
 from protocol.codec import decode, encode
 from protocol.messages import MAX_STRING_LEN, ErrorReport, LeaderHand, RobotCommand
 from protocol.session import ZenohCfg
-from services.runtime import Received
+from services.runtime import QUERIES_PER_TICK, Received
 from services.simulator import SimService, SimServiceCfg
 from tests.property.payloads import FUZZ, PAYLOADS, Bad, FakeQuery, bad_payloads, parameters
 
@@ -141,3 +141,26 @@ def test_refused_queries_change_nothing_and_get_an_error_reply(service: SimServi
         assert report.reason and report.key == key
 
     check()
+
+
+class Waiting:
+    """Queries waiting, as a `QueryInbox` holds them."""
+
+    def __init__(self, queries: list[FakeQuery]) -> None:
+        self.queries = queries
+
+    def drain(self) -> list[FakeQuery]:
+        out, self.queries = self.queries, []
+        return out
+
+
+def test_a_tick_answers_a_bounded_number_of_queries_and_drops_the_rest_reported(service: SimService) -> None:
+    key = service.svc.keys.sim_pause
+    waiting = [FakeQuery.of(key, "set=maybe") for _ in range(3 * QUERIES_PER_TICK)]
+    refused = service.svc.limiter.refused[key]
+    taken = service.svc.take_queries(Waiting(waiting))  # type: ignore[arg-type]
+    assert taken == waiting[:QUERIES_PER_TICK]  # the oldest, answered this tick
+    dropped = waiting[QUERIES_PER_TICK:]
+    assert all(q.dropped and not q.replies and not q.errors for q in dropped)  # their queriers see no reply
+    assert service.svc.limiter.refused[key] == refused + len(dropped)
+    assert f"more than {QUERIES_PER_TICK} queries in one tick" in service.svc.last_refusal
