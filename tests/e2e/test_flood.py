@@ -1,22 +1,24 @@
-"""A flood of garbage while a scripted leader leads: `cocarry up --headless` in real time, `cocarry
-lead` moving the beam 10 cm forward and back, and an intruder putting up to 10 kHz of bad payloads on
-`leader/hand` and `robot/command` and bad queries on every queryable of the simulator and the
-controller, for 10 s.
+"""A flood of garbage while a scripted leader leads: `cocarry up --headless`, `cocarry lead`, and
+an intruder putting up to 10 kHz of bad payloads on `leader/hand` and `robot/command` and bad
+queries on every queryable of the simulator and the controller, for 10 s.
 
-Nothing crashes; the robot keeps standing and following (the leader's targets and the
-controller's commands still get through: garbage never displaces the newest valid input, and a
-refused command does not feed the command watchdog); `sim/reset` with garbage attached resets
-nothing; and `errors/*` stays readable: reports on a key come at least half a second apart (one
-a second as sent; delivery jitters), each saying how many more came that it stands for, never
-more than were sent.
+Nothing crashes; the simulator keeps stepping and the leader's targets and the controller's
+commands still get through (garbage never displaces the newest valid input, and a refused
+command does not feed the command watchdog); no bad query is answered as a good one
+(`sim/reset` with garbage attached resets nothing); and `errors/*` stays readable: reports on a
+key come at least half a second apart (one a second as sent; delivery jitters), each saying how
+many more came that it stands for, never more than were sent.
 
-The leader's move stays within the arms' reach: on a 2-core machine a flood of queries at about
-3 kHz (the flooder's own process sharing the cores) makes a *walking* robot fall in most runs,
-every bad query refused: the extra work delays the walking loop (see the README's status).
+In lockstep the robot walks 0.6 m after the leader through the flood and must not fall: the
+world steps on the controller's and the leader's answers alone, so the machine's load cannot
+topple it. In real time the leader's move stays within the arms' reach and a fall is printed,
+not asserted: on a 2-core machine a walking robot falls in most runs under about 3 kHz of bad
+queries (every one refused; the flooder's own process shares the cores), and the command
+watchdog fires now and then under the machine's load alone, before the flood starts.
 
-The simulator's real-time figure (simulated seconds per wall second, from the `sim/state`
-stamps) with and without the flood is printed, not asserted: it depends on the machine (the
-flood's own client shares its cores here). `-s` shows it.
+The simulated seconds per wall second before and under the flood (real time: the real-time
+ratio; lockstep: its speed) are printed, not asserted: they depend on the machine. `-s` shows
+them.
 """
 
 from __future__ import annotations
@@ -46,7 +48,8 @@ RIG = "flood"
 FLOOD = 10.0  # [s]
 RATE = 10_000  # [Hz] bad inputs per second, every key and queryable together
 QUIET = 4.0  # [s] led without a flood first, for the real-time figure to compare with
-DISTANCE = 0.1  # [m] the leader's move: within the arms' reach (see the module docstring)
+WALK = 0.6  # [m] the leader's move in lockstep: the robot walks
+REACH = 0.1  # [m] and in real time: within the arms' reach
 HELD = re.compile(r"\(and (\d+) more refused on this key")
 
 GARBAGE = [  # payloads for the subscribed keys: any of these must be refused
@@ -59,7 +62,7 @@ GARBAGE = [  # payloads for the subscribed keys: any of these must be refused
     encode(LeaderHand(t=1.0, pos=(0.0, 0.0, 0.0), grip=True))[:-3],  # cut short
     b"\xff" * 300,
 ]
-QUERIES = [  # (suffix, parameters, payload): each must be refused
+QUERIES: list[tuple[str, str, bytes | None]] = [  # (suffix, parameters, payload): each must be refused
     ("sim/model", "x=1", None), ("sim/reset", "now=please", None), ("sim/reset", "", b"\x00"),
     ("sim/pause", "set=maybe", None), ("sim/pause", "set=true;x", None),
     ("controller/mode", "set=dancing", None), ("controller/config", "k_xy=nan", None),
@@ -81,7 +84,8 @@ class Flooder:
     def run(self, duration: float) -> None:
         keys = self.client.keys
         pubs = [self.session.declare_publisher(keys.leader_hand), self.session.declare_publisher(keys.robot_command)]
-        targets: list[tuple[str, object]] = [(str(p.key_expr), p) for p in pubs] * 8  # 16 puts for each 10 queries
+        targets: list[tuple[str, zenoh.Publisher | tuple[str, bytes | None]]] = []
+        targets += [(str(p.key_expr), p) for p in pubs] * 8  # 16 puts for each 10 queries
         targets += [(keys.key(suffix), (params, payload)) for suffix, params, payload in QUERIES]
         batch = RATE // 1000
         i, t0 = 0, time.monotonic()
@@ -92,7 +96,7 @@ class Flooder:
                 if isinstance(target, zenoh.Publisher):
                     target.put(GARBAGE[i % len(GARBAGE)])
                 else:
-                    params, payload = target  # type: ignore[misc]
+                    params, payload = target
                     selector = f"{key}?{params}" if params else key
                     self.session.get(selector, self._on_reply, payload=payload, timeout=2.0)
                 self.sent[key] += 1
@@ -139,10 +143,28 @@ class Watch:
         return (s1 - s0) / (w1 - w0)
 
 
-def test_a_flood_of_garbage_crashes_nothing_and_is_reported_once_a_second_per_key() -> None:
+@dataclass
+class Run:
+    """What one flooded run gave."""
+
+    watch: Watch
+    flooder: Flooder
+    first: SimState  # the first state the leader drove
+    last: SimState  # the state just after the flood
+    t_flood: float  # [s] monotonic wall time at the flood's start
+    t_end: float  # [s] and at its end
+    speed: tuple[float, float] = (0.0, 0.0)  # simulated seconds per wall second before and under the flood
+
+    def fallen(self) -> bool:
+        return any(s.fallen for _, s in self.watch.states)
+
+
+def flood(lockstep: bool, distance: float, speed: float) -> Run:
+    """`cocarry up --headless` (in lockstep if asked), `cocarry lead minjerk` forward `distance`
+    [m] at up to `speed` [m/s] and back, `QUIET` s of leading, then `FLOOD` s of garbage."""
     port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
-    up = cocarry("up", "--headless", "--rig", RIG, "--listen", endpoint,
+    up = cocarry("up", "--headless", "--rig", RIG, "--listen", endpoint, *(["--lockstep"] if lockstep else []),
                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     lead: subprocess.Popen | None = None
     watch = Watch()
@@ -155,12 +177,11 @@ def test_a_flood_of_garbage_crashes_nothing_and_is_reported_once_a_second_per_ke
             client.on_state(watch.on_state)
             client.on_telemetry(watch.on_telemetry)
             sub = client.session.declare_subscriber(client.keys.errors("*"), watch.on_report)
-            # forward and back within the arms' reach (the robot stands and follows with its arms)
-            lead = cocarry("lead", "minjerk", "--rig", RIG, "--connect", endpoint, "--distance", str(DISTANCE),
-                           "--speed", "0.05", "--hold-start", "1", "--hold-end", "30", "--quiet",
+            lead = cocarry("lead", "minjerk", "--rig", RIG, "--connect", endpoint, "--distance", str(distance),
+                           "--speed", str(speed), "--hold-start", "1", "--hold-end", "30", "--quiet",
                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
             first = client.wait_state(timeout=60, predicate=lambda s: s.leader_active)
-            time.sleep(QUIET)  # led without a flood: the real-time figure to compare with
+            time.sleep(QUIET)  # led without a flood: the speed to compare with
             session = open_session(zcfg)
             flooder = Flooder(session, client)
             t_flood = time.monotonic()
@@ -172,41 +193,49 @@ def test_a_flood_of_garbage_crashes_nothing_and_is_reported_once_a_second_per_ke
             assert {"sim", "controller"} <= client.alive()
             sub.undeclare()
             session.close()
-            quiet_rt = watch.realtime(t_flood - QUIET, t_flood)
-            flood_rt = watch.realtime(t_flood, t_end)
     finally:
         if lead is not None:
             stop(lead)
         stop(up, timeout=60)
-
-    print(f"\nflood: {sum(flooder.sent.values())} bad inputs in {t_end - t_flood:.1f} s "
-          f"({sum(flooder.sent.values()) / (t_end - t_flood):.0f} /s), query replies {dict(flooder.replies)}; "
-          f"simulator real-time ratio {quiet_rt:.2f} before, {flood_rt:.2f} under the flood")
+    run = Run(watch, flooder, first, last, t_flood, t_end)
+    run.speed = (watch.realtime(t_flood - QUIET, t_flood), watch.realtime(t_flood, t_end))
+    n = sum(flooder.sent.values())
+    print(f"\n{'lockstep' if lockstep else 'real time'}: {n} bad inputs in {t_end - t_flood:.1f} s "
+          f"({n / (t_end - t_flood):.0f} /s), query replies {dict(flooder.replies)}; simulated s per wall s "
+          f"{run.speed[0]:.2f} before, {run.speed[1]:.2f} under the flood")
     fallen = next(((w, s) for w, s in watch.states if s.fallen), None)
     if fallen is not None:
         holds = [f"{w - t_flood:+.2f} s {r.reason}" for w, _, r in watch.reports if r.reason.startswith("no ")]
         print(f"fallen {fallen[0] - t_flood:+.1f} s from the flood's start (sim t {fallen[1].t:.2f} s); watchdog: "
               + "; ".join(holds))
-    flood_states = [s for w, s in watch.states if t_flood <= w <= t_end]
-    # it kept stepping, standing, and following: the leader's targets and the controller's
-    # commands got through the garbage
-    assert flood_states and flood_states[-1].tick > flood_states[0].tick
-    assert not any(s.fallen for _, s in watch.states)
-    assert last.leader_stamp > first.leader_stamp and last.leader_active
-    # the hand went where the leader led (forward, and back: the profile returns)
-    assert max(s.leader_target[0] for _, s in watch.states) - first.leader_target[0] > DISTANCE / 2
-    with watch.lock:
-        answered = [m.tick for w, m in watch.telemetry if t_flood <= w <= t_end]
-    assert answered and answered[-1] > answered[0]  # the controller kept answering
-    assert flooder.replies["ok"] == 0  # no bad query was taken for a good one (nor did a reset happen)
-    assert all(s.tick >= flood_states[0].tick for s in flood_states)
+    return run
 
-    # errors/* under the flood: at most one report per key per second, each standing for the ones held back
+
+def check_kept_going(run: Run, distance: float) -> None:
+    """It kept stepping and following: the leader's targets and the controller's commands got
+    through the garbage, and no bad query was taken for a good one (nor did a reset happen)."""
+    watch = run.watch
+    flood_states = [s for w, s in watch.states if run.t_flood <= w <= run.t_end]
+    assert flood_states and flood_states[-1].tick > flood_states[0].tick
+    assert all(s.tick >= flood_states[0].tick for s in flood_states)
+    assert run.last.leader_stamp > run.first.leader_stamp
+    # the hand went where the leader led (forward, and back: the profile returns)
+    assert max(s.leader_target[0] for _, s in watch.states) - run.first.leader_target[0] > distance / 2
+    with watch.lock:
+        answered = [m.tick for w, m in watch.telemetry if run.t_flood <= w <= run.t_end]
+    assert answered and answered[-1] > answered[0]  # the controller kept answering
+    assert run.flooder.replies["ok"] == 0
+
+
+def check_reports(run: Run) -> None:
+    """errors/* under the flood: at most one report per key per second, each standing for the
+    ones held back."""
     by_key: dict[tuple[str, str], list[tuple[float, ErrorReport]]] = collections.defaultdict(list)
-    for w, service, r in watch.reports:
-        if t_flood <= w and not r.reason.startswith("no "):  # a watchdog's own sentence is not a refusal
+    for w, service, r in run.watch.reports:
+        if run.t_flood <= w and not r.reason.startswith("no "):  # a watchdog's own sentence is not a refusal
             by_key[(service, r.key)].append((w, r))
-    flooded = {k for k, n in flooder.sent.items() if n}
+    sent = run.flooder.sent
+    flooded = {k for k, n in sent.items() if n}
     reported = {key for _, key in by_key}
     assert flooded <= reported, f"keys flooded but never reported: {flooded - reported}"
     for (service, key), items in by_key.items():
@@ -215,5 +244,25 @@ def test_a_flood_of_garbage_crashes_nothing_and_is_reported_once_a_second_per_ke
         assert all(b - a > 0.5 for a, b in itertools.pairwise(times)), (service, key, times)
         held = sum(int(m[1]) for _, r in items if (m := HELD.search(r.reason)))
         assert held > 0, f"{key}: no report says how many more came"
-        if key in flooder.sent:
-            assert len(items) + held <= flooder.sent[key], (key, len(items) + held, flooder.sent[key])
+        if key in sent:
+            assert len(items) + held <= sent[key], (key, len(items) + held, sent[key])
+
+
+def test_lockstep_a_walking_robot_is_led_through_a_flood_of_garbage() -> None:
+    """Lockstep: the world steps on the controller's and the leader's answers alone, so the
+    machine's load cannot make the robot fall; garbage must not stall or steer it."""
+    run = flood(lockstep=True, distance=WALK, speed=0.1)
+    check_kept_going(run, WALK)
+    assert not run.fallen()
+    # it walked after the leader: most of the way, within the arms' reach (about 0.2 m)
+    assert max(s.base_pos[0] for _, s in run.watch.states) - run.first.base_pos[0] > WALK - 0.3
+    check_reports(run)
+
+
+def test_real_time_a_flood_of_garbage_crashes_nothing_and_is_reported_once_a_second_per_key() -> None:
+    """Real time: the simulator keeps stepping, the leader and the controller keep getting
+    through; whether the robot keeps its balance here depends on the machine's load as much as
+    on the flood (see the module docstring): printed, not asserted."""
+    run = flood(lockstep=False, distance=REACH, speed=0.05)
+    check_kept_going(run, REACH)
+    check_reports(run)
