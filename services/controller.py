@@ -194,16 +194,15 @@ class ControllerService:
         waiting_logged = False
         while not self.svc.stop.is_set():
             items = self.states.wait_all(0.1)
-            self._answer_queries(self.t_sim)
-            self.svc.flush_reports()
-            if not items:
-                if not waiting_logged and self.core is None:
-                    self.log.info("waiting for sim/state on %s", self.svc.keys.sim_state)
-                    waiting_logged = True
-                continue
             state = self._newest_state(items)
             if state is not None:
                 self._answer_state(state)
+            # after the tick's command is out: a flood of queries must not delay it
+            self._answer_queries(self.t_sim)
+            self.svc.flush_reports()
+            if not items and not waiting_logged and self.core is None:
+                self.log.info("waiting for sim/state on %s", self.svc.keys.sim_state)
+                waiting_logged = True
 
     def _newest_state(self, items: list[Received]) -> SimState | None:
         """The newest of `items` that is a valid `sim/state` (the ones after it are refused, the
