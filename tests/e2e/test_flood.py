@@ -13,8 +13,10 @@ In lockstep the robot walks 0.6 m after the leader through the flood and must no
 world steps on the controller's and the leader's answers alone, so the machine's load cannot
 topple it. In real time the leader's move stays within the arms' reach and a fall is printed,
 not asserted: on a 2-core machine a walking robot falls in most runs under about 3 kHz of bad
-queries (every one refused; the flooder's own process shares the cores), and the command
-watchdog fires now and then under the machine's load alone, before the flood starts.
+queries (every one refused; the flooder's own process shares the cores), a standing one now
+and then, and the command watchdog fires under the machine's load alone, before the flood
+starts. The fraction of states the controller answered is printed beside it: its gait advances
+one tick per answered state (see the README's status).
 
 The simulated seconds per wall second before and under the flood (real time: the real-time
 ratio; lockstep: its speed) are printed, not asserted: they depend on the machine. `-s` shows
@@ -158,6 +160,13 @@ class Run:
     def fallen(self) -> bool:
         return any(s.fallen for _, s in self.watch.states)
 
+    def answered(self, t0: float, t1: float) -> float:
+        """The fraction of the states between the wall times t0 and t1 that the controller answered."""
+        with self.watch.lock:
+            ticks = [s.tick for w, s in self.watch.states if t0 <= w <= t1]
+            answered = {m.tick for w, m in self.watch.telemetry if t0 <= w <= t1 + 0.1}
+        return len(answered.intersection(ticks)) / max(1, len(ticks))
+
 
 def flood(lockstep: bool, distance: float, speed: float) -> Run:
     """`cocarry up --headless` (in lockstep if asked), `cocarry lead minjerk` forward `distance`
@@ -202,7 +211,8 @@ def flood(lockstep: bool, distance: float, speed: float) -> Run:
     n = sum(flooder.sent.values())
     print(f"\n{'lockstep' if lockstep else 'real time'}: {n} bad inputs in {t_end - t_flood:.1f} s "
           f"({n / (t_end - t_flood):.0f} /s), query replies {dict(flooder.replies)}; simulated s per wall s "
-          f"{run.speed[0]:.2f} before, {run.speed[1]:.2f} under the flood")
+          f"{run.speed[0]:.2f} before, {run.speed[1]:.2f} under the flood; states the controller answered "
+          f"{run.answered(t_flood - QUIET, t_flood):.0%} before, {run.answered(t_flood, t_end):.0%} under it")
     fallen = next(((w, s) for w, s in watch.states if s.fallen), None)
     if fallen is not None:
         holds = [f"{w - t_flood:+.2f} s {r.reason}" for w, _, r in watch.reports if r.reason.startswith("no ")]
