@@ -58,6 +58,9 @@ from protocol.vocabulary import FsmState, Mode, PrimitiveKind, values
 
 # The heading may be this far off a world axis [rad] (the reach box is per world axis).
 _AXIS_TOL = math.radians(2.0)
+# ... and this far when taking over a robot already in use (`CarryController.take_over`): a walk
+# turns the feet a few degrees in yaw (they slide), and the transport axis stays the world axis.
+_TAKEOVER_AXIS_TOL = math.radians(30.0)
 
 
 @dataclass(frozen=True)
@@ -209,10 +212,12 @@ class CarryController:
         obs: ObsLike,
         urdf_path: str | Path,
         timer: Callable[[], float] | None = None,
+        axis_tol: float = _AXIS_TOL,
     ) -> None:
         """Start at rest from the measured state `obs` (the hands where the IK puts them).
 
-        `timer` (seconds) times the walker's IK solves (`WalkingController.last_solve_ms`)."""
+        `timer` (seconds) times the walker's IK solves (`WalkingController.last_solve_ms`);
+        `axis_tol` [rad] is how far the heading may be from the world axis it carries along."""
         if abs(cfg.walk.dt - model.dt_control) > 1e-12:
             raise ValueError(f"walk.dt={cfg.walk.dt!r}: must equal the model's dt_control {model.dt_control!r}")
         self.cfg = cfg
@@ -228,7 +233,7 @@ class CarryController:
         R = self.walker.T_world_trunk[:3, :3]
         yaw = math.atan2(R[1, 0], R[0, 0])
         quarter = round(yaw / (math.pi / 2))
-        if abs(yaw - quarter * math.pi / 2) > _AXIS_TOL:
+        if abs(yaw - quarter * math.pi / 2) > axis_tol:
             raise ValueError(f"robot heading {math.degrees(yaw):.1f} deg: must be along a world axis")
         yaw = quarter * math.pi / 2
         self.axis = np.array([round(math.cos(yaw)), round(math.sin(yaw)), 0.0])
@@ -251,6 +256,18 @@ class CarryController:
         self._supports: tuple[Support, ...] = ()
         self._update_footprints()
         self._fsm = FsmState.ZERO  # the FSM state of the last tick
+
+    @classmethod
+    def take_over(cls, cfg: CarryCfg, model: ModelLike, obs: ObsLike, urdf_path: str | Path,
+                  timer: Callable[[], float] | None = None) -> CarryController:
+        """A controller for a robot found in use (a restarted controller, a running simulator):
+        from the measured state, whatever it is (off the start, feet apart after a step, a few
+        degrees off the axis in yaw), along the world axis nearest its heading. Nothing assumes
+        tick 0 or the standing posture: the walker holds the measured stance and plans its next
+        walk from the measured feet and CoM."""
+        controller = cls(cfg, model, obs, urdf_path, timer=timer, axis_tol=_TAKEOVER_AXIS_TOL)
+        controller.walker.settle()
+        return controller
 
     # --------------------------------------------------------------------------- settings
 

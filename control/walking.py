@@ -280,6 +280,24 @@ class WalkingController:
         self.planner = placo.FootstepsPlannerRepetitive(p)
         self.step_period = cfg.single_support_duration * (1.0 + cfg.double_support_ratio)  # [s]
 
+    def settle(self) -> None:
+        """Stand on the measured feet put flat on the floor where they are, the CoM over their
+        midpoint (at its measured height) and the trunk without roll, until a walk starts: the
+        stance a controller taking over a robot found in use holds (a foot still in the air, a
+        body swaying after a step), and the start of its next walk plan."""
+        robot, tasks = self.robot, self.tasks
+        T_left = placo.flatten_on_floor(robot.get_T_world_left())
+        T_right = placo.flatten_on_floor(robot.get_T_world_right())
+        tasks.left_foot_task.T_world_frame = T_left
+        tasks.right_foot_task.T_world_frame = T_right
+        com = robot.com_world().copy()
+        com[:2] = 0.5 * (T_left[:2, 3] + T_right[:2, 3])
+        tasks.com_task.target_world = com
+        yaw = float(placo.frame_yaw(robot.get_T_world_trunk()[:3, :3]))
+        pitch = self.params.walk_trunk_pitch
+        R_pitch = np.array([[np.cos(pitch), 0.0, np.sin(pitch)], [0.0, 1.0, 0.0], [-np.sin(pitch), 0.0, np.cos(pitch)]])
+        tasks.trunk_orientation_task.R_world_frame = _R_z(yaw) @ R_pitch
+
     # ------------------------------------------------------------------------------ properties
 
     @property

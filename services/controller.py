@@ -3,18 +3,23 @@
 Reads `sim/state`, answers each tick with `robot/command` and `controller/telemetry`, and serves
 `controller/mode`, `controller/config` and `controller/plan`. Slow work (walking replans) runs
 after the tick's command is out, so it never delays a tick. Re-initialises when the simulator's
-ticks restart (a reset or a new simulator) and, when itself restarted, picks up from the current
-`sim/state`.
+ticks restart (a reset or a new simulator). When itself restarted it takes over the robot from
+the live `sim/state` (`CarryController.take_over`: mid-walk, off the start, a foot in the air).
+When the simulator is lost (its liveliness token `alive/sim` goes, or no `sim/state` for
+`sim_timeout`) it drops its core, so it commands nothing, and starts afresh from the first state
+of the simulator that comes back.
 """
 
 from __future__ import annotations
 
 import argparse
 import time
+from dataclasses import dataclass
 
 import msgspec
 import zenoh
 
+from cfg import Flag, add_flags, check, from_flags, num
 from control.carry import CarryCfg, CarryController, apply_updates, params
 from protocol.client import QueryFailed, RigClient
 from protocol.codec import ProtocolError, decode, encode
@@ -35,6 +40,21 @@ from robot.description import load_description
 from services.runtime import Inbox, LatestSlot, Received, Service, reply, reply_error, setup_logging
 
 
+@dataclass(frozen=True)
+class ControllerServiceCfg:
+    """The service's own settings (the control law's are `CarryCfg`)."""
+
+    # wall time without sim/state after which the simulator is taken as lost (longer than the
+    # lockstep simulator's wait for a lockstep leader, 2 s, during which it publishes nothing)
+    sim_timeout: float = num(3.0, gt=0.0, le=600.0, unit="s")
+
+    def __post_init__(self) -> None:
+        check(self)
+
+
+FLAGS = (Flag("--sim-timeout", "sim_timeout", "no sim/state for this long: the simulator is lost, stop commanding"),)
+
+
 def add_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rig", default=DEFAULT_RIG)
     parser.add_argument("--control-mode", choices=values(Mode), default=None,
@@ -43,6 +63,7 @@ def add_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                         help="set a gain or planner parameter at start (repeatable), e.g. --set k_xy=40")
     parser.add_argument("-v", "--verbose", action="store_true")
+    add_flags(parser, ControllerServiceCfg(), FLAGS)
     add_zenoh_args(parser)
 
 
@@ -64,9 +85,11 @@ def with_cycle_ms(tel: ControllerTelemetry, cycle_ms: float) -> ControllerTeleme
 class ControllerService:
     """The zenoh shell around one `CarryController`."""
 
-    def __init__(self, rig: str, zcfg: ZenohCfg, cfg: CarryCfg, log) -> None:
+    def __init__(self, rig: str, zcfg: ZenohCfg, cfg: CarryCfg, log,
+                 service_cfg: ControllerServiceCfg | None = None) -> None:
         self.log = log
         self.cfg = cfg
+        self.service_cfg = service_cfg or ControllerServiceCfg()
         self.mode = cfg.carry.mode  # the planner now: starts as configured, then `controller/mode`
         self.urdf_path = load_description().urdf_path
         self.svc = Service("controller", rig, zcfg, log)
@@ -75,6 +98,9 @@ class ControllerService:
         self.states: LatestSlot[Received] = LatestSlot()
         self.queries: Inbox[zenoh.Query] = Inbox(maxlen=64)
         self.svc.subscribe(keys.sim_state, self.states.put)
+        self.sim_alive: Inbox[bool] = Inbox(maxlen=64)  # the simulator's token came (True) or went
+        self.svc.watch_alive("sim", self.sim_alive.put)
+        self.last_state_wall = time.monotonic()  # when the last sim/state arrived
         for key in (keys.controller_mode, keys.controller_config, keys.controller_plan):
             self.svc.queryable(key, self.queries)
         self.command_pub = self.svc.publisher(keys.robot_command)
@@ -100,13 +126,41 @@ class ControllerService:
                 return
             self.model = model
         t0 = time.perf_counter()
-        self.core = CarryController(self.cfg, self.model, state, self.urdf_path)
+        # a simulator that has run (tick > 0) has a robot in use: take it over as it is
+        make = CarryController.take_over if state.tick > 0 else CarryController
+        try:
+            self.core = make(self.cfg, self.model, state, self.urdf_path)
+        except ValueError as exc:  # a robot the controller cannot carry with (e.g. a heading off the axes)
+            self.svc.repeated.warning("init", f"cannot start from sim/state tick {state.tick}: {exc}; waiting")
+            self.svc.report(self.svc.keys.sim_state, f"cannot start from this state: {exc}", state.t)
+            return
         if self.mode is not self.cfg.carry.mode:
             self.core.set_mode(self.mode)
         if self.plan:
             self.core.set_plan(self.plan)
-        self.log.info("controller initialised from sim/state tick %d in %.2f s (mode %s)", state.tick,
+        self.log.info("controller %s sim/state tick %d (t = %.2f s) in %.2f s (mode %s)",
+                      "took over the robot at" if state.tick > 0 else "initialised from", state.tick, state.t,
                       time.perf_counter() - t0, self.mode)
+
+    # -- the simulator lost -----------------------------------------------------------------
+    def _watch_sim(self) -> None:
+        """Drop the core when the simulator is gone: its token left, or no state for `sim_timeout`."""
+        gone = [present for present in self.sim_alive.drain() if not present]
+        if self.core is None and self.model is None:
+            return
+        silent = time.monotonic() - self.last_state_wall
+        if gone:
+            self._lose_sim("the simulator's liveliness token is gone")
+        elif silent > self.service_cfg.sim_timeout:
+            self._lose_sim(f"no sim/state for {silent:.1f} s (limit {self.service_cfg.sim_timeout:g} s)")
+
+    def _lose_sim(self, why: str) -> None:
+        self.log.warning("simulator lost (%s) at tick %d: commanding nothing until a simulator is back",
+                         why, self.last_tick)
+        self.svc.report(self.svc.keys.sim_state, f"simulator lost: {why}", self.t_sim)
+        self.core = None
+        self.model = None  # the next simulator may be another scene: ask it
+        self.last_tick = -1
 
     # -- queries ----------------------------------------------------------------------------
     def _answer_queries(self, t: float) -> None:
@@ -172,11 +226,13 @@ class ControllerService:
         while not self.svc.stop.is_set():
             item = self.states.wait(0.1)
             self._answer_queries(self.t_sim)
+            self._watch_sim()
             if item is None:
                 if not waiting_logged and self.core is None:
                     self.log.info("waiting for sim/state on %s", self.svc.keys.sim_state)
                     waiting_logged = True
                 continue
+            self.last_state_wall = item.wall_time
             state = self.svc.decode_or_report(item, SimState)
             if state is None:
                 continue
@@ -214,7 +270,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--set {exc}") from None
     if args.control_mode is not None:
         cfg = apply_updates(cfg, {"carry.mode": args.control_mode}, startup=True)
-    service = ControllerService(args.rig, zenoh_cfg_from_args(args), cfg, log)
+    service = ControllerService(args.rig, zenoh_cfg_from_args(args), cfg, log,
+                                from_flags(ControllerServiceCfg(), args, FLAGS))
     try:
         service.run()
     finally:

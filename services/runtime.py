@@ -248,6 +248,16 @@ class Service:
 
         self.declare(self.session.declare_subscriber(key, on_sample))
 
+    def watch_alive(self, service: str, sink: Callable[[bool], None]) -> None:
+        """Follow `service`'s liveliness token: `sink(True)` when it appears, `sink(False)` when
+        it goes (its process ended or was killed, or its link broke); the callback only hands
+        the news on."""
+
+        def on_change(sample: zenoh.Sample) -> None:
+            sink(sample.kind == zenoh.SampleKind.PUT)
+
+        self.declare(self.session.liveliness().declare_subscriber(self.keys.alive(service), on_change))
+
     def queryable(self, key: str, inbox: Inbox[zenoh.Query]) -> None:
         """Queries on `key` are queued on `inbox` and answered from the service's loop."""
         self.declare(self.session.declare_queryable(key, inbox.put))

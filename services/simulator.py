@@ -4,7 +4,9 @@ Publishes `sim/state` every control tick, applies `robot/command` joint targets 
 targets, answers `sim/model`, `sim/reset` and `sim/pause`. Two clocks:
 
 - real time (default): the physics advances with the wall clock on an absolute schedule; when
-  commands stop for more than `command_timeout` the robot holds its last safe targets;
+  commands stop for more than `command_timeout` the robot holds a safe posture (`sim.safe_hold`:
+  the last targets on two feet; in single support the legs go to the standing posture, which
+  puts the lifted foot down), until a controller (the same or a restarted one) commands again;
 - lockstep (`--lockstep`): state k is published, and the world steps only when the command
   answering tick k arrives (after `lockstep_timeout` the service reports, republishes state k and
   keeps waiting, so a restarted controller picks up where it was). A scripted leader can be in
@@ -32,6 +34,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import msgspec
+import numpy as np
 import zenoh
 
 from cfg import Flag, add_flags, check, flag, from_flags, integer, num, text
@@ -41,6 +44,7 @@ from protocol.messages import LeaderHand, PauseReply, ResetReply, RobotCommand, 
 from protocol.session import ZenohCfg, add_zenoh_args, zenoh_cfg_from_args
 from services.runtime import Inbox, LatestSlot, Received, Schedule, Service, reply, reply_error, setup_logging
 from sim import SimCfg, Simulator, SimulatorState
+from sim.safe_hold import SafeHold
 from sim.simulator import RawState
 
 
@@ -54,6 +58,8 @@ class SimServiceCfg:
     command_timeout: float = num(0.050, gt=0.0, le=10.0, unit="s")
     # wall time waiting for the answer to a tick (lockstep)
     lockstep_timeout: float = num(2.0, gt=0.0, le=600.0, unit="s")
+    # simulated time over which a robot left in single support is brought to standing
+    safe_hold_blend: float = num(0.3, gt=0.0, le=5.0, unit="s")
     # wall time after which the leader's last target is stale
     leader_stale: float = num(0.250, gt=0.0, le=60.0, unit="s")
     paused_state_period: float = num(0.1, gt=0.0, le=10.0, unit="s")  # how often state is republished while paused
@@ -220,6 +226,8 @@ class SimService:
         self.commanded = False  # lockstep: the command answering the current tick is applied
         self.command_last_wall = time.monotonic()
         self.holding = True  # on the standing posture until a controller answers
+        self.safe_hold = SafeHold(info.joint_names, np.asarray(info.standing_q), cfg.safe_hold_blend)
+        self.hold_since = 0.0  # [s] simulation time when the watchdog last fired
         self.physics_wall = 0.0  # [s] wall time spent stepping (benchmarks)
 
     # -- inputs -----------------------------------------------------------------------------
@@ -300,6 +308,7 @@ class SimService:
         if self.holding:
             self.svc.repeated.info("resumed", f"commands resumed at tick {cmd.tick}")
             self.holding = False
+            self.safe_hold.cancel()
         return True
 
     def _answer_queries(self) -> None:
@@ -318,6 +327,7 @@ class SimService:
                     self.leader_lockstep = False
                     self.leader_answered = -1
                     self.commanded = False  # the targets it set are gone with the reset
+                    self.safe_hold.cancel()  # the standing targets are back: nothing to blend
                     self.log.info("reset: scene back at its initial state")
                     reply(query, ResetReply(t=0.0, ok=True))
                     self._publish_state()
@@ -377,12 +387,9 @@ class SimService:
         while not self._done():
             now = self._drain_inputs()
             if not self.holding and now - self.command_last_wall > self.cfg.command_timeout:
-                self.sim.hold()
-                self.holding = True
-                self.svc.report(self.svc.keys.robot_command,
-                                f"no robot/command for {1e3 * (now - self.command_last_wall):.0f} ms "
-                                f"(limit {1e3 * self.cfg.command_timeout:.0f} ms): holding the last safe targets",
-                                self.sim.data.time)
+                self._begin_safe_hold(now)
+            elif self.holding and self.safe_hold.blending and not self.paused:
+                self.sim.apply_command(self.safe_hold.targets(float(self.sim.data.time) - self.hold_since))
             if self.paused:
                 if now - last_paused_pub >= self.cfg.paused_state_period:
                     self._publish_state()
@@ -393,6 +400,18 @@ class SimService:
                 self._publish_state()
             if schedule.sleep(self.svc.stop):
                 self.svc.repeated.warning("overrun", f"a tick overran the {1e3 * dt:.1f} ms period")
+
+    def _begin_safe_hold(self, now: float) -> None:
+        """The command watchdog fired: hold a safe posture (see `sim.safe_hold`) until commands resume."""
+        self.holding = True
+        self.hold_since = float(self.sim.data.time)
+        single = self.safe_hold.begin(self.sim.q_target, self.sim.state().feet_contact)
+        self.sim.hold()
+        what = ("in single support: putting the lifted foot down (legs to the standing posture in "
+                f"{self.cfg.safe_hold_blend:g} s)" if single else "holding the last safe targets")
+        self.svc.report(self.svc.keys.robot_command,
+                        f"no robot/command for {1e3 * (now - self.command_last_wall):.0f} ms "
+                        f"(limit {1e3 * self.cfg.command_timeout:.0f} ms): {what}", self.sim.data.time)
 
     def _run_free(self) -> None:
         """Step as fast as the machine allows, publishing every state (the service's stepping

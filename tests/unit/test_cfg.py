@@ -1,8 +1,8 @@
 """The one configuration mechanism (`cfg`), and every field of every Cfg walked through it.
 
 The cfgs are discovered by walking the nested dataclasses from the top-level ones (the carrying
-controller's, the simulator service's, which holds the simulator's, the web UI's, and those of
-`cocarry up`, `record`, `replay`, `watch` and `report`), so a field added to any
+controller's and its service's, the simulator service's, which holds the simulator's, the web
+UI's, and those of `cocarry up`, `record`, `replay`, `watch` and `report`), so a field added to any
 of them is checked here without being listed.
 """
 
@@ -36,6 +36,7 @@ from cfg import (
     vec,
 )
 from control.carry import CarryCfg
+from services.controller import ControllerServiceCfg
 from services.launcher import UpCfg
 from services.simulator import SimServiceCfg
 from tools.experiment import ExperimentCfg
@@ -48,12 +49,12 @@ from web_ui.app import UiCfg
 
 TOP = {"carry": CarryCfg(), "sim_service": SimServiceCfg(), "ui": UiCfg(), "up": UpCfg(), "record": RecordCfg(),
        "replay": ReplayCfg(), "watch": WatchCfg(), "report": ReportCfg(), "lead": LeadCfg(), "profile": ProfileOpts(),
-       "experiment": ExperimentCfg()}
+       "experiment": ExperimentCfg(), "controller_service": ControllerServiceCfg()}
 CASES = [pytest.param(top, leaf, id=f"{name}:{leaf.path}") for name, top in TOP.items() for leaf in leaves(top)]
 # the modules that define the project's Cfgs built on the mechanism
 CFG_MODULES = ("control.config", "control.walk_config", "control.carry", "sim.config", "services.simulator",
                "web_ui.app", "services.launcher", "tools.record", "tools.watch", "tools.report",
-               "tools.lead", "tools.experiment")
+               "tools.lead", "tools.experiment", "services.controller")
 
 
 def cfg_classes(obj: object) -> set[type]:

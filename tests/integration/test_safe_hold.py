@@ -1,0 +1,94 @@
+"""The controller lost mid-step, in one process: Simulator + SafeHold + a fresh CarryController.
+
+What the simulator's watchdog does when `robot/command` stops (`sim.safe_hold`) and what a
+restarted controller does (a new `CarryController` from the live state), without zenoh. A leader
+walks the robot forward; each time the robot is in single support the controller is dropped, the
+leader holds still (a person feels the robot stiffen), the watchdog holds for 1.5 s, and a new
+controller takes over from the state it finds (`CarryController.take_over`). Frozen targets in
+single support fall within about 1.2 s (the walk keeps the CoM between the feet, not over the
+stance foot): 1.5 s of hold shows the safe posture holds. Following resumes when, after the last
+takeover, the body walks what the leader moved less `LAG`: the follower trails by about a step,
+1.1-1.4 s at 0.15 m/s (0.21 m), plus its walk start (half a second of a leader starting again).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from control.carry import CarryCfg, CarryController
+from sim import Simulator
+from sim.safe_hold import SafeHold, smoothstep
+
+V_LEADER = 0.15  # [m/s]
+HOLD = 1.5  # [s] without a controller
+CUT_DELAYS = (0.05, 0.15, 0.25, 0.1)  # [s] into a single support (0.4 s long) when the controller goes
+T_AFTER = 4.0  # [s] of leading after the last takeover
+STANCES = ((True, False), (False, True))  # the cuts alternate between the feet
+LAG = 0.3  # [m]
+WALK_BEFORE_CUT = 1.6  # [s] of walking (three steps) before a cut: the robot is in its stride
+
+
+def test_smoothstep_and_no_blend_on_two_feet():
+    assert smoothstep(-1.0) == 0.0 and smoothstep(0.5) == 0.5 and smoothstep(2.0) == 1.0
+    names = ("leg_left_1_joint", "arm_left_1_joint")
+    hold = SafeHold(names, np.array([0.0, 0.0]), blend_time=0.3)
+    assert not hold.begin(np.array([0.4, 0.2]), (True, True))
+    assert hold.targets(1.0).tolist() == [0.4, 0.2]
+    assert hold.begin(np.array([0.4, 0.2]), (False, True))
+    assert hold.targets(0.0).tolist() == [0.4, 0.2]
+    assert hold.targets(0.3).tolist() == [0.0, 0.2]  # the legs stand, the arm keeps its target
+
+
+def test_robot_left_mid_step_without_a_controller_stands_and_a_new_controller_walks_on():
+    sim = Simulator()
+    info = sim.model_info()
+    dt = info.dt_control
+    hold = SafeHold(info.joint_names, np.asarray(info.standing_q), blend_time=0.3)
+    state = sim.state()
+    cc: CarryController | None = CarryController(CarryCfg(), info, state, sim.description.urdf_path)
+    p_leader = np.array(info.leader_handle_pos)
+    v = 0.0
+    cuts: list[tuple[bool, bool]] = []  # feet contacts when each controller went
+    in_single_since: float | None = None
+    walking_since: float | None = None
+    down_since = 0.0
+    x_after = 0.0  # leader and base position at the last takeover
+    base_after = 0.0
+    t_last = None
+    while True:
+        single = tuple(state.feet_contact) == STANCES[len(cuts) % 2]
+        if cc is not None:
+            walking_since = (walking_since or state.t) if cc.walker.is_walking else None
+            steady = walking_since is not None and state.t - walking_since >= WALK_BEFORE_CUT
+            in_single_since = (in_single_since or state.t) if single and steady else None
+            if (len(cuts) < len(CUT_DELAYS) and in_single_since is not None
+                    and state.t - in_single_since >= CUT_DELAYS[len(cuts)]):
+                cuts.append(tuple(state.feet_contact))
+                cc = None  # the controller is killed
+                down_since = state.t
+                hold.begin(sim.q_target, state.feet_contact)
+                in_single_since = walking_since = None
+        elif state.t - down_since >= HOLD:
+            cc = CarryController.take_over(CarryCfg(), info, state, sim.description.urdf_path)  # restarted
+            v = 0.0
+            if len(cuts) == len(CUT_DELAYS):
+                t_last, x_after, base_after = state.t, p_leader[0], state.base_pos[0]
+        if cc is None:
+            sim.apply_command(hold.targets(state.t - down_since))
+        else:
+            v = min(V_LEADER, v + V_LEADER * dt)  # the leader starts again over 1 s
+            p_leader[0] += v * dt
+            sim.set_leader_target(p_leader)
+            out = cc.step(state)
+            sim.apply_command(out.q_target)
+            cc.do_pending_work()
+        sim.step_control()
+        state = sim.state()
+        assert not state.fallen, f"fell at t = {state.t:.2f} s after {len(cuts)} cuts {cuts}"
+        assert state.t < 60.0, f"only {len(cuts)} cuts in 60 s: the robot stopped walking"
+        if t_last is not None and state.t - t_last >= T_AFTER:
+            break
+    assert set(cuts) == set(STANCES), f"cuts on one foot only: {cuts}"
+    leader_moved = p_leader[0] - x_after
+    walked = state.base_pos[0] - base_after
+    assert walked >= leader_moved - LAG, f"walked {walked:.2f} m while the leader moved {leader_moved:.2f} m"
