@@ -1,18 +1,30 @@
 """`cocarry up`: start the zenoh router, then the simulator, the controller and (unless
 `--headless`) the web UI as child processes connected to it; wait for their liveliness tokens;
-print the UI address; stop them all on Ctrl-C or SIGTERM, leaving no process behind.
+print the UI address; supervise them; stop them all on Ctrl-C or SIGTERM, leaving no process
+behind.
+
+Supervision: a child that exits or is killed is restarted after a backoff that doubles with each
+restart of that child within `restart_window` (0.5, 1, 2, 4, 5 s by default), each restart logged
+with its cause; the one after `restart_limit` restarts within the window gives up and stops the
+rig, saying why. The services recover on their own from a restarted peer: the simulator holds a
+safe posture while no controller commands, a restarted controller takes the robot over from the
+live `sim/state`, the controller starts afresh with a restarted simulator, and every zenoh
+session reconnects to a restarted router. `--no-restart` stops everything at the first death.
 """
 
 from __future__ import annotations
 
 import argparse
+import collections
 import os
 import signal
 import subprocess
 import time
 from dataclasses import dataclass, field
 
-from cfg import Flag, add_flags, check, from_flags, integer, num
+import zenoh
+
+from cfg import CfgError, Flag, add_flags, check, from_flags, integer, num
 from protocol.client import QueryFailed, RigClient
 from protocol.keys import DEFAULT_RIG, check_name
 from protocol.session import DEFAULT_ROUTER_ENDPOINT, ZenohCfg
@@ -28,15 +40,50 @@ class UpCfg:
 
     ui_port: int = integer(8080, ge=1, le=65535, unit="-")  # the web UI's HTTP port
     ready_timeout: float = num(90.0, gt=0.0, le=3600.0, unit="s")  # wait for every liveliness token
+    restart_delay: float = num(0.5, gt=0.0, le=60.0, unit="s")  # before a child's first restart; doubles
+    restart_delay_max: float = num(5.0, gt=0.0, le=600.0, unit="s")  # the doubling stops here
+    restart_limit: int = integer(5, ge=0, le=1000, unit="restarts")  # within restart_window, then give up
+    restart_window: float = num(60.0, gt=0.0, le=86400.0, unit="s")
 
     def __post_init__(self) -> None:
         check(self)
+        if self.restart_delay_max < self.restart_delay:
+            raise CfgError("restart_delay_max", self.restart_delay_max,
+                           f"must be at least restart_delay ({self.restart_delay:g} s)")
 
 
 FLAGS = (
     Flag("--ui-port", "ui_port", "web UI port"),
     Flag("--ready-timeout", "ready_timeout", "wait this long for every service's liveliness token"),
+    Flag("--restart-delay", "restart_delay", "wait before restarting a child that died; doubles at each restart"),
+    Flag("--restart-delay-max", "restart_delay_max", "the longest wait before a restart"),
+    Flag("--restart-limit", "restart_limit", "give up (stop the rig) after this many restarts of one child "
+                                             "within --restart-window"),
+    Flag("--restart-window", "restart_window", "the window in which restarts are counted"),
 )
+
+
+class Backoff:
+    """When to restart a child that died: a pure policy over the times of its deaths."""
+
+    def __init__(self, cfg: UpCfg) -> None:
+        self.cfg = cfg
+        self._restarts: collections.deque[float] = collections.deque()  # [s] times of the restarts granted
+
+    def restarts_in_window(self, now: float) -> int:
+        window = self.cfg.restart_window
+        while self._restarts and now - self._restarts[0] > window:
+            self._restarts.popleft()
+        return len(self._restarts)
+
+    def after_death(self, now: float) -> float | None:
+        """A death at `now` [s]: the delay [s] before the restart, or None to give up (the
+        child has already been restarted `restart_limit` times within `restart_window`)."""
+        n = self.restarts_in_window(now)
+        if n >= self.cfg.restart_limit:
+            return None
+        self._restarts.append(now)
+        return min(self.cfg.restart_delay * 2.0 ** n, self.cfg.restart_delay_max)
 
 
 def add_args(parser: argparse.ArgumentParser) -> None:
@@ -53,6 +100,8 @@ def add_args(parser: argparse.ArgumentParser) -> None:
                              "clients send everything through the router")
     parser.add_argument("--no-router", action="store_true",
                         help="connect to a router already listening on --listen instead of starting one")
+    parser.add_argument("--no-restart", action="store_true",
+                        help="stop everything when a child exits or is killed, instead of restarting it")
     add_flags(parser, UpCfg(), FLAGS)
     parser.add_argument("--sim-arg", action="append", default=[], metavar="ARG",
                         help="extra argument passed to `cocarry sim` (repeatable)")
@@ -67,10 +116,12 @@ class Child:
     name: str
     argv: list[str]
     proc: subprocess.Popen | None = None
-    reported: bool = field(default=False)
+    restart_at: float | None = field(default=None)  # [s] monotonic time of a pending restart
+    restarts: int = field(default=0)
 
     def start(self) -> subprocess.Popen:
         self.proc = spawn(self.argv)
+        self.restart_at = None
         return self.proc
 
     def alive(self) -> bool:
@@ -131,12 +182,58 @@ def plan_children(args: argparse.Namespace) -> list[Child]:
     return children
 
 
+class Supervisor:
+    """Restarts the children that die, as `UpCfg` says; `check` raises RuntimeError (saying why)
+    when the rig must stop instead."""
+
+    def __init__(self, children: list[Child], cfg: UpCfg, restart: bool, log) -> None:
+        self.children = children
+        self.cfg = cfg
+        self.restart = restart
+        self.log = log
+        self.backoffs = {c.name: Backoff(cfg) for c in children}
+        self.coming_back: dict[str, float] = {}  # restarted services not yet seen alive: when restarted
+
+    def check(self, now: float) -> None:
+        for c in self.children:
+            if c.proc is None:
+                continue
+            if c.restart_at is not None:
+                if now >= c.restart_at:
+                    c.restarts += 1
+                    pid = c.start().pid
+                    self.log.info("restarted %s (pid %d, restart %d)", c.name, pid, c.restarts)
+                    if c.name != "router":
+                        self.coming_back[c.name] = now
+                continue
+            if c.alive():
+                continue
+            why = c.why()
+            if not self.restart:
+                raise RuntimeError(f"{c.name} {why}; stopping everything (--no-restart)")
+            delay = self.backoffs[c.name].after_death(now)
+            if delay is None:
+                raise RuntimeError(
+                    f"{c.name} {why}, after {self.cfg.restart_limit} restarts within "
+                    f"{self.cfg.restart_window:g} s; giving up: stopping everything")
+            c.restart_at = now + delay
+            self.log.warning("%s %s; restarting it in %.1f s (restart %d of at most %d within %g s)",
+                             c.name, why, delay, self.backoffs[c.name].restarts_in_window(now),
+                             self.cfg.restart_limit, self.cfg.restart_window)
+
+    def note_alive(self, up: set[str], now: float) -> None:
+        """Log the restarted services whose liveliness tokens are back."""
+        for name in sorted(set(self.coming_back) & up):
+            self.log.info("%s is back (alive %.1f s after its restart)", name, now - self.coming_back.pop(name))
+
+
 def run(args: argparse.Namespace) -> int:
     log = setup_logging("up")
     check_name("rig", args.rig)
     cfg = from_flags(UpCfg(), args, FLAGS)
     host, port = _endpoint_host_port(args.listen)
     children = plan_children(args)
+    supervisor = Supervisor(children, cfg, restart=not args.no_restart, log=log)
 
     stop = stop_on_signals()
     code = 0
@@ -157,17 +254,16 @@ def run(args: argparse.Namespace) -> int:
         deadline = time.monotonic() + cfg.ready_timeout
         up: set[str] = set()
         while not stop.is_set() and not set(services) <= up:
-            dead = [c for c in children if not c.alive()]
-            if dead:
-                raise RuntimeError(", ".join(f"{c.name} {c.why()}" for c in dead) + " while starting")
+            supervisor.check(time.monotonic())
             if time.monotonic() > deadline:
                 raise RuntimeError(f"not alive after {cfg.ready_timeout} s: "
                                    f"{', '.join(sorted(set(services) - up))}")
             try:
                 up = client.alive(timeout=0.5)
-            except QueryFailed:
+            except (QueryFailed, zenoh.ZError):
                 pass
             stop.wait(0.2)
+        supervisor.coming_back.clear()
         if not stop.is_set():
             mode = "lockstep" if args.lockstep else "real time"
             log.info("all services alive on rig '%s' (%s): %s", args.rig, mode, ", ".join(services))
@@ -175,12 +271,13 @@ def run(args: argparse.Namespace) -> int:
                 print(f"cocarry UI: http://{args.ui_host}:{cfg.ui_port}", flush=True)
             print("cocarry up: ready (Ctrl-C to stop)", flush=True)
         while not stop.is_set():
-            dead = [c for c in children if not c.alive()]
-            if dead:
-                for c in dead:
-                    log.error("%s %s; stopping everything", c.name, c.why())
-                code = 1
-                break
+            now = time.monotonic()
+            supervisor.check(now)
+            if supervisor.coming_back:
+                try:
+                    supervisor.note_alive(client.alive(timeout=0.5), time.monotonic())
+                except (QueryFailed, zenoh.ZError):  # the router itself may be restarting
+                    pass
             stop.wait(0.2)
     except RuntimeError as exc:
         log.error("%s", exc)

@@ -1,4 +1,5 @@
-"""`cocarry up` starts every service, reports a dying child, and leaves no process behind."""
+"""`cocarry up` starts every service, reports a dying child, and leaves no process behind (its
+restarts are tested with the faults they recover from, in tests/faults)."""
 
 from __future__ import annotations
 
@@ -35,10 +36,10 @@ def processes_mentioning(token: str) -> dict[int, str]:
 class Up:
     """`cocarry up --headless` on a fresh port and rig, its output collected line by line."""
 
-    def __init__(self, rig: str) -> None:
+    def __init__(self, rig: str, *extra: str) -> None:
         self.rig = rig
         self.endpoint = f"tcp/127.0.0.1:{free_port()}"
-        self.proc = cocarry("up", "--headless", "--lockstep", "--rig", rig, "--listen", self.endpoint,
+        self.proc = cocarry("up", "--headless", "--lockstep", "--rig", rig, "--listen", self.endpoint, *extra,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         self.lines: list[str] = []
         threading.Thread(target=lambda: self.lines.extend(iter(self.proc.stdout.readline, "")),
@@ -71,8 +72,8 @@ def test_up_starts_all_services_and_stops_them_all_on_sigint() -> None:
     assert any("all stopped" in line for line in up.lines)
 
 
-def test_up_says_which_child_died_and_why_then_stops_the_rest() -> None:
-    up = Up("launcherdeath")
+def test_with_no_restart_up_says_which_child_died_and_why_then_stops_the_rest() -> None:
+    up = Up("launcherdeath", "--no-restart")
     try:
         up.wait_for("cocarry up: ready")
         sims = [pid for pid, c in processes_mentioning("launcherdeath").items() if "services.cli sim" in c]
