@@ -364,6 +364,64 @@ def bench_closed_loop() -> dict:
     return results
 
 
+def realtime_gaps(seconds: float, busy: bool) -> dict:
+    """`cocarry up --headless` in real time with a leader swinging the beam 1 m forward and back
+    (peak 0.16 m/s, so the robot starts, walks, replans and stops), optionally beside a busy
+    core (a pure-Python loop in another process): how often the simulator's 50 ms command
+    watchdog fires (each firing is an `errors/sim` report on robot/command), and the robot's fall."""
+    import math
+
+    from protocol.client import RigClient
+    from protocol.session import ZenohCfg
+
+    port = free_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    rig = f"benchrt{os.getpid()}{int(busy)}"
+    spinner = spawn([sys.executable, "-c", "while True: pass"]) if busy else None
+    up = spawn(cocarry_argv("up", "--headless", "--rig", rig, "--listen", endpoint, "--no-restart"),
+               cwd=REPO, quiet=True)
+    gaps: list[float] = []
+    fallen = [False]
+    try:
+        wait_port(port, timeout=30)
+        client = RigClient(rig, ZenohCfg(connect=(endpoint,)))
+        try:
+            client.wait_alive(["sim", "controller"], timeout=180)
+            client.wait_telemetry(timeout=60)
+            x0, y0, z0 = client.model().leader_handle_pos
+            t_start = time.monotonic()
+
+            def on_error(report) -> None:
+                if report.key.endswith("/robot/command") and "no robot/command for" in report.reason:
+                    gaps.append(time.monotonic() - t_start)
+
+            client.on_error(on_error)
+            client.on_state(lambda s: fallen.__setitem__(0, fallen[0] or s.fallen))
+            next_t = t_start
+            while (now := time.monotonic()) - t_start < seconds:
+                dx = 0.5 * (1.0 - math.cos(2.0 * math.pi * (now - t_start) / 20.0))
+                client.send_leader((x0 + dx, y0, z0))
+                next_t += 0.02
+                time.sleep(max(0.0, next_t - time.monotonic()))
+        finally:
+            client.close()
+    finally:
+        interrupt(up, timeout=30)
+        if spinner is not None:
+            spinner.kill()
+            spinner.wait()
+    return {"gaps_per_min": len(gaps) * 60.0 / seconds, "fallen": fallen[0]}
+
+
+def bench_realtime(seconds: float = 60.0) -> dict:
+    """Command gaps over 50 ms per minute of a real-time rig walking, beside a busy core and
+    (the baseline, in the same run) without it."""
+    busy = realtime_gaps(seconds, busy=True)
+    idle = realtime_gaps(seconds, busy=False)
+    return {"command_gaps_per_min": busy["gaps_per_min"], "command_gaps_per_min_idle": idle["gaps_per_min"],
+            "realtime_fallen": busy["fallen"] or idle["fallen"]}
+
+
 def bench_ui() -> dict:
     """Drag the handle from headless Chromium: browser drag event to `leader_target` in
     `sim/state`, and the UI's memory (needs /usr/bin/chromium)."""
@@ -376,6 +434,7 @@ SECTIONS: dict[str, Callable[[], dict]] = {
     "protocol": bench_protocol,
     "sim": bench_sim,
     "closedloop": bench_closed_loop,
+    "realtime": bench_realtime,
     "ui": bench_ui,
 }
 
@@ -387,6 +446,7 @@ GOALS: list[Goal] = [
     Goal("lockstep >= 10x real time", lambda r: r["lockstep_rtf"] >= 10.0),
     Goal("lockstep >= 0.6 of in-process", lambda r: r["lockstep_to_inprocess_ratio"] >= 0.6),
     Goal("UI drag to sim p95 < 80 ms", lambda r: r["ui_drag_to_sim_ms_p95"] < 80.0),
+    Goal("no command gap > 50 ms beside a busy core", lambda r: r["command_gaps_per_min"] == 0),
 ]
 
 
