@@ -4,9 +4,12 @@ Publishes `sim/state` every control tick, applies `robot/command` joint targets 
 targets, answers `sim/model`, `sim/reset` and `sim/pause`. Two clocks:
 
 - real time (default): the physics advances with the wall clock on an absolute schedule; when
-  commands stop for more than `command_timeout` the robot holds a safe posture (`sim.safe_hold`:
-  the last targets on two feet; in single support the legs go to the standing posture, which
-  puts the lifted foot down), until a controller (the same or a restarted one) commands again;
+  no command has come for `command_timeout` of simulated time the robot holds a safe posture
+  (`sim.safe_hold`: the last targets; after `safe_hold_delay` in single support the legs go to
+  the standing posture, which puts the lifted foot down), until a controller (the same or a
+  restarted one) commands again. The watchdog counts simulated time, not wall time: when the
+  simulator itself is not scheduled for a while (a loaded machine), no physics runs either, and
+  the controller is not blamed for the commands it had no state to answer;
 - lockstep (`--lockstep`): state k is published, and the world steps only when the command
   answering tick k arrives (after `lockstep_timeout` the service reports, republishes state k and
   keeps waiting, so a restarted controller picks up where it was). A scripted leader can be in
@@ -54,12 +57,15 @@ class SimServiceCfg:
 
     rig: str = text(DEFAULT_RIG)
     lockstep: bool = flag(False)
-    # wall time without a command before holding (real time)
+    # simulated time without a command before holding (real time)
     command_timeout: float = num(0.050, gt=0.0, le=10.0, unit="s")
     # wall time waiting for the answer to a tick (lockstep)
     lockstep_timeout: float = num(2.0, gt=0.0, le=600.0, unit="s")
-    # simulated time over which a robot left in single support is brought to standing
-    safe_hold_blend: float = num(0.3, gt=0.0, le=5.0, unit="s")
+    # simulated time a robot left in single support holds its last targets (a short loss: a
+    # freeze), then over which its legs are brought to the standing posture (frozen, it falls
+    # within about 1.2 s)
+    safe_hold_delay: float = num(0.1, ge=0.0, le=0.6, unit="s")
+    safe_hold_blend: float = num(0.3, gt=0.0, le=0.6, unit="s")
     # wall time after which the leader's last target is stale
     leader_stale: float = num(0.250, gt=0.0, le=60.0, unit="s")
     paused_state_period: float = num(0.1, gt=0.0, le=10.0, unit="s")  # how often state is republished while paused
@@ -77,7 +83,7 @@ FLAGS = (
     Flag("--beam-length", "beam.length"),
     Flag("--leader-stiffness", "leader.stiffness", "human-arm stiffness, all three axes", every=True),
     Flag("--leader-damping", "leader.damping", "human-arm damping, all three axes", every=True),
-    Flag("--command-timeout", "command_timeout", "real time without commands before holding"),
+    Flag("--command-timeout", "command_timeout", "simulated time without commands before holding"),
     Flag("--torque-scale", "actuator.torque_scale", "actuator force limits as a multiple of the URDF's effort"),
 )
 NOISE_FLAGS = (
@@ -224,9 +230,10 @@ class SimService:
         self.leader_lockstep = False  # a leader answers every state in simulation time (lockstep only)
         self.leader_answered = -1  # the tick whose state the leader's last applied target answers
         self.commanded = False  # lockstep: the command answering the current tick is applied
-        self.command_last_wall = time.monotonic()
+        self.command_last_t = 0.0  # [s] simulation time when the last command was applied
         self.holding = True  # on the standing posture until a controller answers
-        self.safe_hold = SafeHold(info.joint_names, np.asarray(info.standing_q), cfg.safe_hold_blend)
+        self.safe_hold = SafeHold(info.joint_names, np.asarray(info.standing_q), cfg.safe_hold_blend,
+                                  cfg.safe_hold_delay)
         self.hold_since = 0.0  # [s] simulation time when the watchdog last fired
         self.physics_wall = 0.0  # [s] wall time spent stepping (benchmarks)
 
@@ -304,7 +311,7 @@ class SimService:
         except ValueError as exc:
             self.svc.report(key, exc, self.sim.data.time)
             return False
-        self.command_last_wall = item.wall_time
+        self.command_last_t = float(self.sim.data.time)
         if self.holding:
             self.svc.repeated.info("resumed", f"commands resumed at tick {cmd.tick}")
             self.holding = False
@@ -328,6 +335,7 @@ class SimService:
                     self.leader_answered = -1
                     self.commanded = False  # the targets it set are gone with the reset
                     self.safe_hold.cancel()  # the standing targets are back: nothing to blend
+                    self.command_last_t = 0.0
                     self.log.info("reset: scene back at its initial state")
                     reply(query, ResetReply(t=0.0, ok=True))
                     self._publish_state()
@@ -386,32 +394,35 @@ class SimService:
         last_paused_pub = 0.0
         while not self._done():
             now = self._drain_inputs()
-            if not self.holding and now - self.command_last_wall > self.cfg.command_timeout:
-                self._begin_safe_hold(now)
-            elif self.holding and self.safe_hold.blending and not self.paused:
-                self.sim.apply_command(self.safe_hold.targets(float(self.sim.data.time) - self.hold_since))
+            t = float(self.sim.data.time)
+            if not self.holding and t - self.command_last_t > self.cfg.command_timeout:
+                self._begin_safe_hold(t)
+            elif self.holding and self.safe_hold.blending:
+                self.sim.apply_command(self.safe_hold.targets(t - self.hold_since))
             if self.paused:
                 if now - last_paused_pub >= self.cfg.paused_state_period:
                     self._publish_state()
                     last_paused_pub = now
-                self.command_last_wall = now  # no commands are expected while paused
             else:
                 self._step()
                 self._publish_state()
             if schedule.sleep(self.svc.stop):
                 self.svc.repeated.warning("overrun", f"a tick overran the {1e3 * dt:.1f} ms period")
 
-    def _begin_safe_hold(self, now: float) -> None:
-        """The command watchdog fired: hold a safe posture (see `sim.safe_hold`) until commands resume."""
+    def _begin_safe_hold(self, t: float) -> None:
+        """The command watchdog fired at simulation time `t`: hold a safe posture (see
+        `sim.safe_hold`) until commands resume."""
         self.holding = True
-        self.hold_since = float(self.sim.data.time)
+        self.hold_since = t
         single = self.safe_hold.begin(self.sim.q_target, self.sim.state().feet_contact)
         self.sim.hold()
-        what = ("in single support: putting the lifted foot down (legs to the standing posture in "
-                f"{self.cfg.safe_hold_blend:g} s)" if single else "holding the last safe targets")
+        cfg = self.cfg
+        what = (f"in single support: holding, then putting the lifted foot down after {cfg.safe_hold_delay:g} s "
+                f"(legs to the standing posture in {cfg.safe_hold_blend:g} s)" if single
+                else "holding the last safe targets")
         self.svc.report(self.svc.keys.robot_command,
-                        f"no robot/command for {1e3 * (now - self.command_last_wall):.0f} ms "
-                        f"(limit {1e3 * self.cfg.command_timeout:.0f} ms): {what}", self.sim.data.time)
+                        f"no robot/command for {1e3 * (t - self.command_last_t):.0f} ms of simulated time "
+                        f"(limit {1e3 * cfg.command_timeout:.0f} ms): {what}", t)
 
     def _run_free(self) -> None:
         """Step as fast as the machine allows, publishing every state (the service's stepping

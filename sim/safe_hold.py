@@ -3,9 +3,10 @@
 Freezing the last joint targets is safe while both feet are on the floor, but not in single
 support: a walk pattern keeps the CoM between the feet (the ZMP, not the CoM, is over the stance
 foot), so a robot frozen on one foot tips towards its lifted foot and falls about a second later.
-When commands stop in single support, the legs' targets are therefore blended from the held
-targets to the standing posture (feet flat side by side, CoM over their midpoint) over
-`blend_time`: the lifted foot comes down beside the stance foot before the body has tipped far,
+When commands stop in single support, the held targets are kept for `delay` (a short loss, a
+loaded machine's late command, is a freeze and nothing more), then the legs' targets are blended
+to the standing posture (feet flat side by side, CoM over their midpoint) over `blend_time`: the
+lifted foot comes down beside the stance foot before the body has tipped far,
 and the robot ends standing on both feet. The arms, torso and head keep their held targets, so
 the beam stays where the hands held it. With both feet (or neither) on the floor the held targets
 are kept as they are.
@@ -32,9 +33,13 @@ def smoothstep(s: float) -> float:
 class SafeHold:
     """Joint targets [rad] that keep a robot whose commands stopped on its feet."""
 
-    def __init__(self, joint_names: Sequence[str], q_standing: np.ndarray, blend_time: float) -> None:
+    def __init__(self, joint_names: Sequence[str], q_standing: np.ndarray, blend_time: float,
+                 delay: float = 0.0) -> None:
         if not blend_time > 0.0:
             raise ValueError(f"blend_time: {blend_time!r} s must be positive")
+        if not delay >= 0.0:
+            raise ValueError(f"delay: {delay!r} s must be at least 0")
+        self.delay = delay
         self._legs = np.array([n.startswith(LEG_PREFIX) for n in joint_names], dtype=bool)
         self._q_standing = np.array(q_standing, dtype=float)
         if self._q_standing.shape != self._legs.shape:
@@ -58,7 +63,7 @@ class SafeHold:
         """The targets `elapsed` [s] after `begin`."""
         q = self._q_held.copy()
         if self.blending:
-            s = smoothstep(elapsed / self.blend_time)
+            s = smoothstep((elapsed - self.delay) / self.blend_time)
             legs = self._legs
             q[legs] = (1.0 - s) * self._q_held[legs] + s * self._q_standing[legs]
         return q

@@ -14,8 +14,10 @@ takeover, the body walks what the leader moved less `LAG`: the follower trails b
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from control.carry import CarryCfg, CarryController
+from services.simulator import SimServiceCfg
 from sim import Simulator
 from sim.safe_hold import SafeHold, smoothstep
 
@@ -37,13 +39,19 @@ def test_smoothstep_and_no_blend_on_two_feet():
     assert hold.begin(np.array([0.4, 0.2]), (False, True))
     assert hold.targets(0.0).tolist() == [0.4, 0.2]
     assert hold.targets(0.3).tolist() == [0.0, 0.2]  # the legs stand, the arm keeps its target
+    delayed = SafeHold(names, np.array([0.0, 0.0]), blend_time=0.3, delay=0.2)
+    assert delayed.begin(np.array([0.4, 0.2]), (True, False))
+    assert delayed.targets(0.2).tolist() == [0.4, 0.2]  # a short loss is a freeze
+    assert delayed.targets(0.35).tolist() == pytest.approx([0.2, 0.2])
+    assert delayed.targets(0.5).tolist() == [0.0, 0.2]
 
 
 def test_robot_left_mid_step_without_a_controller_stands_and_a_new_controller_walks_on():
     sim = Simulator()
     info = sim.model_info()
     dt = info.dt_control
-    hold = SafeHold(info.joint_names, np.asarray(info.standing_q), blend_time=0.3)
+    service = SimServiceCfg()  # the simulator service's settings
+    hold = SafeHold(info.joint_names, np.asarray(info.standing_q), service.safe_hold_blend, service.safe_hold_delay)
     state = sim.state()
     cc: CarryController | None = CarryController(CarryCfg(), info, state, sim.description.urdf_path)
     p_leader = np.array(info.leader_handle_pos)
