@@ -1,6 +1,8 @@
 # cocarry as containers: a zenoh router (official image) and the three services built from the
 # repository's Dockerfile, each connecting to the router by endpoint. The UI is published on
-# 127.0.0.1 only: anyone who reaches its port can lead the robot.
+# 127.0.0.1 only: anyone who reaches its port can lead the robot. Every service restarts unless
+# stopped, as `cocarry up` restarts its children (compose backs off too, but never gives up); each
+# recovers from another's restart on its own (README, "Supervision and recovery").
 name: cocarry
 
 x-service: &service

@@ -1,5 +1,10 @@
 """Opening a zenoh session the zenoh way: an optional JSON5 file, then `--mode`, `--connect`,
 `--listen` overrides; multicast scouting off and loopback by default.
+
+A router that dies and comes back on the same endpoint is found again without help: with
+zenoh's defaults (kept here) a client retries its `connect` endpoints and resubscribes, and
+peers keep the direct links they made to each other (tests/faults, router killed). Only a
+client opened while no router answers fails at once (`Unreachable`).
 """
 
 from __future__ import annotations

@@ -65,12 +65,12 @@ def test_controller_killed_mid_step_robot_stands_and_the_restarted_controller_wa
         rig.wait_for("controller killed by signal SIGKILL; restarting it", 10.0, since=mark)
         rig.wait_for("controller took over the robot at sim/state tick", BACK_WITHIN, since=mark)
         watcher.wait("telemetry of the restarted controller",
-                     lambda w: w.telemetry_wall > t_kill + 0.5 and w.telemetry is not None, BACK_WITHIN)
+                     lambda w, t=t_kill: w.telemetry_wall > t + 0.5 and w.telemetry is not None, BACK_WITHIN)
         assert time.monotonic() - t_kill < BACK_WITHIN + 1.0
         x0 = base_x(watcher)
         leader.walking = True
         watcher.wait(f"the body walking {MIN_WALK} m after takeover {attempt + 1}",
-                     lambda w: base_x(w) - x0 >= MIN_WALK, LEAD_AFTER * 3)
+                     lambda w, x=x0: base_x(w) - x >= MIN_WALK, LEAD_AFTER * 3)
     assert watcher.fallen_at is None
 
 
