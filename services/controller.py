@@ -242,6 +242,7 @@ class ControllerService:
                 if self.core is not None:
                     self.log.info("sim ticks restarted (%d -> %d): re-initialising", self.last_tick, state.tick)
                 self._init_core(state)
+                self.last_state_wall = time.monotonic()  # the init took its time: not the simulator's silence
                 if self.core is None:
                     continue
             t0 = time.perf_counter()

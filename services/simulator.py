@@ -306,6 +306,12 @@ class SimService:
             return False
         if expected_tick is not None and cmd.tick != expected_tick:
             return False  # an answer to an older state (lockstep) or a stale duplicate
+        if cmd.tick > self.sim.tick:
+            # it answers a state this simulator has not published: one from before a reset, or
+            # from the simulator this one replaced; its targets are for another robot's posture
+            self.svc.repeated.info("ahead", f"robot/command for tick {cmd.tick} ignored: this simulator is at "
+                                   f"tick {self.sim.tick} (the command answers a state from before a reset or restart)")
+            return False
         try:
             self.sim.apply_command(cmd.q)
         except ValueError as exc:

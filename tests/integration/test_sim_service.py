@@ -101,6 +101,23 @@ def test_stale_leader_holds_still_and_is_reported(realtime_sim: RigClient) -> No
     assert "pos" in errors.wait_for("expected 3 elements").reason
 
 
+def test_a_command_for_a_tick_not_reached_yet_is_ignored(realtime_sim: RigClient) -> None:
+    # what a controller still answering the states from before a reset (or from the simulator
+    # this one replaced) sends: targets for another posture, which must not reach this robot
+    client = realtime_sim
+    model = client.model()
+    elbow = model.joint_names.index("arm_left_4_joint")
+    q = list(model.standing_q)
+    q[elbow] = min(q[elbow] + 0.5, model.joint_upper[elbow])
+    pub = client.session.declare_publisher(client.keys.robot_command)
+    state = client.wait_state()
+    for _ in range(40):
+        pub.put(encode(RobotCommand(t=state.t, tick=state.tick + 100_000, q=tuple(q))))
+        state = client.wait_state()
+    later = client.wait_state(predicate=lambda s: s.tick > state.tick + 20)
+    assert abs(later.q[elbow] - model.standing_q[elbow]) < 0.1
+
+
 def test_commands_that_stop_make_the_robot_hold_and_are_reported(realtime_sim: RigClient) -> None:
     client = realtime_sim
     errors = Errors(client)
