@@ -83,6 +83,15 @@ class Watcher:
                              f"last telemetry {self.telemetry and self.telemetry.tick})")
 
 
+def answers_since(w: Watcher, t_wall: float) -> bool:
+    """Whether the controller answers states of a simulation that started (or was reset) after
+    `t_wall` (monotonic): telemetry received since, for a simulated time no later than the wall
+    time since (in real time the simulation runs no faster than the clock)."""
+    now = time.monotonic()
+    return (w.telemetry is not None and w.state is not None and w.telemetry_wall > t_wall
+            and w.telemetry.t <= now - t_wall + 0.5 and w.telemetry_wall > now - 1.0)
+
+
 class Leader:
     """A scripted leader: the hand goes forward at `speed` while `walking`, else holds still."""
 
@@ -178,10 +187,10 @@ def watcher(client: RigClient) -> Watcher:
 @pytest.fixture
 def leader(rig: Rig, client: RigClient, watcher: Watcher) -> Iterator[Leader]:
     """A fresh scene (sim/reset), a controller answering it, and a leader at the beam's far handle."""
+    t_reset = time.monotonic()
     assert client.reset(timeout=30.0)
     watcher.fallen_at = None  # a fall before the reset was the previous test's
-    watcher.wait("a controller answering the reset scene", lambda w: w.telemetry is not None and w.state is not None
-                 and w.telemetry.tick <= w.state.tick < 400 and w.telemetry_wall > time.monotonic() - 1.0, 60.0)
+    watcher.wait("a controller answering the reset scene", lambda w: answers_since(w, t_reset), 60.0)
     lead = Leader(client, client.model(timeout=10.0).leader_handle_pos)
     yield lead
     lead.close()

@@ -35,7 +35,7 @@ from protocol.codec import decode
 from protocol.messages import SimState
 from services.processes import cocarry_argv
 from tests.conftest import cocarry, stop
-from tests.faults.conftest import BACK_WITHIN, Leader, Rig, Watcher
+from tests.faults.conftest import BACK_WITHIN, Leader, Rig, Watcher, answers_since
 from tools.record import read_messages
 
 pytestmark = pytest.mark.e2e
@@ -77,15 +77,11 @@ def test_controller_killed_mid_step_robot_stands_and_the_restarted_controller_wa
 def test_simulator_killed_the_controller_stops_then_starts_afresh_with_the_new_one(
         rig: Rig, watcher: Watcher, leader: Leader) -> None:
     controller = rig.pid("controller")
-    assert watcher.telemetry is not None
-    tick_before = watcher.telemetry.tick
     mark = rig.kill("sim")
+    t_kill = time.monotonic()
     rig.wait_for("simulator lost", 10.0, since=mark)
     rig.wait_for("sim killed by signal SIGKILL; restarting it", 10.0, since=mark)
-    took = watcher.wait("telemetry answering the restarted simulator's ticks",
-                        lambda w: w.telemetry is not None and w.state is not None and w.state.tick < tick_before
-                        and w.telemetry.tick <= w.state.tick, BACK_WITHIN * 2)
-    assert took < BACK_WITHIN * 2
+    watcher.wait("telemetry answering the restarted simulator", lambda w: answers_since(w, t_kill + 0.5), BACK_WITHIN)
     assert rig.pid("controller") == controller, "the controller was restarted instead of starting afresh"
     assert not any("controller killed" in line or "controller exited" in line for line in rig.lines[mark:])
 
