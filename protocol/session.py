@@ -4,6 +4,11 @@
 Listening beyond loopback is refused unless the session's configuration file secures it (TLS,
 user-password authentication and an access control list, as `cocarry up --secure` writes) or
 `--insecure` says so: anyone who reaches an open zenoh port can publish `robot/command`.
+
+A router that dies and comes back on the same endpoint is found again without help: with
+zenoh's defaults (kept here) a client retries its `connect` endpoints and resubscribes, and
+peers keep the direct links they made to each other (tests/faults, router killed). Only a
+client opened while no router answers fails at once (`Unreachable`).
 """
 
 from __future__ import annotations
