@@ -40,6 +40,7 @@ from protocol.session import ZenohCfg, add_zenoh_args, zenoh_cfg_from_args
 from protocol.vocabulary import Mode, PrimitiveKind, StopCause, values
 from robot.description import load_description
 from services.runtime import (
+    Inbox,
     LatestSlot,
     QueryInbox,
     Received,
