@@ -48,7 +48,7 @@ def fingerprint(s: SimService) -> tuple[Any, ...]:
     leader = sim.leader
     return (sim.tick, float(d.time), d.qpos.tobytes(), d.qvel.tobytes(), d.ctrl.tobytes(), sim.q_target.tobytes(),
             leader.p_ref, leader.p_hand, leader.v_hand, leader.grip, leader.active, s.paused, s.leader_stamp,
-            s.leader_last_wall, s.leader_lockstep, s.leader_answered, s.command_last_wall, s.holding, s.commanded)
+            s.leader_last_wall, s.leader_lockstep, s.leader_answered, s.command_last_t, s.holding, s.commanded)
 
 
 def check_refused(s: SimService, key: str, before: tuple[Any, ...], refused_before: int, bad: Bad) -> None:
@@ -78,7 +78,9 @@ def test_refused_commands_change_nothing_and_do_not_feed_the_watchdog(service: S
             decode(key, RobotCommand, bad.payload)  # applied: it was a valid command
             return
         if service.svc.limiter.refused[key] == refused:  # valid, but it answers another tick: dropped
-            assert lockstep and decode(key, RobotCommand, bad.payload).tick != service.sim.tick
+            tick = decode(key, RobotCommand, bad.payload).tick
+            # lockstep applies only the answer to this tick; neither mode a tick not reached yet
+            assert (lockstep and tick != service.sim.tick) or tick > service.sim.tick
             assert fingerprint(service) == before
             return
         check_refused(service, key, before, refused, bad)
@@ -97,8 +99,9 @@ def test_garbage_after_a_command_does_not_displace_it(service: SimService) -> No
         now = time.monotonic()
         good = Received(key, encode(RobotCommand(t=1.0, tick=service.sim.tick, q=q)), now)
         after = [Received(key, b.payload, now) for b in garbage]
+        service.command_last_t = -1.0
         assert service._apply_newest_command([good, *after], service.sim.tick)
-        assert service.command_last_wall >= now
+        assert service.command_last_t == float(service.sim.data.time)  # the watchdog fed by the good one
 
     check()
 
