@@ -27,7 +27,9 @@ One tick:
    hands so that the lagging body keeps them near mid-reach.
    It steps as soon as the FSM enters TV (V = ±V_default); the dead band keeps a still leader's
    residual force from making the robot shuffle;
-5. the whole-body IK puts the hands at x and returns the joint targets.
+5. the whole-body IK puts the hands at x in the world and returns the joint targets; the
+   measured base's sway about the IK's planned one is taken off the hands' targets, so that the
+   hands, not only the IK's model of them, hold x while the trunk sways with the steps.
 
 The transport axis is the robot's initial heading, which must be a world axis (the reach box of
 `AdmittanceController.step` is per world axis); the simulator's robot faces +x.
@@ -195,6 +197,14 @@ class TickOutput:
     diagnostics: TickDiagnostics
 
 
+def _robot_state(obs: ObsLike) -> RobotState:
+    return RobotState(
+        np.asarray(obs.q, dtype=float),
+        np.asarray(obs.base_pos, dtype=float),
+        np.asarray(obs.base_quat, dtype=float),
+    )
+
+
 def _default_plan(cfg: ControllerCfg) -> CvpSequence:
     return CvpSequence((Primitive(PrimitiveKind.STAY, 0.0, cfg.primitive.T),))
 
@@ -219,12 +229,7 @@ class CarryController:
         self.joint_names = tuple(model.joint_names)
         self.beam_mass = float(model.beam_mass)
         self.dt = float(model.dt_control)
-        state = RobotState(
-            np.asarray(obs.q, dtype=float),
-            np.asarray(obs.base_pos, dtype=float),
-            np.asarray(obs.base_quat, dtype=float),
-        )
-        self.walker = WalkingController(cfg.walk, state, urdf_path, joint_names=self.joint_names, timer=timer)
+        self.walker = WalkingController(cfg.walk, _robot_state(obs), urdf_path, joint_names=self.joint_names, timer=timer)
         R = self.walker.T_world_trunk[:3, :3]
         yaw = math.atan2(R[1, 0], R[0, 0])
         quarter = round(yaw / (math.pi / 2))
@@ -354,7 +359,7 @@ class CarryController:
         if self._supports_key != self._supports_wanted:
             self._update_footprints()  # do_pending_work was skipped: same result, computed here
         # The command is in the heading frame: forward = the transport axis.
-        q = wc.step(WalkCommand(vx), law.x_world)
+        q = wc.step(WalkCommand(vx), law.x_world, _robot_state(obs))
         self._supports_wanted = self._footprints_key()
         self._fsm = fsm
         telemetry = ControllerTelemetry(

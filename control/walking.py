@@ -3,7 +3,9 @@
 A pure object, no socket, no thread, no clock read (a caller that wants the IK solve's wall time
 passes a `timer`): `WalkingController.step(cmd, p_world_hands)` is called once per control tick
 (`WalkCfg.dt`) with a walking velocity command and the desired world position of the hands'
-midpoint (the admittance output x), and returns joint position targets.
+midpoint (the admittance output x), and returns joint position targets. Given the measured
+state too, the hands hold that world position while the simulated body sways about the IK's
+planned one with each step (`_sway`).
 
 Reactive walking on placo 0.10.2: a fresh plan starts a walk from standing; while walking, a
 replan from the current command at most every `replan_period` when `can_replan_supports`; after
@@ -125,6 +127,38 @@ def _R_z(yaw: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
+def _T_world_base(state: RobotState) -> np.ndarray:
+    """The measured base_link pose as a 4x4 transform."""
+    quat = np.asarray(state.quat_world_base, dtype=float)
+    R_world_base = np.empty(9)
+    mujoco.mju_quat2Mat(R_world_base, quat / np.linalg.norm(quat))
+    T = np.eye(4)
+    T[:3, :3] = R_world_base.reshape(3, 3)
+    T[:3, 3] = state.p_world_base
+    return T
+
+
+def _rotation_vector(R: np.ndarray) -> np.ndarray:
+    """The rotation vector (axis times angle [rad]) of the rotation matrix R."""
+    quat = np.empty(4)
+    mujoco.mju_mat2Quat(quat, np.ascontiguousarray(R).ravel())
+    w = np.empty(3)
+    mujoco.mju_quat2Vel(w, quat, 1.0)
+    return w
+
+
+def _rotation(w: np.ndarray) -> np.ndarray:
+    """The rotation matrix of the rotation vector w [rad]."""
+    angle = float(np.linalg.norm(w))
+    if angle < 1e-12:
+        return np.eye(3)
+    quat = np.empty(4)
+    mujoco.mju_axisAngle2Quat(quat, w / angle, angle)
+    R = np.empty(9)
+    mujoco.mju_quat2Mat(R, quat)
+    return R.reshape(3, 3)
+
+
 def _frame_footprint(side: FootSide, T: np.ndarray) -> Footprint:
     return Footprint(side, float(T[0, 3]), float(T[1, 3]), float(np.arctan2(T[1, 0], T[0, 0])))
 
@@ -195,6 +229,12 @@ class WalkingController:
         nominal = float(forward0 @ (self._p_hands0 - T_trunk[:3, 3]))
         self.reach = ReachLimits(nominal, nominal - cfg.reach_backward, nominal + cfg.reach_forward)
         self._p_world_hands = self._p_hands0.copy()
+        # The measured body's displacement [m] and rotation [rad] of the hands, low-passed (`_sway`)
+        self._d_world_body = np.zeros(3)
+        self._w_world_body = np.zeros(3)
+        self._d_world_sway = np.zeros(3)  # [m] their fast parts, which the hand targets hold against
+        self._w_world_sway = np.zeros(3)  # [rad]
+        self._hold = 0.0  # how much of them: 1 walking, 0 standing, ramps between
 
         self._traj: Any = None  # the placo WPGTrajectory being followed, None when standing
         self._stopping = False
@@ -212,13 +252,7 @@ class WalkingController:
         q = np.asarray(state.q, dtype=float)
         if q.shape != (len(self.joint_names),):
             raise ValueError(f"RobotState.q: expected {len(self.joint_names)} joints, got shape {q.shape}")
-        quat = np.asarray(state.quat_world_base, dtype=float)
-        R_world_base = np.empty(9)
-        mujoco.mju_quat2Mat(R_world_base, quat / np.linalg.norm(quat))
-        T = np.eye(4)
-        T[:3, :3] = R_world_base.reshape(3, 3)
-        T[:3, 3] = state.p_world_base
-        self.robot.set_T_world_fbase(T)
+        self.robot.set_T_world_fbase(_T_world_base(state))
         for name, value in zip(self.joint_names, q, strict=True):
             self.robot.set_joint(name, float(value))
         self.robot.update_kinematics()
@@ -354,9 +388,17 @@ class WalkingController:
 
     # -------------------------------------------------------------------------------- the tick
 
-    def step(self, cmd: WalkCommand, p_world_hands: np.ndarray | None = None) -> np.ndarray:
+    def step(
+        self,
+        cmd: WalkCommand,
+        p_world_hands: np.ndarray | None = None,
+        measured: RobotState | None = None,
+    ) -> np.ndarray:
         """Advance one tick: follow `cmd`, put the hands' midpoint at `p_world_hands` (world, [m];
-        None keeps the last target); return joint position targets in `joint_names` order."""
+        None keeps the last target); return joint position targets in `joint_names` order.
+
+        With the `measured` state (its base pose; its q is not read), the hands hold their world
+        target while the measured body sways about the IK's (see `_sway`)."""
         self.k += 1
         self.t = self.k * self.cfg.dt
         if self._request is not None and self._request.k_apply <= self.k:
@@ -364,6 +406,8 @@ class WalkingController:
         self._update_walk_state(cmd)
         if p_world_hands is not None:
             self._p_world_hands = np.asarray(p_world_hands, dtype=float).copy()
+        if measured is not None:
+            self._d_world_sway, self._w_world_sway = self._sway(measured)
 
         if self._traj is not None:
             t = min(self.t, self._traj.t_end)
@@ -375,10 +419,11 @@ class WalkingController:
         else:
             yaw = float(placo.frame_yaw(np.array(self.tasks.trunk_orientation_task.R_world_frame)))
         R_dyaw = _R_z(yaw)
+        R_hold = _rotation(-self._w_world_sway)
         for side, task in self._hand_tasks.items():
             T = np.eye(4)
-            T[:3, :3] = R_dyaw @ self._hand_R[side]
-            T[:3, 3] = self._p_world_hands + R_dyaw @ self._hand_offsets[side]
+            T[:3, :3] = R_hold @ R_dyaw @ self._hand_R[side]
+            T[:3, 3] = self._p_world_hands - self._d_world_sway + R_hold @ R_dyaw @ self._hand_offsets[side]
             task.T_world_frame = T
 
         t1 = self._timer() if self._timer is not None else 0.0
@@ -415,6 +460,35 @@ class WalkingController:
         return True
 
     # ------------------------------------------------------------------------------ internals
+
+    def _sway(self, measured: RobotState) -> tuple[np.ndarray, np.ndarray]:
+        """How the measured body's sway about the IK's moves the hands: (d [m], w [rad]), world.
+
+        The IK plans its own floating base; the simulated base follows it only roughly (it sways
+        differently with each step), and the arms' joint targets carry the hands with it. The
+        discrepancy is the rigid motion T_world_base_meas · T_world_base_ik⁻¹ of the IK's posture
+        of the last tick (which the measured state answers): a rotation w (rotation vector) and
+        the displacement d it gives the hands' midpoint. Their slow parts (a body that ends its
+        steps a few centimetres off the plan) are left to the reach and the admittance: the arms
+        would spend their reach on them; a low-pass of time constant `body_drift_tau` splits them
+        off. The fast parts, `hold_hands_gain` times, are what the hand targets are moved against,
+        so that the hands hold their world trajectory while the trunk sways. A standing body does
+        not sway: the hold fades in over `hold_fade` as a walk starts and out as it ends, so that
+        the body settling under the load does not make the arms creep."""
+        cfg = self.cfg
+        T_ik = self.robot.get_T_world_fbase()
+        T_meas = _T_world_base(measured)
+        R = T_meas[:3, :3] @ T_ik[:3, :3].T
+        p_hands = self.p_world_hands
+        d = R @ (p_hands - T_ik[:3, 3]) + T_meas[:3, 3] - p_hands
+        w = _rotation_vector(R)
+        alpha = cfg.dt / (cfg.body_drift_tau + cfg.dt)
+        self._d_world_body += alpha * (d - self._d_world_body)
+        self._w_world_body += alpha * (w - self._w_world_body)
+        step = cfg.dt / cfg.hold_fade
+        self._hold = min(self._hold + step, 1.0) if self.is_walking else max(self._hold - step, 0.0)
+        g = cfg.hold_hands_gain * self._hold
+        return g * (d - self._d_world_body), g * (w - self._w_world_body)
 
     def _current_support(self):
         """The trajectory's support at the last tick (its last one once the tick is past its end)."""

@@ -6,6 +6,7 @@ command by about one step (the foot in the air keeps its landing spot), and one 
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -213,3 +214,63 @@ def test_planned_footprints_lead_when_walking_forward(description, standing):
     assert wc.is_walking and feet.planned
     x_now = max(f.x for f in feet.current)
     assert max(f.x for s in feet.planned for f in s) > x_now
+
+
+def _ik_state(wc: WalkingController, dp=(0.0, 0.0, 0.0), pitch: float = 0.0) -> RobotState:
+    """The IK's own posture as a measured state, its base moved by dp [m] and pitched [rad]."""
+    T = wc.robot.get_T_world_fbase()
+    c, s = np.cos(pitch), np.sin(pitch)
+    R = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]]) @ T[:3, :3]
+    quat = np.empty(4)
+    mujoco.mju_mat2Quat(quat, R.ravel())
+    return RobotState(wc.q_targets(), T[:3, 3] + np.asarray(dp), quat)
+
+
+def _walk_with_measured(wc: WalkingController, seconds: float) -> None:
+    for _ in range(round(seconds / wc.cfg.dt)):
+        wc.step(WalkCommand(V_WALK), None, _ik_state(wc))
+        wc.do_pending_work()
+
+
+def test_hands_hold_their_world_target_against_the_measured_body_sway(description, standing):
+    # A measured base that sways to 1 cm ahead of the IK's and 0.02 rad pitched in 0.1 s (a
+    # quarter of a step's sway) carries the hands with it; the hold moves the IK's hands against
+    # it, so the measured body puts them on the target, within the IK's own hand tracking (3 mm,
+    # test_hands_are_tracked_within_reach).
+    cfg = WalkCfg(hold_hands_gain=1.0, hold_fade=0.1)
+    held, free = make(description, standing, cfg), make(description, standing, cfg)
+    for wc in (held, free):
+        _walk_with_measured(wc, 1.0)  # walking, the hold faded in; no sway so far
+    assert held.is_walking
+    n = round(0.1 / cfg.dt)
+    for i in range(1, n + 1):
+        T_ik = held.robot.get_T_world_fbase()
+        swayed = _ik_state(held, dp=(0.01 * i / n, 0.0, 0.0), pitch=0.02 * i / n)
+        held.step(WalkCommand(V_WALK), None, swayed)
+        free.step(WalkCommand(V_WALK), None, _ik_state(free))
+        held.do_pending_work()
+        free.do_pending_work()
+    R = mujoco_mat(swayed) @ T_ik[:3, :3].T
+    p_measured = R @ (held.p_world_hands - T_ik[:3, 3]) + swayed.p_world_base
+    target = free.p_world_hands
+    tol = 0.003  # [m]
+    assert np.linalg.norm(p_measured - target) < tol
+    # without the hold the measured body would have taken them off by about the sway (~1 cm)
+    p_unheld = R @ (target - T_ik[:3, 3]) + swayed.p_world_base
+    assert np.linalg.norm(p_unheld - target) > 3 * tol
+
+
+def test_the_hold_is_off_by_default(description, standing):
+    a, b = make(description, standing), make(description, standing)
+    for _ in range(round(1.0 / a.cfg.dt)):
+        qa = a.step(WalkCommand(V_WALK), None, _ik_state(a, dp=(0.02, 0.01, 0.0), pitch=0.03))
+        qb = b.step(WalkCommand(V_WALK))
+        a.do_pending_work()
+        b.do_pending_work()
+        assert np.array_equal(qa, qb)
+
+
+def mujoco_mat(state: RobotState) -> np.ndarray:
+    R = np.empty(9)
+    mujoco.mju_quat2Mat(R, np.asarray(state.quat_world_base, dtype=float))
+    return R.reshape(3, 3)
