@@ -229,7 +229,9 @@ class CarryController:
         self.joint_names = tuple(model.joint_names)
         self.beam_mass = float(model.beam_mass)
         self.dt = float(model.dt_control)
-        self.walker = WalkingController(cfg.walk, _robot_state(obs), urdf_path, joint_names=self.joint_names, timer=timer)
+        self.walker = WalkingController(
+            cfg.walk, _robot_state(obs), urdf_path, joint_names=self.joint_names, timer=timer
+        )
         R = self.walker.T_world_trunk[:3, :3]
         yaw = math.atan2(R[1, 0], R[0, 0])
         quarter = round(yaw / (math.pi / 2))

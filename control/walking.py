@@ -472,7 +472,10 @@ class WalkingController:
         steps a few centimetres off the plan) are left to the reach and the admittance: the arms
         would spend their reach on them; a low-pass of time constant `body_drift_tau` splits them
         off. The fast parts, `hold_hands_gain` times, are what the hand targets are moved against,
-        so that the hands hold their world trajectory while the trunk sways. A standing body does
+        so that the hands hold their world trajectory while the trunk sways; the displacement at
+        most `hold_hands_max`, the sway's size: a body that lurches further off its plan (a fast
+        walk braking) keeps the beam with it, and the beam and the partner steady it. A standing
+        body does
         not sway: the hold fades in over `hold_fade` as a walk starts and out as it ends, so that
         the body settling under the load does not make the arms creep."""
         cfg = self.cfg
@@ -488,7 +491,11 @@ class WalkingController:
         step = cfg.dt / cfg.hold_fade
         self._hold = min(self._hold + step, 1.0) if self.is_walking else max(self._hold - step, 0.0)
         g = cfg.hold_hands_gain * self._hold
-        return g * (d - self._d_world_body), g * (w - self._w_world_body)
+        d_fast = g * (d - self._d_world_body)
+        n = float(np.linalg.norm(d_fast))
+        if n > cfg.hold_hands_max:
+            d_fast *= cfg.hold_hands_max / n
+        return d_fast, g * (w - self._w_world_body)
 
     def _current_support(self):
         """The trajectory's support at the last tick (its last one once the tick is past its end)."""

@@ -18,6 +18,7 @@ import pytest
 
 from control.carry import CarryCfg, CarryController
 from sim import Simulator
+from tools.metrics import fit_trapezoid
 from tools.profiles import ProfileOpts, minjerk, paper
 
 V_PEAK, DIST = 0.2, 1.0  # [m/s], [m]
@@ -44,7 +45,7 @@ def closed_loop(sim: Simulator, mode: str, profile=PROFILE) -> dict:
     cc = CarryController(CarryCfg(), info, state, sim.description.urdf_path)
     cc.set_mode(mode)
     p0 = np.array(info.leader_handle_pos)
-    t, F, tilt, pitch, base, events, sat, gap = [], [], [], [], [], [], [], []
+    t, F, tilt, pitch, base, events, sat, gap, v_beam = [], [], [], [], [], [], [], [], []
     for _ in range(round(profile.duration / info.dt_control)):
         sim.set_leader_target(p0 + np.array(profile.offset(state.t)))
         out = cc.step(state)
@@ -60,6 +61,7 @@ def closed_loop(sim: Simulator, mode: str, profile=PROFILE) -> dict:
         tilt.append(tilt_deg(state.base_quat))
         pitch.append(pitch_deg(state.beam_quat))
         base.append(state.base_pos[0])
+        v_beam.append(state.beam_vel[0])
         if state.fallen:
             break
     return dict(
@@ -68,6 +70,7 @@ def closed_loop(sim: Simulator, mode: str, profile=PROFILE) -> dict:
         tilt=np.array(tilt),
         pitch=np.array(pitch),
         base=np.array(base),
+        v_beam=np.array(v_beam),
         events=events,
         saturated=np.array(sat),
         x_d_minus_x=np.array(gap),
@@ -194,3 +197,21 @@ def test_direct_reversal_ends_the_brake_before_T(reversal):
     back = next(tt for tt, e in r["events"] if e.dst.value == "TV" and e.V < 0)
     print(f"\nmove-back start {back - brake:.3f} s after the brake")
     assert brake < back < brake + T
+
+
+@pytest.fixture(scope="module")
+def reversal_passive():
+    return closed_loop(Simulator(), "passive", PAPER)
+
+
+@pytest.mark.parametrize("mode", ["follower", "passive"])
+def test_direct_reversal_moves_the_beam_in_four_cvps(reversal, reversal_passive, mode):
+    # Section II-D: the dyads' object velocity fits four CVPs with r = 0.997. The walking body
+    # sways with each step (2 Hz); hands that rode with it would shake the beam at ~0.05 m/s RMS
+    # about the fit (r ~ 0.92 at the profile's 0.15 m/s); held in the world, r >= 0.98.
+    r = reversal if mode == "follower" else reversal_passive
+    assert not r["fallen"]
+    fit = fit_trapezoid(r["t"], r["v_beam"])
+    print(f"\n{mode}: 4-CVP fit of the beam's velocity r = {fit.r:.4f}, rmse {fit.rmse:.4f} m/s")
+    assert fit.r >= 0.98
+    assert fit.V1 > 0 > fit.V2  # forward, then back

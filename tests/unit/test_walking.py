@@ -260,8 +260,9 @@ def test_hands_hold_their_world_target_against_the_measured_body_sway(descriptio
     assert np.linalg.norm(p_unheld - target) > 3 * tol
 
 
-def test_the_hold_is_off_by_default(description, standing):
-    a, b = make(description, standing), make(description, standing)
+def test_without_the_hold_the_measured_state_changes_nothing(description, standing):
+    cfg = WalkCfg(hold_hands_gain=0.0)
+    a, b = make(description, standing, cfg), make(description, standing, cfg)
     for _ in range(round(1.0 / a.cfg.dt)):
         qa = a.step(WalkCommand(V_WALK), None, _ik_state(a, dp=(0.02, 0.01, 0.0), pitch=0.03))
         qb = b.step(WalkCommand(V_WALK))
