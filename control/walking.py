@@ -474,10 +474,10 @@ class WalkingController:
         off. The fast parts, `hold_hands_gain` times, are what the hand targets are moved against,
         so that the hands hold their world trajectory while the trunk sways; the displacement at
         most `hold_hands_max`, the sway's size: a body that lurches further off its plan (a fast
-        walk braking) keeps the beam with it, and the beam and the partner steady it. A standing
-        body does
-        not sway: the hold fades in over `hold_fade` as a walk starts and out as it ends, so that
-        the body settling under the load does not make the arms creep."""
+        walk braking) keeps the beam with it, and the beam and the partner steady it. The hold
+        fades in over `hold_fade` as a walk starts and out as soon as the command is zero: a
+        standing body does not sway (holding would only make the arms creep as it settles under
+        the load), and a body braking to a stop is steadied through its arms by the beam."""
         cfg = self.cfg
         T_ik = self.robot.get_T_world_fbase()
         T_meas = _T_world_base(measured)
@@ -489,7 +489,8 @@ class WalkingController:
         self._d_world_body += alpha * (d - self._d_world_body)
         self._w_world_body += alpha * (w - self._w_world_body)
         step = cfg.dt / cfg.hold_fade
-        self._hold = min(self._hold + step, 1.0) if self.is_walking else max(self._hold - step, 0.0)
+        holding = self.is_walking and self._zero_since is None
+        self._hold = min(self._hold + step, 1.0) if holding else max(self._hold - step, 0.0)
         g = cfg.hold_hands_gain * self._hold
         d_fast = g * (d - self._d_world_body)
         n = float(np.linalg.norm(d_fast))
