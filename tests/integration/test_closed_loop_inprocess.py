@@ -11,6 +11,7 @@ law should beat (Fig. 7).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -19,6 +20,7 @@ import pytest
 from control.carry import CarryCfg, CarryController
 from sim import Simulator
 from tools import metrics
+from tools.metrics import fit_trapezoid
 from tools.profiles import ProfileOpts, minjerk, paper
 
 V_PEAK, DIST = 0.2, 1.0  # [m/s], [m]
@@ -38,14 +40,14 @@ def tilt_deg(q) -> float:
     return math.degrees(math.acos(max(-1.0, min(1.0, 1 - 2 * (x * x + y * y)))))
 
 
-def closed_loop(sim: Simulator, mode: str, profile=PROFILE) -> dict:
+def closed_loop(sim: Simulator, mode: str, profile=PROFILE, cfg: CarryCfg | None = None) -> dict:
     sim.reset()
     info = sim.model_info()
     state = sim.state()
-    cc = CarryController(CarryCfg(), info, state, sim.description.urdf_path)
+    cc = CarryController(cfg or CarryCfg(), info, state, sim.description.urdf_path)
     cc.set_mode(mode)
     p0 = np.array(info.leader_handle_pos)
-    t, F, tilt, pitch, base, events, sat, gap = [], [], [], [], [], [], [], []
+    t, F, tilt, pitch, base, events, sat, gap, v_beam = [], [], [], [], [], [], [], [], []
     lead, fsm, V = [], [], []
     for _ in range(round(profile.duration / info.dt_control)):
         sim.set_leader_target(p0 + np.array(profile.offset(state.t)))
@@ -65,6 +67,7 @@ def closed_loop(sim: Simulator, mode: str, profile=PROFILE) -> dict:
         lead.append(state.leader_target[0])
         fsm.append(out.telemetry.fsm.value)
         V.append(out.telemetry.V)
+        v_beam.append(state.beam_vel[0])
         if state.fallen:
             break
     return dict(
@@ -73,6 +76,7 @@ def closed_loop(sim: Simulator, mode: str, profile=PROFILE) -> dict:
         tilt=np.array(tilt),
         pitch=np.array(pitch),
         base=np.array(base),
+        v_beam=np.array(v_beam),
         events=events,
         saturated=np.array(sat),
         x_d_minus_x=np.array(gap),
@@ -222,3 +226,23 @@ def test_direct_reversal_peak_force_stays_a_followers(reversal):
     # Issue 12's bound for a follower in the paper's task: 30 N, a push or pull a person makes
     # with one relaxed arm; a leader who drags the robot through a late turn pays far more.
     assert reversal["F"].max() <= 30.0
+
+
+@pytest.fixture(scope="module")
+def reversal_held():
+    cfg = CarryCfg()
+    cfg = dataclasses.replace(cfg, walk=dataclasses.replace(cfg.walk, hold_hands_gain=1.0))
+    return closed_loop(Simulator(), "follower", PAPER, cfg)
+
+
+def test_hands_held_in_the_world_move_the_beam_in_four_cvps(reversal, reversal_held):
+    # Section II-D: the dyads' object velocity fits four CVPs with r = 0.997. The walking body
+    # sways with each step (2 Hz); hands that ride with it shake the beam at ~0.05 m/s RMS about
+    # the fit (r ~ 0.92 at the profile's 0.15 m/s); held in the world (walk.hold_hands_gain, off
+    # by default: see WalkCfg), r >= 0.98.
+    fits = {name: fit_trapezoid(r["t"], r["v_beam"]) for name, r in (("riding", reversal), ("held", reversal_held))}
+    print("\n" + ", ".join(f"{n}: r = {f.r:.4f}, rmse {f.rmse:.4f} m/s" for n, f in fits.items()))
+    assert not reversal_held["fallen"]
+    assert fits["held"].r >= 0.98
+    assert fits["held"].V1 > 0 > fits["held"].V2  # forward, then back
+    assert fits["held"].rmse < fits["riding"].rmse
