@@ -89,9 +89,10 @@ class FollowerCfg:
     # Stepping shakes the object velocity (the paper's Fig. 6 oscillations): one noisy sample of v
     # would become V for a whole T.
     v_filter_tau: float = num(0.0, ge=0.0, le=5.0, unit="s", live=True)
-    # Time constant of a second, slower low-pass of v [s]; 0 is v itself. For settle_time after a
-    # stop (T0 → 0 on timeout) a start is |v_slow| > v_reverse, and a reversal must show on it
-    # as well: the body that walks its last steps pushes the object by up to ±0.1 m/s.
+    # Time constant of a second, slower low-pass of v [s]; 0 is v itself. A start must show on it
+    # beyond v_start (a push that comes back, e.g. a third person's hit, does not), for
+    # settle_time after a stop (T0 → 0 on timeout) beyond v_reverse (the body that walks its last
+    # steps pushes the object by up to ±0.1 m/s); a brake in TV and a reversal must show on it.
     v_slow_tau: float = num(0.0, ge=0.0, le=5.0, unit="s", live=True)
     settle_time: float = num(1.0, ge=0.0, le=60.0, unit="s", live=True)  # after a stop, see v_slow_tau
     # In T0, x_d's rest point (where the braking plan comes to rest) eases onto the object with this

@@ -7,16 +7,27 @@ speed along it, u = s·v, so negative motion mirrors positive motion exactly.
 
 Transitions (δt is the time spent in the current state):
 
-- 0 → TV when |v| > v_start: s = sign(v), V = s·V_default. For `settle_time` after a stop
-  (T0 → 0 on timeout) it is |v_slow| > v_reverse instead, on a slower
-  view of v (`FollowerCfg.v_slow_tau`): the body walking its last steps pushes the object by up
-  to ±0.1 m/s, which v, filtered for speed, passes. A tick after a reversal, v itself starts
-  the motion the other way (|v| > v_start).
+- 0 → TV when |v| > v_start and the slower view of v (`FollowerCfg.v_slow_tau`) agrees,
+  s·v_slow > v_start with s = sign(v): s = sign(v), V = s·V_default. Through the damper the
+  slow view is the partner's force impulse over about v_slow_tau (v_slow ≈ F_h/b averaged): a
+  walk sustains it, a push that comes back (III-A's third person who "punctually hits" the
+  object, the `hit` profile) moves the fast v past v_start and the slow view not; the paper
+  starts on the first threshold crossing of v (IV-B), and TV's V_default then drags the object
+  on and makes the body step under a partner who stands. For `settle_time` after a stop
+  (T0 → 0 on timeout) the start is |v_slow| > v_reverse instead: the body walking its last
+  steps pushes the object by up to ±0.1 m/s, which v, filtered for speed, passes. A tick after
+  a reversal, v itself starts the motion the other way (|v| > v_start).
 - TV → V when δt ≥ T: V = v, clipped to ±V_max.
 - V: every T seconds V = v, clipped to ±V_max.
 - TV or V → T0 on braking, u < min(v_brake, brake_fraction·U), as soon as it is detected
   (regardless of T, IV-B). U is |V| in state V; in TV, V_default is not yet realised, so U is the
-  peak of u since entering TV. A reversal makes u negative, so it brakes first.
+  peak of u since entering TV. A reversal makes u negative, so it brakes first. In TV the slow
+  view must brake too (s·v_slow below the same threshold): there the plan's own V_default,
+  faster than a partner who starts slowly (a minimum-jerk start), drags the object and lifts
+  the peak U, while the body takes its first steps and shakes v; a dip of v then fell under
+  brake_fraction·U and the FSM stopped a partner who was still accelerating. A partner who
+  aborts a start within T is seen a little later (the slow view lags by about
+  v_slow_tau - v_filter_tau); in V the brake stays on v alone, as fast as it is.
 - T0 → 0 when δt ≥ T, or at once when the object already moves the other way, u < -v_reverse
   and, on the slower view, s·v_slow < -v_start (cause "reversal"; v_reverse ≥ v_start). A
   reversal thus goes V → T0 → 0 → TV with the other sign, the 0 → TV a tick after the T0 → 0.
@@ -107,8 +118,8 @@ class FollowerFsm:
 
         `v_sample` [m/s], when given, is the velocity a sample of V takes (TV → V and the
         re-sampling in V) instead of v. `v_slow` [m/s], when given, is a slower view of v: a start
-        while the body settles after a stop is tested on it, and a reversal must show on it too.
-        The other thresholds are tested on v."""
+        must show on it (beyond v_reverse while the body settles after a stop), and so must a
+        brake in TV and a reversal. The other thresholds are tested on v."""
         cfg = self.cfg
         v_V = v if v_sample is None else v_sample
         v_S = v if v_slow is None else v_slow
@@ -131,11 +142,13 @@ class FollowerFsm:
         elif self.state is FsmState.ZERO:
             # Right after a reversal the start the other way is already seen; while the body
             # settles after a stop, its own shake is tested on the slower view.
+            # Otherwise the slow view must confirm the start: a push that comes back is none.
             settling = self._settle_left > _TIME_EPS
             v_test, v_thr = (v_S, cfg.v_reverse) if settling else (v, cfg.v_start)
+            sustained = settling or math.copysign(1.0, v) * v_S > cfg.v_start
             if self._reversed and -self._sign * v > cfg.v_start:
-                v_test, v_thr = v, cfg.v_start
-            if abs(v_test) > v_thr:
+                v_test, v_thr, sustained = v, cfg.v_start, True
+            if abs(v_test) > v_thr and sustained:
                 self._sign = math.copysign(1.0, v_test)
                 self._u_peak = abs(v)
                 self._reversed = False
@@ -145,7 +158,7 @@ class FollowerFsm:
             pass
         elif self.state is FsmState.TV:
             self._u_peak = max(self._u_peak, u)
-            if self._braking(u, self._u_peak):
+            if self._braking(u, self._u_peak) and self._braking(self._sign * v_S, self._u_peak):
                 event = self._go(FsmState.T0, 0.0, v, "brake")
             elif due:
                 event = self._go(FsmState.V, self._sampled(v_V), v, "sampled")

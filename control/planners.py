@@ -91,7 +91,8 @@ class FollowerPlanner:
     saturated the FSM sees `v_free`, the velocity they would take unclamped, instead of the clamped
     v. With `FollowerCfg.v_filter_tau` > 0 it sees that through an exact first-order low-pass,
     started at v_d; `v_slow_tau` makes the slower view `v_slow` the
-    same way (`fsm`: starts after a stop, confirmation of a reversal).
+    same way (`fsm`: confirmation of a start, of a brake in TV and of a reversal; starts after a
+    stop).
 
     With `FollowerCfg.brake_tau` > 0, in T0 x_d's rest point (where the eq. (9) transition to
     V = 0 would bring x_d to rest) eases onto the object x: the brake is seen once the object has

@@ -19,7 +19,7 @@ import pytest
 from control.carry import CarryCfg, CarryController
 from sim import Simulator
 from tools import metrics
-from tools.profiles import ProfileOpts, minjerk, paper
+from tools.profiles import ProfileOpts, hit, minjerk, paper
 
 V_PEAK, DIST = 0.2, 1.0  # [m/s], [m]
 PROFILE = minjerk(ProfileOpts(distance=DIST, speed=V_PEAK, hold_start=1.5, hold_mid=5.0, hold_end=6.0))
@@ -222,3 +222,34 @@ def test_direct_reversal_peak_force_stays_a_followers(reversal):
     # Issue 12's bound for a follower in the paper's task: 30 N, a push or pull a person makes
     # with one relaxed arm; a leader who drags the robot through a late turn pays far more.
     assert reversal["F"].max() <= 30.0
+
+
+def _motion_rms(r: dict) -> float:
+    """RMS of the leader's |F_xy| [N] over its motion, as the experiment's report takes it: from the
+    leader's start until 1 s after it last moved (the robot settling)."""
+    t = r["t"]
+    v = metrics.velocity(t, r["leader_x"])
+    moving = np.flatnonzero(np.abs(v) > metrics.V_ONSET)
+    start = metrics.leader_onsets(t, v).start
+    return metrics.force_stats(t, r["F"], np.zeros_like(t), start, float(t[moving[-1]]) + 1.0).rms
+
+
+def test_a_hit_costs_the_leader_no_more_than_the_passive_follower():
+    # Section III-A's third person who punctually hits the object (`hit`: a 5 cm push and back in
+    # 0.3 s): no walk is meant, and a follower that takes it for a start plans V_default, steps and
+    # makes the leader hold it back. It may not cost more than the passive damper (Fig. 7).
+    sim, profile = Simulator(), hit(ProfileOpts())
+    follower, passive = closed_loop(sim, "follower", profile), closed_loop(sim, "passive", profile)
+    rms = {"follower": _motion_rms(follower), "passive": _motion_rms(passive)}
+    print(f"\nhit: leader |F_xy| RMS in motion {rms}; FSM {[e.cause for _, e in follower['events']]}")
+    assert rms["follower"] <= rms["passive"]
+
+
+@pytest.mark.parametrize("profile", [paper(ProfileOpts(speed=0.1)), paper(ProfileOpts(speed=0.2)),
+                                     minjerk(ProfileOpts())], ids=["paper@0.1", "paper@0.2", "minjerk"])
+def test_the_fsm_runs_one_cycle_per_leader_motion(profile):
+    # One start and one brake per leader motion: a dip of v while stepping, or the plan's own
+    # V_default dragging the object ahead of a slow start, is no stop of the leader.
+    r = closed_loop(Simulator(), "follower", profile)
+    steps = [(e.src.value, e.dst.value) for _, e in r["events"]]
+    assert steps == [("0", "TV"), ("TV", "V"), ("V", "T0"), ("T0", "0")] * 2, steps

@@ -223,14 +223,15 @@ def shaken_slow(t):
 def test_after_a_stop_a_start_is_tested_on_the_slow_view_for_settle_time(sign):
     events = simulate_two_views(lambda t: sign * shaken(t), lambda t: sign * shaken_slow(t), 9.0, SETTLE)
     assert [e.cause for e in events] == ["start", "sampled", "brake", "timeout"]
-    # the same shake once the body has settled (settle_time after the timeout) is a start
+    # once the body has settled (settle_time after the timeout), v past v_start is a start when
+    # the slow view confirms it past v_start too
     late = 1.0 + events[-1].t + SETTLE.settle_time  # [s] the shake starts here, past settling
 
     def v(t):
         return STOP(t) + (0.08 if late <= t < late + 0.8 else 0.0)
 
     def v_slow(t):
-        return STOP(t) + (0.03 if late <= t < late + 0.8 else 0.0)
+        return STOP(t) + (0.06 if late <= t < late + 0.8 else 0.0)
 
     events = simulate_two_views(lambda t: sign * v(t), lambda t: sign * v_slow(t), late + 2.0, SETTLE)
     assert [e.cause for e in events][:5] == ["start", "sampled", "brake", "timeout", "start"]
@@ -268,3 +269,38 @@ def test_the_start_after_a_reversal_comes_a_tick_later_on_v():
     events = simulate_two_views(v, lambda t: max(v(t), -0.06), 10.0, CFG)
     assert [e.cause for e in events][:5] == ["start", "sampled", "brake", "reversal", "start"]
     assert events[4].t == pytest.approx(events[3].t + DT) and events[4].V == -CFG.V_default
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+@pytest.mark.parametrize("slow, started", [(0.04, False), (0.06, True)])
+def test_a_start_needs_the_slow_view_past_v_start(sign, slow, started):
+    # A push that comes back (III-A's hit) takes v to 0.09 m/s for 0.2 s, which the slow view (the
+    # partner's impulse) sees as 0.04 m/s: no start; a walk sustains it, and the slow view's
+    # 0.06 m/s confirms the start on the tick it crosses v_start.
+    def v(t):
+        return 0.09 if 1.0 <= t < 1.2 else 0.0
+
+    def v_slow(t):
+        return slow if 1.1 <= t < 1.3 else 0.0
+
+    events = simulate_two_views(lambda t: sign * v(t), lambda t: sign * v_slow(t), 3.0, CFG)
+    assert ([e.cause for e in events][:1] == ["start"]) is started
+    if started:
+        assert events[0].t == pytest.approx(1.1, abs=DT) and events[0].V == sign * CFG.V_default
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_in_TV_a_brake_needs_the_slow_view_too(sign):
+    # In TV at 0.12 m/s the first steps dip v to 0.02 m/s for 0.2 s; the slow view stays at
+    # 0.1 m/s: no brake. The same dip on both views is a partner who stops: a brake.
+    def v(t):
+        return 0.02 if 1.3 <= t < 1.5 else 0.12 if t >= 0.5 else 0.0
+
+    def v_slow(t):
+        return 0.1 if 1.3 <= t < 1.5 else v(t)
+
+    events = simulate_two_views(lambda t: sign * v(t), lambda t: sign * v_slow(t), 3.0, CFG)
+    assert [e.cause for e in events] == ["start", "sampled"]
+    events = simulate_two_views(lambda t: sign * v(t), lambda t: sign * v(t), 3.0, CFG)
+    assert [e.cause for e in events][:2] == ["start", "brake"]
+    assert events[1].t == pytest.approx(1.3, abs=DT)
