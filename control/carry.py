@@ -104,11 +104,10 @@ def _default_controller() -> ControllerCfg:
     TV and a reversal, and for a start in the 3 s after a stop (the body walking its last steps
     shakes it more); it brakes below both 0.085 m/s and V/2 (V/2 rules from 0.17 m/s down, the
     paper's pace: a start confirmed on the slow view comes about 0.1 s later, and the stop must
-    not be seen later for it), eases
-    the braking plan's rest point onto the object over 0.25 s, and plans at most 0.4 m/s, a
-    person's brisk carrying pace: the hands ride on a body that trails the plan by about a step,
-    and it catches up only while the plan is slower than its cap (`WalkCfg.v_max`); a faster V
-    only winds x_d up against the reach box."""
+    not be seen later for it), eases the braking plan's rest point onto the object over 0.25 s,
+    and plans at most 0.4 m/s, a person's brisk carrying pace: the hands ride on a body that
+    trails the plan by about a step, and it catches up only while the plan is slower than its cap
+    (`WalkCfg.v_max`); a faster V only winds x_d up against the reach box."""
     c = ControllerCfg()
     follower = dataclasses.replace(c.follower, v_filter_tau=0.1, v_slow_tau=0.25, settle_time=3.0,
                                    v_brake=0.085, brake_tau=0.25, V_max=0.4)
