@@ -70,6 +70,10 @@ _AXIS_TOL = math.radians(2.0)
 # ... and this far when taking over a robot already in use (`CarryController.take_over`): a walk
 # turns the feet a few degrees in yaw (they slide), and the transport axis stays the world axis.
 _TAKEOVER_AXIS_TOL = math.radians(30.0)
+# A step over more ticks than this (a stall: the shell takes the robot over afresh long before,
+# `services.controller`) runs the admittance and planner tick by tick over these, then one step of
+# the time left, so that its cost stays bounded (about 50 µs a tick).
+_MAX_LAW_TICKS = 200
 
 
 @dataclass(frozen=True)
@@ -281,6 +285,7 @@ class CarryController:
         self._supports: tuple[Support, ...] = ()
         self._update_footprints()
         self._fsm = FsmState.ZERO  # the FSM state of the last tick
+        self._tick: int | None = None  # the simulator's tick of the last state stepped
 
     @classmethod
     def take_over(cls, cfg: CarryCfg, model: ModelLike, obs: ObsLike, urdf_path: str | Path,
@@ -377,8 +382,32 @@ class CarryController:
 
     # ------------------------------------------------------------------------------ the tick
 
+    def ticks_since_last(self, obs: ObsLike) -> int:
+        """How many control ticks `step(obs)` advances the core: `obs.tick` minus the tick of the
+        last state stepped, 1 for the first state (which anchors the core's clock to the
+        simulator's: the walker's time minus `obs.t` stays what it was then)."""
+        return 1 if self._tick is None else int(obs.tick) - self._tick
+
     def step(self, obs: ObsLike) -> TickOutput:
-        """One control tick from the measured state `obs`: joint targets, telemetry, diagnostics."""
+        """Control from the measured state `obs`: joint targets, telemetry, diagnostics.
+
+        The core keeps the simulator's clock: when states were skipped (a loaded real-time
+        rig answers only the newest it finds), it advances by every tick elapsed since the
+        last state it stepped (`ticks_since_last`), n: the walker jumps its trajectory time
+        by n ticks (one IK solve at the new time), the safety timers and the walk command's
+        rate limit and integral run over n·dt, and the admittance and the planner take n
+        ticks of dt with the measured forces held over them (the zero-order hold eq. (2)'s
+        discretisation already makes within a tick), so their filters, timers, primitives and
+        the follower's mean over T see the time that passed. Lockstep (n = 1) is unchanged.
+        The substeps stop at `_MAX_LAW_TICKS`; a longer gap's remainder is one step of the
+        time left (exact for the admittance, the filters and the timers). A state not newer
+        than the last one stepped raises ValueError: the shell skips a republished state and
+        starts a new core when the ticks restart."""
+        n = self.ticks_since_last(obs)
+        if n <= 0:
+            raise ValueError(f"sim state tick {obs.tick}: not after the last tick stepped, {self._tick}")
+        self._tick = int(obs.tick)
+        dt_n = n * self.dt  # [s] the simulated time since the last state stepped
         cfg, wc, a = self.cfg, self.walker, self.axis
         wl, wr = obs.wrench_left, obs.wrench_right
         F_meas = np.array([wl[0] + wr[0], wl[1] + wr[1], wl[2] + wr[2]], dtype=float)
@@ -387,14 +416,14 @@ class CarryController:
             fallen=bool(obs.fallen),
             F_partner=partner_force(F_meas, self.admittance.admittance.m, cfg.controller.admittance.g),
             v_beam=math.sqrt(v_beam[0] ** 2 + v_beam[1] ** 2 + v_beam[2] ** 2),
-        ), self.dt)
+        ), dt_n)
         self._sync_stop(stop)
         s_body = float(a @ wc.p_world_com_target)
         box = self._reach_box(s_body)
         # A walker closing its walk (zero command, still stepping) pushes the beam with its own
         # stopping body, which the wrists read as the partner: no FSM start from state 0 then.
         closing = wc.is_walking and self._vx == 0.0 and self._fsm is FsmState.ZERO
-        law: LawOutput = self.admittance.step(F_meas, self.dt, reach=box, hold=closing)
+        law = self._law_step(F_meas, n, box, closing)
         fsm = FsmState.ZERO if law.fsm is None else law.fsm  # "0" outside the follower mode
         if not wc.is_walking:
             self._s_walk = s_body
@@ -421,16 +450,16 @@ class CarryController:
             target = self._reach_push(vx, law.x - s_body)
             if abs(target) < c.v_walk_min or stop.engaged:  # stopped: stand, whatever the forces
                 target = 0.0
-            dv = cfg.walk.a_max * self.dt
+            dv = cfg.walk.a_max * dt_n
             vx = min(max(target, self._vx - dv), self._vx + dv)
             if abs(vx) < c.v_walk_min:  # starts and stops at once from and to v_walk_min
                 vx = math.copysign(c.v_walk_min, target) if target else 0.0
-        self._s_walk += vx * self.dt
+        self._s_walk += vx * dt_n
         self._vx = vx
         if self._supports_key != self._supports_wanted:
             self._update_footprints()  # do_pending_work was skipped: same result, computed here
         # The command is in the heading frame: forward = the transport axis.
-        q = wc.step(WalkCommand(vx), law.x_world, _robot_state(obs))
+        q = wc.step(WalkCommand(vx), law.x_world, _robot_state(obs), ticks=n)
         self._supports_wanted = self._footprints_key()
         self._fsm = fsm
         telemetry = ControllerTelemetry(
@@ -477,6 +506,21 @@ class CarryController:
         return worked
 
     # ------------------------------------------------------------------------------ internals
+
+    def _law_step(self, F_meas: np.ndarray, n: int, box: tuple[np.ndarray, np.ndarray], hold: bool) -> LawOutput:
+        """The admittance and planner over n ticks with `F_meas` held: the last tick's output,
+        with the FSM events of all of them."""
+        law: LawOutput = self.admittance.step(F_meas, self.dt, reach=box, hold=hold)
+        if n == 1:
+            return law
+        events = list(law.events)
+        for _ in range(min(n, _MAX_LAW_TICKS) - 1):
+            law = self.admittance.step(F_meas, self.dt, reach=box, hold=hold)
+            events += law.events
+        if n > _MAX_LAW_TICKS:
+            law = self.admittance.step(F_meas, (n - _MAX_LAW_TICKS) * self.dt, reach=box, hold=hold)
+            events += law.events
+        return dataclasses.replace(law, events=tuple(events))
 
     def _reach_push(self, vx: float, reach: float) -> float:
         """The walk command `vx` [m/s] raised toward v_max in the direction of the reach box's

@@ -411,21 +411,29 @@ class WalkingController:
         cmd: WalkCommand,
         p_world_hands: np.ndarray | None = None,
         measured: RobotState | None = None,
+        ticks: int = 1,
     ) -> np.ndarray:
-        """Advance one tick: follow `cmd`, put the hands' midpoint at `p_world_hands` (world, [m];
-        None keeps the last target); return joint position targets in `joint_names` order.
+        """Advance `ticks` ticks: follow `cmd`, put the hands' midpoint at `p_world_hands` (world,
+        [m]; None keeps the last target); return joint position targets in `joint_names` order.
 
         With the `measured` state (its base pose; its q is not read), the hands hold their world
-        target while the measured body sways about the IK's (see `_sway`)."""
-        self.k += 1
+        target while the measured body sways about the IK's (see `_sway`).
+
+        More than one tick (states the caller skipped) jumps the trajectory's time by all of
+        them, so that the planned gait keeps the simulator's clock: the IK solves once, at the
+        new time, with its velocity limits over the time elapsed."""
+        if ticks < 1:
+            raise ValueError(f"ticks={ticks!r}: must be at least 1")
+        self.k += ticks
         self.t = self.k * self.cfg.dt
+        dt = ticks * self.cfg.dt  # [s] since the last tick
         if self._request is not None and self._request.k_apply <= self.k:
             self._apply_request()
         self._update_walk_state(cmd)
         if p_world_hands is not None:
             self._p_world_hands = np.asarray(p_world_hands, dtype=float).copy()
         if measured is not None:
-            self._d_world_sway, self._w_world_sway = self._sway(measured)
+            self._d_world_sway, self._w_world_sway = self._sway(measured, dt)
 
         if self._traj is not None:
             t = min(self.t, self._traj.t_end)
@@ -445,6 +453,7 @@ class WalkingController:
             task.T_world_frame = T
 
         t1 = self._timer() if self._timer is not None else 0.0
+        self.solver.dt = dt
         self.solver.solve(True)
         self.robot.update_kinematics()
         if self._timer is not None:
@@ -479,7 +488,7 @@ class WalkingController:
 
     # ------------------------------------------------------------------------------ internals
 
-    def _sway(self, measured: RobotState) -> tuple[np.ndarray, np.ndarray]:
+    def _sway(self, measured: RobotState, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """How the measured body's sway about the IK's moves the hands: (d [m], w [rad]), world.
 
         The IK plans its own floating base; the simulated base follows it only roughly (it sways
@@ -503,10 +512,10 @@ class WalkingController:
         p_hands = self.p_world_hands
         d = R @ (p_hands - T_ik[:3, 3]) + T_meas[:3, 3] - p_hands
         w = _rotation_vector(R)
-        alpha = cfg.dt / (cfg.body_drift_tau + cfg.dt)
+        alpha = dt / (cfg.body_drift_tau + dt)  # over the dt [s] since the last tick
         self._d_world_body += alpha * (d - self._d_world_body)
         self._w_world_body += alpha * (w - self._w_world_body)
-        step = cfg.dt / cfg.hold_fade
+        step = dt / cfg.hold_fade
         self._hold = min(self._hold + step, 1.0) if self.is_walking else max(self._hold - step, 0.0)
         g = cfg.hold_hands_gain * self._hold
         d_fast = g * (d - self._d_world_body)
