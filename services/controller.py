@@ -60,12 +60,19 @@ class ControllerServiceCfg:
     # wall time without sim/state after which the simulator is taken as lost (longer than the
     # lockstep simulator's wait for a lockstep leader, 2 s, during which it publishes nothing)
     sim_timeout: float = num(3.0, gt=0.0, le=600.0, unit="s")
+    # simulated time between two answered states after which the robot is taken over afresh
+    # (`CarryController.take_over`) instead of the core jumping its clock over the gap: by then
+    # the simulator's watchdog (`command_timeout`, 0.05 s) and its safe hold's delay (0.1 s) have
+    # begun taking the legs to the standing posture, which the walk plan no longer describes
+    takeover_gap: float = num(0.25, gt=0.0, le=600.0, unit="s")
 
     def __post_init__(self) -> None:
         check(self)
 
 
-FLAGS = (Flag("--sim-timeout", "sim_timeout", "no sim/state for this long: the simulator is lost, stop commanding"),)
+FLAGS = (Flag("--sim-timeout", "sim_timeout", "no sim/state for this long: the simulator is lost, stop commanding"),
+         Flag("--takeover-gap", "takeover_gap", "simulated time without an answered state after which the robot "
+              "is taken over afresh"))
 
 
 def add_args(parser: argparse.ArgumentParser) -> None:
@@ -308,10 +315,26 @@ class ControllerService:
                 return state
         return None
 
+    def _newest_after_init(self, state: SimState) -> SimState:
+        """The state to answer after a core was built from `state`: the newest one that came
+        meanwhile (in real time the build takes about 0.6 s, over `takeover_gap`: answering
+        `state` would make the next one look like another stall), else `state` itself."""
+        items = self.states.take_all()
+        if items:
+            self.last_state_wall = items[-1].wall_time
+        newer = self._newest_state(items)
+        return newer if newer is not None and newer.tick > state.tick else state
+
     def _answer_state(self, state: SimState) -> None:
         """Step the core on `state` and publish the command and telemetry answering it."""
         if state.tick == self.last_tick:
             return  # a republished state (paused, or lockstep waiting): already answered
+        gap = state.t - self.t_sim  # [s] of simulated time since the last state answered
+        if self.core is not None and state.tick > self.last_tick and gap > self.service_cfg.takeover_gap:
+            self.log.warning("no state answered for %.2f s of simulated time (tick %d -> %d, limit %g s): "
+                             "taking the robot over afresh", gap, self.last_tick, state.tick,
+                             self.service_cfg.takeover_gap)
+            self.core = None
         if self.core is None or state.tick < self.last_tick:
             if self.core is not None:
                 self.log.info("sim ticks restarted (%d -> %d): re-initialising", self.last_tick, state.tick)
@@ -319,6 +342,7 @@ class ControllerService:
             self.last_state_wall = time.monotonic()  # the init took its time: not the simulator's silence
             if self.core is None:
                 return
+            state = self._newest_after_init(state)
         t0 = time.perf_counter()
         out = self.core.step(state)
         cycle_ms = 1e3 * (time.perf_counter() - t0)

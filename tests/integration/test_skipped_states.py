@@ -16,12 +16,16 @@ passive damper's b·V at the peak speed (the proactive follower's peak bound the
 from __future__ import annotations
 
 import itertools
+import logging
 import math
 
 import numpy as np
 import pytest
 
 from control.carry import CarryCfg, CarryController
+from protocol.session import ZenohCfg
+from services.controller import ControllerService
+from services.simulator import SimService, SimServiceCfg, state_message
 from sim import Simulator
 from tools.profiles import ProfileOpts, minjerk
 
@@ -106,3 +110,43 @@ def test_a_state_not_after_the_last_one_stepped_is_refused():
         with pytest.raises(ValueError, match=f"tick {stale.tick}"):
             cc.step(stale)
     assert cc.walker.k == 3
+
+
+@pytest.fixture(scope="module")
+def service():
+    """A controller service and a simulator service on nothing (their zenoh sessions are peers
+    that connect nowhere), the states handed to the controller's own path directly."""
+    isolated = ZenohCfg(mode="peer", connect=(), listen=())
+    sim = SimService(SimServiceCfg(rig="skipped"), isolated, logging.getLogger("skipped.sim"))
+    ctl = ControllerService("skipped", isolated, CarryCfg(), logging.getLogger("skipped.controller"))
+    ctl.model = sim.model_msg
+    try:
+        yield ctl, sim
+    finally:
+        ctl.close()
+        sim.close()
+
+
+def test_the_service_jumps_a_short_gap_and_takes_a_stalled_robot_over_afresh(service):
+    """A gap under `takeover_gap` is one step of the same core over every tick elapsed; a longer
+    one (the simulator's watchdog has begun to take the legs to standing) a new core that takes
+    the robot over from the state it finds."""
+    ctl, sim = service
+    dt = sim.model_msg.dt_control
+
+    def answer_after(ticks: int):
+        for _ in range(ticks):
+            sim._step()
+        state = state_message(sim.sim.state(), 0.0, False, False)
+        ctl._answer_state(state)
+        assert ctl.last_tick == state.tick
+        return state
+
+    first = answer_after(20)
+    core = ctl.core
+    assert core is not None
+    offset = core.walker.t - first.t
+    short = answer_after(round(0.5 * ctl.service_cfg.takeover_gap / dt))
+    assert ctl.core is core and core.walker.t - short.t == pytest.approx(offset, abs=1e-9)
+    answer_after(round(2 * ctl.service_cfg.takeover_gap / dt))
+    assert ctl.core is not core and ctl.core is not None and ctl.core.walker.k == 1
