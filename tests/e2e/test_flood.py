@@ -15,8 +15,8 @@ topple it. In real time the leader's move stays within the arms' reach and a fal
 not asserted: on a 2-core machine a walking robot falls in most runs under about 3 kHz of bad
 queries (every one refused; the flooder's own process shares the cores), a standing one now
 and then, and the command watchdog fires under the machine's load alone, before the flood
-starts. The fraction of states the controller answered is printed beside it: its gait advances
-one tick per answered state (see the README's status).
+starts. The fraction of states the controller answered is printed beside it: its core jumps over
+the states it skips (see the README's Supervision and recovery).
 
 The simulated seconds per wall second before and under the flood (real time: the real-time
 ratio; lockstep: its speed) are printed, not asserted: they depend on the machine. `-s` shows
