@@ -67,19 +67,29 @@ def lead(mode: str) -> Run:
         wait_port(port)
         with RigClient(rig, ZenohCfg(connect=(endpoint,))) as client:
             client.wait_alive(["sim", "controller"], timeout=120)
+            # from tick 0, as `cocarry experiment` leads: paused through the reset, resumed once
+            # the first target is sent, so the run does not depend on how long the services took
+            # to come up (the robot stood for a machine-dependent while before)
+            assert client.pause(True)
             assert client.set_mode(mode) == mode
             client.on_telemetry(run.telemetry.append)
             run.b = client.config()["b_xy"]
             model = client.model()
             x0, y0, z0 = model.leader_handle_pos
-            state = client.wait_state(timeout=30)
+            assert client.reset()
+            state = client.wait_state(timeout=30, predicate=lambda s: s.tick == 0)
             t0 = state.t
+            paused = True
             while state.t - t0 < PROFILE.duration and not state.fallen:
                 dx, dy, dz = PROFILE.offset(state.t - t0)
                 # stamped with the state's simulation time: the lockstep simulator applies it on the
                 # next tick, so the run is the same whatever the machine's load
                 client.send_leader((x0 + dx, y0 + dy, z0 + dz), grip=True, t=state.t)
-                state = client.wait_state(timeout=10)
+                if paused:
+                    assert not client.pause(False)
+                    paused = False
+                tick = state.tick
+                state = client.wait_state(timeout=10, predicate=lambda s, tick=tick: s.tick > tick)
                 run.states.append(state)
                 run.t.append(state.t - t0)
     finally:
