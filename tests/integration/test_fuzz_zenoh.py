@@ -16,9 +16,7 @@ from hypothesis import given, settings
 from protocol.client import QueryFailed, RigClient
 from protocol.codec import ProtocolError, decode
 from protocol.messages import LeaderHand, Message, RobotCommand
-from protocol.session import ZenohCfg
-from tests.conftest import cocarry, stop
-from tests.integration.test_sim_service import Errors
+from tests.conftest import Errors, sim_service
 from tests.property.payloads import FUZZ, Bad, bad_payloads
 
 OVER_ZENOH = settings(FUZZ, max_examples=300)
@@ -47,14 +45,8 @@ def send_bad(pub: zenoh.Publisher, key: str, valid: Message) -> None:
 
 @pytest.fixture
 def sim(router: str):
-    proc = cocarry("sim", "--rig", "fuzzwire", "--connect", router)
-    client = RigClient("fuzzwire", ZenohCfg(connect=(router,)))
-    try:
-        client.wait_alive(["sim"], timeout=120)
+    with sim_service(router, "fuzzwire") as client:
         yield client
-    finally:
-        client.close()
-        assert stop(proc) == 0
 
 
 def test_bad_payloads_over_zenoh_leave_the_robot_standing_and_are_counted(sim: RigClient) -> None:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import threading
 import time
 
 import msgpack
@@ -11,44 +10,15 @@ import pytest
 
 from protocol.client import RigClient
 from protocol.codec import encode
-from protocol.messages import ErrorReport, RobotCommand, SimState
+from protocol.messages import RobotCommand, SimState
 from protocol.session import ZenohCfg
-from tests.conftest import cocarry, stop
-
-
-class Errors:
-    """Collects errors/sim reports."""
-
-    def __init__(self, client: RigClient) -> None:
-        self.items: list[ErrorReport] = []
-        self._lock = threading.Lock()
-        client.on_error(self._add)
-
-    def _add(self, e: ErrorReport) -> None:
-        with self._lock:
-            self.items.append(e)
-
-    def wait_for(self, text: str, timeout: float = 10.0) -> ErrorReport:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            with self._lock:
-                for e in self.items:
-                    if text in e.reason:
-                        return e
-            time.sleep(0.02)
-        raise AssertionError(f"no error report containing {text!r}; got {[e.reason for e in self.items]}")
+from tests.conftest import Errors, cocarry, sim_service, stop
 
 
 @pytest.fixture
 def realtime_sim(router: str):
-    proc = cocarry("sim", "--rig", "simrt", "--connect", router)
-    client = RigClient("simrt", ZenohCfg(connect=(router,)))
-    try:
-        client.wait_alive(["sim"], timeout=120)
+    with sim_service(router, "simrt") as client:
         yield client
-    finally:
-        client.close()
-        assert stop(proc) == 0
 
 
 def test_bad_commands_are_refused_with_the_field_and_the_service_keeps_stepping(realtime_sim: RigClient) -> None:

@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import itertools
 import subprocess
-import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -28,40 +27,15 @@ import pytest
 
 from protocol.client import RigClient
 from protocol.codec import encode
-from protocol.messages import ErrorReport, LeaderHand, RobotCommand, SimState
+from protocol.messages import LeaderHand, RobotCommand, SimState
 from protocol.session import Unreachable, open_session, resolve_zenoh_cfg
 from services import launcher, security
 from services.processes import spawn
-from tests.conftest import REPO, free_port, stop, wait_port
+from tests.conftest import REPO, Errors, free_port, stop, wait_port
 
 RIG = "secured"
 SETTLED = 0.1  # [rad] a head joint driven 0.3 rad by its position actuator settles well within this
 _stamps = itertools.count(1)  # distinct leader/hand stamps
-
-
-class Errors:
-    """The `errors/sim` reports an observer receives."""
-
-    def __init__(self, client: RigClient) -> None:
-        self.items: list[ErrorReport] = []
-        self._lock = threading.Lock()
-        client.on_error(self._add)
-
-    def _add(self, e: ErrorReport) -> None:
-        with self._lock:
-            self.items.append(e)
-
-    def about(self, text: str) -> list[ErrorReport]:
-        with self._lock:
-            return [e for e in self.items if text in e.reason]
-
-    def wait_for(self, text: str, timeout: float = 30.0) -> ErrorReport:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if found := self.about(text):
-                return found[0]
-            time.sleep(0.02)
-        raise AssertionError(f"no errors/sim report containing {text!r}; got {[e.reason for e in self.items]}")
 
 
 class SecuredRig:
@@ -188,7 +162,7 @@ def test_the_controller_role_commands_the_robot(rig: SecuredRig, observer: tuple
     controller = rig.client("controller")
     model = controller.model(timeout=30.0)
     controller.session.put(controller.keys.robot_command, bad_command(0))  # the probe above reaches the simulator
-    e = errors.wait_for(f"expected {len(model.joint_names)}")
+    e = errors.wait_for(f"expected {len(model.joint_names)}", timeout=30.0)
     assert e.key.endswith("robot/command")
 
     j = model.joint_names.index("head_1_joint")
