@@ -62,9 +62,11 @@ class ControllerServiceCfg:
     sim_timeout: float = num(3.0, gt=0.0, le=600.0, unit="s")
     # simulated time between two answered states after which the robot is taken over afresh
     # (`CarryController.take_over`) instead of the core jumping its clock over the gap: by then
-    # the simulator's watchdog (`command_timeout`, 0.05 s) and its safe hold's delay (0.1 s) have
-    # begun taking the legs to the standing posture, which the walk plan no longer describes
-    takeover_gap: float = num(0.25, gt=0.0, le=600.0, unit="s")
+    # the simulator's safe hold (watchdog 0.05 s, delay 0.1 s, blend 0.3 s) has put the legs in
+    # the standing posture, which the walk plan no longer describes. Not shorter: building a
+    # core takes about 0.6 s with no command, and the first ticks after it can stall 0.3 s on a
+    # loaded 2-core machine, so a 0.25 s limit took the robot over again and again (it fell).
+    takeover_gap: float = num(1.0, gt=0.0, le=600.0, unit="s")
 
     def __post_init__(self) -> None:
         check(self)
