@@ -172,6 +172,14 @@ def test_the_estop_button_stops_the_robot_and_release_lets_it_follow(rig: Rig) -
           poll=0.5)
     page.screenshot(path=str(rig.artifacts / "ui-estop.png"))
     page.get_by_role("button", name="Release").click(force=True)  # enabled with the STOPPED text
+    tel = c.wait_telemetry(timeout=20.0, predicate=lambda t: "operator" not in (t.estop_causes or ()))
+    if tel.estop:
+        # the robot fell while stopped (real time beside a rendering browser on two cores: issue
+        # 13's open real-time item), and a protective cause whose condition is present stays
+        # through a release, as it must; once the scene is reset it is gone, and Release clears
+        assert set(tel.estop_causes) <= {"fallen", "force", "beam_speed"}, tel.estop_causes
+        assert c.reset()
+        page.get_by_role("button", name="Release").click(force=True)
     assert not c.wait_telemetry(timeout=20.0, predicate=lambda t: not t.estop).estop_causes
     _wait(lambda: "following" in page.inner_text("body"), 20.0, "the panel showing the release", poll=0.5)
 
