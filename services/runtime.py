@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import collections
 import logging
+import os
 import queue
 import signal
 import threading
@@ -40,14 +41,32 @@ def setup_logging(name: str, verbose: bool = False) -> logging.Logger:
 
 def stop_on_signals(stop: threading.Event | None = None, log: logging.Logger | None = None) -> threading.Event:
     """Set `stop` (a new event if none) on SIGINT or SIGTERM, saying which in `log` when given;
-    returns it."""
+    returns it.
+
+    The handler itself only writes the signal's number to a pipe; a thread of its own reads it,
+    logs and sets the event. Python runs a handler in the main thread between two bytecodes, and
+    `Event.set` takes the event's lock: when the signal came while the main thread was inside
+    `stop.wait()` taking that same lock back (the loops' `Schedule.sleep`), the handler waited for
+    a lock its own thread held and the service never stopped (seen once in CI: `cocarry sim` stuck
+    in `Condition._acquire_restore` under `on_signal`)."""
     event = threading.Event() if stop is None else stop
+    read_fd, write_fd = os.pipe()
+    os.set_blocking(write_fd, False)
 
     def on_signal(signum: int, _frame: Any) -> None:
-        if log is not None:
-            log.info("received %s, shutting down", signal.Signals(signum).name)
-        event.set()
+        try:
+            os.write(write_fd, bytes((signum,)))
+        except OSError:  # the pipe is full: stops are already on their way
+            pass
 
+    def relay() -> None:
+        while data := os.read(read_fd, 64):
+            for signum in data:
+                if log is not None:
+                    log.info("received %s, shutting down", signal.Signals(signum).name)
+                event.set()
+
+    threading.Thread(target=relay, name="signals", daemon=True).start()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, on_signal)
     return event

@@ -51,7 +51,7 @@ from services.runtime import Inbox, Schedule, Service, setup_logging
 from web_ui.health import Health
 from web_ui.history import FIGURES, History
 from web_ui.leader import Action, HandleArbiter, MoveGizmo, Publish, Refuse
-from web_ui.panel import Panel, set_value
+from web_ui.panel import ModeShown, Panel, set_value
 from web_ui.requests import (
     Answer,
     Disconnect,
@@ -168,7 +168,7 @@ class App:
         self.leader: LeaderStatus | None = None  # the leader thread's last word
         self._model_pending = False
         self._last_model_try = -math.inf
-        self._mode_request_wall = -math.inf
+        self._mode = ModeShown()
         self._rejected_seen = 0
         self._unreported = 0
         self._rejection_key = ""  # the key of the last payload the client refused
@@ -356,9 +356,9 @@ class App:
                 if failed:
                     self.panel.config_status.content = f"**mode refused:** {a.error}"
                     if self.tel is not None:
-                        set_value(self.panel.mode, self.tel.mode)
+                        self._show_mode(self.tel.mode)
                 else:
-                    set_value(self.panel.mode, a.value)
+                    self._show_mode(a.value)
             case ReadConfig():
                 if failed:
                     self.panel.config_status.content = f"_controller/config: {a.error}_"
@@ -395,8 +395,8 @@ class App:
 
     def _handle_request(self, req: PanelInput) -> None:
         match req:
-            case SetMode():
-                self._mode_request_wall = time.monotonic()
+            case SetMode(mode):
+                self._mode.chosen(mode, time.monotonic())
                 self.jobs.put(req)
             case SetParam():
                 self.jobs.put(req)
@@ -459,13 +459,17 @@ class App:
         if self.model is None and time.monotonic() - self._last_model_try > self.cfg.model_retry:
             self._query_model()
 
+    def _show_mode(self, mode: str) -> None:
+        self._mode.shown(mode)
+        set_value(self.panel.mode, mode)
+
     def _update_panel(self) -> None:
         p, h = self.panel, self.health
         if self.tel is not None:
             set_value(p.fsm, f"{self.tel.fsm} · {self.tel.mode}" + (" · STOPPED" if self.tel.estop else ""))
             p.set_estop(self.tel.estop, self.tel.estop_causes)
-            if p.mode.value != self.tel.mode and time.monotonic() - self._mode_request_wall > 2.0:
-                set_value(p.mode, self.tel.mode)  # changed elsewhere (another tab, `cocarry` CLI)
+            if (mode := self._mode.follow(self.tel.mode, time.monotonic())) is not None:
+                set_value(p.mode, mode)
         if self.state is not None and self.state.paused != p.paused:
             p.set_paused(self.state.paused)
         if self.leader is not None:

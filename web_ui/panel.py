@@ -31,6 +31,37 @@ def estop_markdown(engaged: bool, causes: tuple[StopCause, ...]) -> str:
     return f"**STOPPED**: {', '.join(STOP_CAUSE_TEXT.get(c, str(c)) for c in causes) or 'engaged'}"
 
 
+class ModeShown:
+    """Which mode the panel's selector shows: a person's choice, until the controller's telemetry has
+    had `grace` seconds to confirm it; after that, whatever the telemetry says (a refused choice, or a
+    mode changed elsewhere: another tab, the `cocarry` CLI).
+
+    It compares telemetry with the mode it last showed, never with the selector's own value: viser's
+    thread sets that value before the person's callback runs, so read in between, a fresh choice
+    looked like a stale one, was reverted, and the callback then sent the reverted mode.
+    """
+
+    def __init__(self, initial: str = MODES[0], grace: float = 2.0) -> None:
+        self.mode = initial
+        self.grace = grace  # [s]
+        self._chosen_at = -math.inf  # [s] monotonic
+
+    def chosen(self, mode: str, now: float) -> None:
+        """A person picked `mode` (its request is on its way to the controller)."""
+        self.mode, self._chosen_at = mode, now
+
+    def shown(self, mode: str) -> None:
+        """The program put `mode` into the selector (a query's answer)."""
+        self.mode = mode
+
+    def follow(self, telemetry_mode: str, now: float) -> str | None:
+        """The mode to put into the selector now, or None to leave it."""
+        if telemetry_mode == self.mode or now - self._chosen_at <= self.grace:
+            return None
+        self.mode = telemetry_mode
+        return telemetry_mode
+
+
 STOP_CAUSE_TEXT = {
     StopCause.OPERATOR: "e-stop pressed",
     StopCause.FALLEN: "the robot has fallen",

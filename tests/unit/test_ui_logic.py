@@ -15,7 +15,7 @@ from protocol.messages import FSM_STATES, ControllerTelemetry
 from web_ui.health import Latency, TickRate
 from web_ui.history import FIGURES, MARKER_Y, History
 from web_ui.leader import DRAG, HOLD, HandleArbiter, MoveGizmo, Publish, Refuse
-from web_ui.panel import param_order
+from web_ui.panel import ModeShown, param_order
 
 HOME = (2.0, 0.0, 0.9)
 
@@ -167,3 +167,23 @@ def test_the_scene_poses_each_revolute_joint_through_the_node_viser_draws_it_wit
             assert abs(float(np.dot(frame.wxyz, quat))) == pytest.approx(1.0, abs=1e-9)
     finally:
         server.stop()
+
+
+def test_the_mode_selector_keeps_a_fresh_choice_and_follows_telemetry_after_the_grace() -> None:
+    m = ModeShown("follower", grace=2.0)
+    # the selector already reads "passive" (viser set it) but the callback has not been handled:
+    # telemetry still saying follower must not revert it, since the panel never showed passive
+    assert m.follow("follower", now=10.0) is None
+    m.chosen("passive", now=10.0)
+    assert m.follow("follower", now=11.0) is None  # the controller has not switched yet
+    assert m.follow("passive", now=11.5) is None  # confirmed
+    assert m.follow("passive", now=30.0) is None
+    # changed elsewhere (the CLI): shown once the grace since the last choice is over
+    assert m.follow("leader", now=31.0) == "leader"
+    assert m.follow("leader", now=31.1) is None
+    # a refused choice: telemetry keeps the old mode, and the selector goes back after the grace
+    m.chosen("standalone", now=40.0)
+    assert m.follow("leader", now=41.0) is None
+    assert m.follow("leader", now=42.5) == "leader"
+    m.shown("follower")  # a query's answer put into the selector
+    assert m.follow("follower", now=50.0) is None
