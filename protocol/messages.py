@@ -175,6 +175,21 @@ class ControllerTelemetry(Message, frozen=True):
     supports: Annotated[tuple[Support, ...], Meta(max_length=MAX_LIST_LEN)] = ()  # current and planned footprints
     estop: bool = False  # the safety stop is engaged: standing, the hands pure dampers along the axis
     estop_causes: StopCauses = ()  # why, while engaged
+    # the planar follower (issue 14): the object's planar degrees of freedom (x, y on the ground,
+    # yaw ψ about the vertical), world frame; while `planar` is false they are zero and empty
+    planar: bool = False  # the planar law and intention run; the 1-DoF fields above are then its x axis
+    plane_x: Vec3 = (0.0, 0.0, 0.0)  # [m, m, rad] admittance output x on (x, y, ψ), eq. (1)
+    plane_x_d: Vec3 = (0.0, 0.0, 0.0)  # [m, m, rad] desired trajectory
+    plane_x_0: Vec3 = (0.0, 0.0, 0.0)  # [m, m, rad] equilibrium trajectory, eq. (3)
+    plane_X: Vec3 = (0.0, 0.0, 0.0)  # [m, m, rad] motion primitives, integral of V
+    plane_xdot: Vec3 = (0.0, 0.0, 0.0)  # [m/s, m/s, rad/s] the paper's v on each axis
+    plane_v_d: Vec3 = (0.0, 0.0, 0.0)  # [m/s, m/s, rad/s] eq. (9)
+    plane_V: Vec3 = (0.0, 0.0, 0.0)  # [m/s, m/s, rad/s] primitive velocity
+    plane_F: Vec3 = (0.0, 0.0, 0.0)  # [N, N, N·m] robot on object: forces along x, y; moment about the vertical
+    plane_fsm: Annotated[tuple[FsmState, ...], Meta(max_length=3)] = ()  # the intention FSMs' states ...
+    plane_fsm_axes: Annotated[tuple[Text, ...], Meta(max_length=3)] = ()  # ... and what each runs on
+    walk_vy: Float = 0.0  # [m/s] lateral walking velocity command (robot frame)
+    walk_wz: Float = 0.0  # [rad/s] turning rate command
 
 
 class ModeReply(Message, frozen=True):

@@ -153,6 +153,13 @@ def representative_messages() -> list[tuple[str, object]]:
         ("ControllerTelemetry_estop", m.ControllerTelemetry(
             t=20.0, tick=4000, mode="follower", fsm="0", x=1.09, x_d=1.09, x_0=1.09, X=1.09, xdot=0.0, v_d=0.0,
             V=0.0, F=-0.5, F_passive=-0.5, cycle_ms=0.9, estop=True, estop_causes=("operator", "force"))),
+        ("ControllerTelemetry_planar", m.ControllerTelemetry(
+            t=30.0, tick=6000, mode="follower", fsm="V", x=0.5, x_d=0.5, x_0=0.52, X=0.5, xdot=0.2, v_d=0.2,
+            V=0.2, F=-4.0, F_passive=-12.0, cycle_ms=1.1, walking=True, walk_vx=0.2, planar=True,
+            plane_x=(0.5, -0.25, 0.3), plane_x_d=(0.5, -0.25, 0.3), plane_x_0=(0.52, -0.24, 0.31),
+            plane_X=(0.5, -0.25, 0.3), plane_xdot=(0.2, -0.1, 0.05), plane_v_d=(0.2, -0.1, 0.05),
+            plane_V=(0.2, -0.1, 0.05), plane_F=(-4.0, 2.0, -1.5), plane_fsm=("V", "TV"),
+            plane_fsm_axes=("travel", "yaw"), walk_vy=-0.05, walk_wz=0.1)),
         ("ModeReply", m.ModeReply(t=4.0, mode="standalone")),
         ("ConfigReply", m.ConfigReply(t=5.0, params={"k_xy": 40.0, "b_xy": 60, "follower.T": 0.5, "V_default": -0.2})),
         ("ConfigReply_empty", m.ConfigReply(t=5.0, params={})),
@@ -250,6 +257,35 @@ def test_optional_fields_take_their_defaults() -> None:
     del body["supports"], body["walking"]
     msg = decode("k", m.ControllerTelemetry, msgpack.packb(body))
     assert msg.supports == () and msg.walking is False
+
+
+PLANAR_FIELDS = ("planar", "plane_x", "plane_x_d", "plane_x_0", "plane_X", "plane_xdot", "plane_v_d", "plane_V",
+                 "plane_F", "plane_fsm", "plane_fsm_axes", "walk_vy", "walk_wz")
+
+
+def test_telemetry_from_before_the_planar_fields_still_decodes_and_a_1_dof_client_reads_planar_telemetry() -> None:
+    """The planar follower's fields (issue 14) are optional additions to v1: a controller that does
+    not send them is read as a 1-DoF one, and a client that knows only the older fields reads a
+    planar controller's telemetry (msgspec ignores unknown fields)."""
+    built = dict(representative_messages())
+    old = msgspec.to_builtins(built["ControllerTelemetry"])
+    for name in PLANAR_FIELDS:
+        del old[name]
+    msg = decode("k", m.ControllerTelemetry, msgpack.packb(old))
+    assert msg == built["ControllerTelemetry"] and not msg.planar and msg.plane_fsm == ()
+
+    class Before(msgspec.Struct):  # the 1-DoF fields a v1 client of the earlier release knows
+        v: int
+        t: float
+        mode: str
+        fsm: str
+        x: float
+        F: float
+        walk_vx: float = 0.0
+
+    planar = built["ControllerTelemetry_planar"]
+    seen = msgspec.msgpack.decode(encode(planar), type=Before)
+    assert (seen.x, seen.F, seen.fsm, seen.walk_vx) == (planar.x, planar.F, planar.fsm, planar.walk_vx)
 
 
 def test_a_sim_state_from_before_p99_torque_ratio_still_decodes() -> None:
