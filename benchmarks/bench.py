@@ -122,7 +122,7 @@ def _start_echo(router: Router, prefix: str, mode: str):
     and connected to `router`, once the echo answers; returns (process, session)."""
     from protocol.session import ZenohCfg, close_session, open_session
 
-    echo = spawn([sys.executable, "-m", "benchmarks.echo", "--connect", router.endpoint, "--prefix", prefix,
+    echo = spawn([sys.executable, "-P", "-m", "benchmarks.echo", "--connect", router.endpoint, "--prefix", prefix,
                   "--mode", mode], cwd=REPO)
     session = open_session(ZenohCfg(mode=mode, connect=(router.endpoint,)))
     deadline = time.monotonic() + 20

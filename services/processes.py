@@ -17,8 +17,12 @@ from typing import Any
 
 
 def cocarry_argv(*args: str) -> list[str]:
-    """The command line of `cocarry ARGS...` run by this interpreter."""
-    return [sys.executable, "-m", "services.cli", *args]
+    """The command line of `cocarry ARGS...` run by this interpreter.
+
+    `-P`: `python -m` would put the working directory first on the module path, and a `sim.py`
+    or `control/` of the person's own there would shadow cocarry's (the console script does not
+    do that either)."""
+    return [sys.executable, "-P", "-m", "services.cli", *args]
 
 
 def die_with_parent() -> None:

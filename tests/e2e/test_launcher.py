@@ -84,3 +84,20 @@ def test_with_no_restart_up_says_which_child_died_and_why_then_stops_the_rest() 
     finally:
         stop(up.proc, timeout=60)
     assert processes_mentioning("launcherdeath") == {}
+
+
+def test_a_child_that_keeps_dying_is_restarted_up_to_the_limit_then_up_gives_up_and_stops_the_rest() -> None:
+    # a controller refused at start-up (an unknown parameter) dies every time it is started: a crash
+    # loop, which the supervisor must not keep feeding
+    up = Up("launchergiveup", "--restart-limit", "2", "--restart-delay", "0.2",
+            "--controller-arg=--set=no_such_param=1")
+    try:
+        assert up.proc.wait(timeout=120) == 1
+    finally:
+        stop(up.proc, timeout=60)
+    text = "".join(up.lines)
+    assert "no_such_param: unknown parameter" in text  # the child's own reason reaches the person
+    assert text.count("restarted controller") == 2, text
+    assert "controller exited with status 2, after 2 restarts within 60 s; giving up: stopping everything" in text
+    assert "all stopped" in text
+    assert processes_mentioning("launchergiveup") == {}
