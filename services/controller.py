@@ -46,6 +46,7 @@ from services.runtime import (
     Received,
     Service,
     check_query,
+    not_answered,
     reason_text,
     reply,
     reply_error,
@@ -217,6 +218,8 @@ class ControllerService:
                 self._plan_query(query, t)
             elif suffix == "controller/estop":
                 self._estop_query(query, t)
+            else:
+                raise not_answered(key, QUERIES)
         except ValueError as exc:  # a ProtocolError included
             self.svc.report(key, exc, t)
             reply_error(query, "controller", reason_text(exc), t)

@@ -14,7 +14,7 @@ import queue
 import signal
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any, Generic, TypeVar
 
@@ -467,6 +467,14 @@ def _fit(text: str) -> str:
 
 def _stamp(t: float) -> float:
     return min(max(0.0, float(t)), MAX_T)
+
+
+def not_answered(key: str, answered: Iterable[str]) -> ValueError:
+    """The refusal of a query that reached a queryable without naming it: a wildcard such as
+    `cocarry/<rig>/sim/*` reaches every queryable it matches, and none acts on it (a wildcard
+    must never reset a simulator); the querier is told which keys are answered."""
+    return ValueError(f"{key}: not answered (a wildcard reaches no action here); "
+                      f"ask one of {', '.join(answered)}")
 
 
 def check_query(query: zenoh.Query, takes: tuple[str, ...] | None, payload: bool) -> None:

@@ -53,6 +53,7 @@ from services.runtime import (
     Schedule,
     Service,
     check_query,
+    not_answered,
     reply,
     reply_error,
     setup_logging,
@@ -384,6 +385,8 @@ class SimService:
                     self.paused = value == "true"
                     self.log.info("physics %s", "paused" if self.paused else "resumed")
                 reply(query, PauseReply(t=t, paused=self.paused))
+            else:
+                raise not_answered(key, QUERY_PARAMETERS)
         except ValueError as exc:
             self.svc.report(key, exc, t)
             reply_error(query, "sim", str(exc), t)

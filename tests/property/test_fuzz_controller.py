@@ -121,3 +121,12 @@ def test_refused_plans_change_nothing(rig: tuple[ControllerService, SimState]) -
     assert ctl.core is not None
     ctl.core.set_cfg(ctl.cfg)
     assert check_query(ctl, key, "", encode(plan))  # and a valid plan still goes through
+
+
+@pytest.mark.parametrize("suffix", ["controller/*", "controller/**", "**"])
+def test_a_wildcard_query_changes_nothing_and_is_told_which_keys_are_answered(
+        rig: tuple[ControllerService, SimState], suffix: str) -> None:
+    ctl, _ = rig
+    key = ctl.svc.keys.key(suffix)
+    assert not check_query(ctl, key, "set=passive", None)
+    assert "controller/mode" in ctl.svc.last_refusal and "not answered" in ctl.svc.last_refusal

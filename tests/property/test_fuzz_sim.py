@@ -167,3 +167,16 @@ def test_a_tick_answers_a_bounded_number_of_queries_and_drops_the_rest_reported(
     assert all(q.dropped and not q.replies and not q.errors for q in dropped)  # their queriers see no reply
     assert service.svc.limiter.refused[key] == refused + len(dropped)
     assert f"more than {QUERIES_PER_TICK} queries in one tick" in service.svc.last_refusal
+
+
+@pytest.mark.parametrize("suffix", ["sim/*", "sim/**", "**"])
+def test_a_wildcard_query_resets_nothing_and_is_told_which_keys_are_answered(service: SimService,
+                                                                            suffix: str) -> None:
+    key = service.svc.keys.key(suffix)
+    before = fingerprint(service)
+    query = FakeQuery.of(key, "")
+    service._answer_query(query)  # type: ignore[arg-type]
+    assert query.dropped and not query.replies and len(query.errors) == 1
+    assert fingerprint(service) == before
+    report = decode(key, ErrorReport, query.errors[0])
+    assert "sim/reset" in report.reason and "not answered" in report.reason
