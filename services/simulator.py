@@ -75,8 +75,11 @@ class SimServiceCfg:
     lockstep_timeout: float = num(2.0, gt=0.0, le=600.0, unit="s")
     # simulated time a robot left in single support holds its last targets (a short loss: a
     # freeze), then over which its legs are brought to the standing posture (frozen, it falls
-    # within about 1.2 s)
-    safe_hold_delay: float = num(0.1, ge=0.0, le=0.6, unit="s")
+    # within about 1.2 s). None by default: the watchdog's own 50 ms is the freeze a late command
+    # gets, and a command 10 ms later than that finds the legs 0.3 % of the way to standing. Cut
+    # in every phase of single support at 0.3 m/s (tests/integration/test_safe_hold.py) the robot
+    # stands; 0.05 s more of freeze let it tip 0.25 s into a left stance, 0.1 s more in two phases
+    safe_hold_delay: float = num(0.0, ge=0.0, le=0.6, unit="s")
     safe_hold_blend: float = num(0.3, gt=0.0, le=0.6, unit="s")
     # wall time after which the leader's last target is stale
     leader_stale: float = num(0.250, gt=0.0, le=60.0, unit="s")
@@ -456,9 +459,9 @@ class SimService:
         single = self.safe_hold.begin(self.sim.q_target, self.sim.state().feet_contact)
         self.sim.hold()
         cfg = self.cfg
-        what = (f"in single support: holding, then putting the lifted foot down after {cfg.safe_hold_delay:g} s "
-                f"(legs to the standing posture in {cfg.safe_hold_blend:g} s)" if single
-                else "holding the last safe targets")
+        after = f"holding, then after {cfg.safe_hold_delay:g} s " if cfg.safe_hold_delay > 0 else ""
+        what = (f"in single support: {after}putting the lifted foot down (legs to the standing posture in "
+                f"{cfg.safe_hold_blend:g} s)" if single else "holding the last safe targets")
         self.svc.report(self.svc.keys.robot_command,
                         f"no robot/command for {1e3 * (t - self.command_last_t):.0f} ms of simulated time "
                         f"(limit {1e3 * cfg.command_timeout:.0f} ms): {what}", t)

@@ -100,3 +100,58 @@ def test_robot_left_mid_step_without_a_controller_stands_and_a_new_controller_wa
     leader_moved = p_leader[0] - x_after
     walked = state.base_pos[0] - base_after
     assert walked >= leader_moved - LAG, f"walked {walked:.2f} m while the leader moved {leader_moved:.2f} m"
+
+
+V_BRISK = 0.3  # [m/s] a brisk carrying walk: the faster the walk, the less time a frozen stance leaves
+PHASES = (0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3)  # [s] into a single support (about 0.4 s long)
+
+
+@pytest.fixture(scope="module")
+def brisk_sim() -> Simulator:
+    return Simulator()
+
+
+@pytest.mark.parametrize("stance", STANCES, ids=("left-stance", "right-stance"))
+@pytest.mark.parametrize("phase", PHASES)
+def test_the_safe_hold_stands_in_every_phase_of_single_support_at_a_brisk_walk(brisk_sim, stance, phase):
+    """The controller goes `phase` into a single support of a walk at 0.3 m/s and the watchdog's
+    hold (its 50 ms, then the service's delay and blend) must keep the robot up for 2 s: longer
+    than the ~1.2 s a frozen robot takes to fall, and long enough for the momentum of the walk to
+    be spent on two feet."""
+    sim = brisk_sim
+    sim.reset()
+    info = sim.model_info()
+    dt = info.dt_control
+    service = SimServiceCfg()
+    hold = SafeHold(info.joint_names, np.asarray(info.standing_q), service.safe_hold_blend, service.safe_hold_delay)
+    state = sim.state()
+    cc = CarryController(CarryCfg(), info, state, sim.description.urdf_path)
+    p_leader = np.array(info.leader_handle_pos)
+    v = 0.0
+    walking_since = single_since = lost_at = fired_at = None
+    while True:
+        if lost_at is None:
+            walking_since = (walking_since or state.t) if cc.walker.is_walking else None
+            steady = walking_since is not None and state.t - walking_since >= WALK_BEFORE_CUT
+            single_since = (single_since or state.t) if tuple(state.feet_contact) == stance and steady else None
+            if single_since is not None and state.t - single_since >= phase - 1e-9:
+                lost_at = state.t  # the last command was the one before: the watchdog fires 50 ms on
+                q_last = sim.q_target.copy()
+        if lost_at is None:
+            v = min(V_BRISK, v + V_BRISK * dt)
+            p_leader[0] += v * dt
+            sim.set_leader_target(p_leader)
+            sim.apply_command(cc.step(state).q_target)
+            cc.do_pending_work()
+        elif state.t - lost_at > service.command_timeout - dt / 2:  # the watchdog's condition, in ticks
+            if fired_at is None:
+                fired_at = state.t
+                hold.begin(q_last, state.feet_contact)
+            sim.apply_command(hold.targets(state.t - fired_at))
+        sim.step_control()
+        state = sim.state()
+        assert state.t < 30.0, f"no single support of {phase} s in 30 s of walking"
+        if lost_at is not None:
+            assert not state.fallen, f"fell {state.t - lost_at:.2f} s after the controller went"
+            if state.t - lost_at >= 2.0:
+                break
