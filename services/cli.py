@@ -39,6 +39,7 @@ COMMANDS: dict[str, Command] = {
     "record": Command("tools.record", "record every message of a rig into an MCAP file",
                       add_args="add_record_args", run="run_record"),
     "replay": Command("tools.record", "republish a recording", add_args="add_replay_args", run="run_replay"),
+    "export": Command("tools.foxglove", "rewrite a recording in the form Foxglove opens (JSON, FrameTransforms)"),
     "report": Command("tools.report", "figures and metrics from a recording"),
     "experiment": Command("tools.experiment", "run the paper's experiment and write its report"),
     "bench": Command("benchmarks.bench", "run the benchmarks; --json prints one JSON object"),

@@ -19,18 +19,19 @@ import struct
 import sys
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import TYPE_CHECKING, Any, BinaryIO
 
 import msgpack
+import msgspec
 import zenoh
 from mcap.exceptions import InvalidMagic, McapError
 from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import MCAP0_MAGIC, CompressionType, Writer
 
-from cfg import Flag, add_flags, check, from_flags, integer, num
+from cfg import Flag, add_flags, check, flag, from_flags, integer, num
 from protocol.client import QueryFailed, RigClient
 from protocol.codec import PROTOCOL_VERSION, ProtocolError, decode
 from protocol.keys import ALIVE, DEFAULT_RIG, RigKeys, split_key
@@ -39,7 +40,11 @@ from protocol.schemas import json_schema
 from protocol.session import add_zenoh_args, close_session, open_session, zenoh_cfg_from_args
 from services.runtime import Inbox, stop_on_signals
 
+if TYPE_CHECKING:  # tools.foxglove builds on this module: imported where the Foxglove form is written
+    from tools.foxglove import FoxgloveSink
+
 MESSAGE_ENCODING = "msgpack"
+JSON_ENCODING = "json"  # the Foxglove form's (tools.foxglove)
 SCHEMA_ENCODING = "jsonschema"
 PROFILE = "cocarry"
 DEFAULT_CHUNK_KIB = 128  # [KiB] uncompressed chunk size
@@ -53,6 +58,8 @@ try:  # the error zstandard raises on a chunk cut short
 except ImportError:  # pragma: no cover - mcap then cannot read zstd chunks at all
     pass
 
+
+_MSGPACK = msgspec.msgpack.Encoder()
 
 # -- writing --------------------------------------------------------------------------------------
 
@@ -70,47 +77,60 @@ def _publish_time(payload: bytes, default: int) -> int:
 
 
 class McapSink:
-    """Writes raw protocol payloads into an MCAP file, one channel per key."""
+    """Writes raw protocol payloads into an MCAP file, one channel per key; `channel` and `add`
+    write any channel (the Foxglove form's)."""
 
-    def __init__(self, out: BinaryIO, rig: str, chunk_size: int = DEFAULT_CHUNK_KIB * 1024) -> None:
+    def __init__(self, out: BinaryIO, rig: str, chunk_size: int = DEFAULT_CHUNK_KIB * 1024,
+                 form: str = MESSAGE_ENCODING) -> None:
         self.rig = rig
         self._keys = RigKeys(rig)
         self._out = out
         self._writer = Writer(out, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         self._writer.start(profile=PROFILE, library="cocarry record")
         self._writer.add_metadata("cocarry", {"rig": rig, "protocol_version": str(PROTOCOL_VERSION),
-                                              "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")})
-        self._schemas: dict[str, int] = {}
+                                              "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "form": form})
+        self._schemas: dict[tuple[str, str], int] = {}
         self._channels: dict[str, int] = {}
         self._sequence: dict[int, int] = {}
         self.count = 0
         self.per_key: dict[str, int] = {}
 
-    def _channel(self, key: str) -> int:
-        cid = self._channels.get(key)
+    def channel(self, topic: str, message_encoding: str, schema: tuple[str, bytes] | None) -> int:
+        """The id of `topic`'s channel, registered with its schema (name, JSON schema) on first use."""
+        cid = self._channels.get(topic)
         if cid is not None:
             return cid
-        cls = message_class_for(self._keys.suffix_of(key))
         schema_id = 0
-        if cls is not None:
-            schema_id = self._schemas.get(cls.__name__, 0)
+        if schema is not None:
+            name, data = schema
+            schema_id = self._schemas.get((name, message_encoding), 0)
             if not schema_id:
-                schema_id = self._writer.register_schema(cls.__name__, SCHEMA_ENCODING, json_schema(cls))
-                self._schemas[cls.__name__] = schema_id
+                schema_id = self._writer.register_schema(name, SCHEMA_ENCODING, data)
+                self._schemas[(name, message_encoding)] = schema_id
         cid = self._writer.register_channel(
-            key, MESSAGE_ENCODING, schema_id,
+            topic, message_encoding, schema_id,
             {"protocol_version": str(PROTOCOL_VERSION), "rig": self.rig},
         )
-        self._channels[key] = cid
+        self._channels[topic] = cid
         return cid
 
-    def write(self, key: str, payload: bytes, log_time_ns: int) -> None:
-        cid = self._channel(key)
+    def add(self, cid: int, log_time_ns: int, payload: bytes, publish_time_ns: int) -> None:
         seq = self._sequence.get(cid, 0)
         self._sequence[cid] = seq + 1
-        self._writer.add_message(cid, log_time_ns, payload, _publish_time(payload, log_time_ns), seq)
+        self._writer.add_message(cid, log_time_ns, payload, publish_time_ns, seq)
+
+    def write(self, key: str, payload: bytes, log_time_ns: int) -> None:
+        """Record a payload received on `key` at wall time `log_time_ns` as it came (msgpack)."""
+        cid = self._channels.get(key)
+        if cid is None:
+            cls = message_class_for(self._keys.suffix_of(key))
+            cid = self.channel(key, MESSAGE_ENCODING, None if cls is None else (cls.__name__, json_schema(cls)))
+        self.add(cid, log_time_ns, payload, _publish_time(payload, log_time_ns))
         self.count += 1
         self.per_key[key] = self.per_key.get(key, 0) + 1
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        self._writer.add_metadata(name, data)
 
     def flush(self) -> None:
         """Close the chunk in progress and hand everything to the OS (survives SIGKILL)."""
@@ -128,9 +148,9 @@ class Recorded:
     """One recorded message."""
 
     key: str
-    log_time: int  # [ns] reception wall time
+    log_time: int  # [ns] reception wall time (the Foxglove form: simulation time, see tools.foxglove)
     publish_time: int  # [ns] the message's `t`
-    payload: bytes
+    payload: bytes  # msgpack, as on the wire: a JSON message (the Foxglove form) is read back into msgpack
     schema: str  # the protocol message class name, "" when the key has none
 
 
@@ -161,8 +181,19 @@ def read_messages(path: str | Path) -> Iterator[Recorded]:
             elif isinstance(record, Message):
                 ch = channels.get(record.channel_id)
                 if ch is not None:
-                    yield Recorded(ch.topic, record.log_time, record.publish_time, bytes(record.data),
+                    data = bytes(record.data)
+                    if ch.message_encoding == JSON_ENCODING:
+                        data = _msgpack_of_json(data)
+                    yield Recorded(ch.topic, record.log_time, record.publish_time, data,
                                    schemas.get(ch.schema_id, ""))
+
+
+def _msgpack_of_json(data: bytes) -> bytes:
+    """The msgpack of a JSON message (the same map, floats as floats), or `data` when it is no JSON."""
+    try:
+        return _MSGPACK.encode(msgspec.json.decode(data))
+    except msgspec.DecodeError:
+        return data
 
 
 def decode_messages(path: str | Path) -> Iterator[tuple[str, Any, Recorded]]:
@@ -186,9 +217,29 @@ def decode_messages(path: str | Path) -> Iterator[tuple[str, Any, Recorded]]:
 
 
 @dataclass(frozen=True)
+class FoxgloveCfg:
+    """The Foxglove form of a recording (`cocarry record --foxglove`, `cocarry export`; tools.foxglove)."""
+
+    # the robot's link transforms at most this often in simulation time (0: with every state); the
+    # world's, the base's, the beam's and the leader hand's come with every state
+    joints_period: float = num(0.02, ge=0.0, le=10.0, unit="s")
+
+    def __post_init__(self) -> None:
+        check(self)
+
+
+FOXGLOVE_FLAGS = (Flag("--joints-period", "joints_period",
+                       "in the Foxglove form, the robot's link transforms at most this often (0: every state)",
+                       metavar="S"),)
+
+
+@dataclass(frozen=True)
 class RecordCfg:
     """`cocarry record`'s settings."""
 
+    # write the Foxglove form (JSON messages, foxglove.FrameTransforms on /tf, simulation time)
+    foxglove: bool = flag(False)
+    form: FoxgloveCfg = field(default_factory=FoxgloveCfg)
     duration: float = num(0.0, ge=0.0, le=1e7, unit="s")  # stop after this long (0: on Ctrl-C)
     chunk_kib: int = integer(DEFAULT_CHUNK_KIB, ge=1, le=1 << 20, unit="KiB")  # uncompressed chunk size
     # close a chunk and flush at least this often: a killed recorder loses at most this much
@@ -202,6 +253,7 @@ RECORD_FLAGS = (
     Flag("--duration", "duration", "stop after this long (0: on Ctrl-C)"),
     Flag("--chunk-size", "chunk_kib", "uncompressed chunk size", metavar="KIB"),
     Flag("--flush-interval", "flush_interval", "close a chunk and flush at least this often", metavar="S"),
+    *FOXGLOVE_FLAGS,
 )
 
 
@@ -221,6 +273,10 @@ REPLAY_FLAGS = (Flag("--speed", "speed", "playback speed factor"),)
 def add_record_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("out", type=Path, help="the MCAP file to write")
     parser.add_argument("--rig", default=DEFAULT_RIG, help="rig to record (keys cocarry/<rig>/**)")
+    parser.add_argument("--foxglove", action="store_true",
+                        help="write the form Foxglove opens: JSON messages with JSON Schemas, the robot's, the "
+                             "beam's and the leader hand's poses as foxglove.FrameTransforms on /tf, log time = "
+                             "simulation time (protocol/README.md)")
     add_flags(parser, RecordCfg(), RECORD_FLAGS)
     parser.add_argument("--quiet", action="store_true", help="no running count on stderr")
     add_zenoh_args(parser)
@@ -251,7 +307,7 @@ class _Status:
 
 def run_record(args: argparse.Namespace) -> int:
     keys = RigKeys(args.rig)
-    cfg = from_flags(RecordCfg(), args, RECORD_FLAGS)
+    cfg = from_flags(RecordCfg(foxglove=args.foxglove), args, RECORD_FLAGS)
     if args.out.parent and not args.out.parent.exists():
         raise ValueError(f"{args.out}: directory {str(args.out.parent)!r} does not exist")
     zcfg = zenoh_cfg_from_args(args)
@@ -267,7 +323,13 @@ def run_record(args: argparse.Namespace) -> int:
     status = _Status(args.quiet)
     session = open_session(zcfg)  # first: with no router to reach, no empty recording is left behind
     with open(args.out, "wb") as f:
-        sink = McapSink(f, args.rig, chunk_size=cfg.chunk_kib * 1024)
+        sink: McapSink | FoxgloveSink
+        if cfg.foxglove:
+            from tools.foxglove import FoxgloveSink, RobotFrames
+
+            sink = FoxgloveSink(f, args.rig, cfg.form, RobotFrames.load(), chunk_size=cfg.chunk_kib * 1024)
+        else:
+            sink = McapSink(f, args.rig, chunk_size=cfg.chunk_kib * 1024)
         sink.flush()
         sub = session.declare_subscriber(keys.all, on_sample)
         print(f"record: recording {keys.all} into {args.out} (Ctrl-C to stop)", file=sys.stderr, flush=True)
