@@ -4,10 +4,12 @@ with the proactive follower (mode `follower`) and once with the passive one (mod
 
 Starts the services in lockstep (`cocarry up --headless --lockstep` on a free port and a unique rig)
 unless `--connect` names running ones. Each run: pause the simulation, start recording (`cocarry
-record`), set the mode, reset the scene, lead the profile to its end, stop the recorder, write the
-run's report up to the profile's end. The leader answers every state in lockstep, and its first
-target resumes the simulation, so every run starts on tick 0 with the leader in step: two
-experiments write the same figures (services/simulator.py says how lockstep waits for a leader).
+record`, or `cocarry record --foxglove` with `--foxglove`: the form Foxglove opens, which the
+report reads as well), set the mode, reset the scene, lead the profile to its end, stop the
+recorder, write the run's report up to the profile's end. The leader answers every state in
+lockstep, and its first target resumes the simulation, so every run starts on tick 0 with the
+leader in step: two experiments write the same figures (services/simulator.py says how lockstep
+waits for a leader).
 
 The comparison of a profile's two runs covers their common span: the whole profile, or up to the
 first fall when a follower falls (said in the table and in comparison.json); each run's own
@@ -73,6 +75,8 @@ def add_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--stiffness", choices=tuple(ARM_PRESETS), default=None,
                         help="human-arm impedance preset given to the simulator it starts (default: the "
                              "simulator's own, which is `normal`)")
+    parser.add_argument("--foxglove", action="store_true",
+                        help="record each run in the form Foxglove opens (`cocarry record --foxglove`)")
     add_flags(parser, ExperimentCfg(), FLAGS)
 
 
@@ -94,12 +98,15 @@ class Recorder:
 
     FLUSH_S = 0.1  # [s] how often it completes a chunk (what `wait_recorded` can read)
 
-    def __init__(self, out: Path, rig: str, endpoint: str) -> None:
+    def __init__(self, out: Path, rig: str, endpoint: str, foxglove: bool = False) -> None:
+        """`foxglove`: record the form Foxglove opens (`cocarry record --foxglove`), which
+        `read_messages`, and so the report, read as well."""
         self.out = out
         self.lines: queue.Queue[str] = queue.Queue()
         self.log: list[str] = []
+        form = ("--foxglove",) if foxglove else ()
         self.proc = spawn(cocarry_argv("record", str(out), "--rig", rig, "--connect", endpoint,
-                                       "--flush-interval", str(self.FLUSH_S)), stderr=subprocess.PIPE)
+                                       "--flush-interval", str(self.FLUSH_S), *form), stderr=subprocess.PIPE)
         threading.Thread(target=self._pump, daemon=True).start()
 
     def _pump(self) -> None:
@@ -178,8 +185,10 @@ def run_name(profile: str, mode: str) -> str:
     return mode if profile == "paper" else f"{profile}-{mode}"
 
 
-def run_one(client: RigClient, endpoint: str, profile: Profile, mode: str, out: Path, log) -> RunResult:
-    """Record one run of `profile` under the follower `mode` from tick 0; returns it with its report.
+def run_one(client: RigClient, endpoint: str, profile: Profile, mode: str, out: Path, log,
+            foxglove: bool = False) -> RunResult:
+    """Record one run of `profile` under the follower `mode` from tick 0 (in the Foxglove form
+    with `foxglove`); returns it with its report.
 
     The simulation is paused before the reset and resumed by the leader's first target: the leader
     is in lockstep from tick 0 on, and the recorder, started before the reset, has every tick.
@@ -187,7 +196,7 @@ def run_one(client: RigClient, endpoint: str, profile: Profile, mode: str, out: 
     name = run_name(profile.name, mode)
     mcap = out / f"{name}.mcap"
     client.pause(True)
-    rec = Recorder(mcap, client.keys.rig, endpoint)
+    rec = Recorder(mcap, client.keys.rig, endpoint, foxglove=foxglove)
     try:
         rec.wait_for("first message received", timeout=30.0)
         got = client.set_mode(mode)
@@ -363,7 +372,8 @@ def run(args: argparse.Namespace) -> int:
             if not client.model().lockstep:
                 raise RuntimeError("the simulator runs in real time: the experiment needs `--lockstep` "
                                    "(its runs would not be reproducible)")
-            results = [run_one(client, endpoint, p, mode, out, log) for p in profiles for mode in FOLLOWERS]
+            results = [run_one(client, endpoint, p, mode, out, log, foxglove=args.foxglove)
+                       for p in profiles for mode in FOLLOWERS]
         comparison = compare(results)
         comparison["leader_arm"] = args.stiffness or "the simulator's default"
         comparison["profile"] = {"name": "paper", "short": args.short, "duration_s": paper(opts).duration}

@@ -183,12 +183,12 @@ def read_messages(path: str | Path) -> Iterator[Recorded]:
                 if ch is not None:
                     data = bytes(record.data)
                     if ch.message_encoding == JSON_ENCODING:
-                        data = _msgpack_of_json(data)
+                        data = msgpack_of_json(data)
                     yield Recorded(ch.topic, record.log_time, record.publish_time, data,
                                    schemas.get(ch.schema_id, ""))
 
 
-def _msgpack_of_json(data: bytes) -> bytes:
+def msgpack_of_json(data: bytes) -> bytes:
     """The msgpack of a JSON message (the same map, floats as floats), or `data` when it is no JSON."""
     try:
         return _MSGPACK.encode(msgspec.json.decode(data))

@@ -1,6 +1,7 @@
 """`cocarry record` and `cocarry replay` on a loopback router: every message of a rig lands in an
 MCAP file (one channel per key, schema, metadata, times), a recorder killed with SIGKILL leaves a
-readable file, and a replay republishes with the original timing."""
+readable file, a replay republishes with the original timing, and `--foxglove` writes the form
+Foxglove opens (tests/integration/test_foxglove.py checks that form in depth)."""
 
 from __future__ import annotations
 
@@ -25,6 +26,7 @@ from protocol.keys import RigKeys
 from protocol.messages import ControllerTelemetry, LeaderHand, SimState
 from protocol.schemas import json_schema
 from protocol.session import ZenohCfg, open_session
+from tools.experiment import Recorder
 from tools.record import decode_messages, read_messages, replay_schedule
 
 DT = 0.005  # [s] the control tick
@@ -259,3 +261,47 @@ def test_each_schema_validates_the_messages_of_its_channel():
         jsonschema.validate(wire, schema)
         with pytest.raises(jsonschema.ValidationError):
             jsonschema.validate({**wire, "t": "late"}, schema)
+
+
+def test_the_experiments_recorder_writes_the_foxglove_form_and_reads_it_back(router, session, tmp_path):
+    """`cocarry record --foxglove` through the experiment's own `Recorder` (what a trial's replay
+    records with): JSON channels with their schemas, the poses on /tf, log time = simulation time,
+    and `wait_recorded` and the report read the file it writes."""
+    rig = "rec4"
+    keys = RigKeys(rig)
+    out = tmp_path / "fox.mcap"
+    block = zenoh.CongestionControl.BLOCK
+    pub_state = session.declare_publisher(keys.sim_state, congestion_control=block)
+    pub_tel = session.declare_publisher(keys.controller_telemetry, congestion_control=block)
+    rec = Recorder(out, rig, router, foxglove=True)
+    primed = threading.Event()
+
+    def poke() -> None:  # a throw-away tick until the recorder has its first message
+        while not primed.wait(0.05):
+            pub_state.put(encode(state(0)))
+
+    threading.Thread(target=poke, daemon=True).start()
+    try:
+        rec.wait_for("first message received", timeout=30.0)
+    finally:
+        primed.set()
+    n = 200
+    for k in range(1, n + 1):
+        pub_state.put(encode(state(k)))
+        pub_tel.put(encode(telemetry(k)))
+    rec.wait_recorded(n * DT, timeout=20.0)
+    assert rec.stop() == 0
+
+    with open(out, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        assert {c.topic for c in summary.channels.values()} == {keys.sim_state, keys.controller_telemetry, "/tf"}
+        for c in summary.channels.values():
+            assert c.message_encoding == "json" and summary.schemas[c.schema_id].encoding == "jsonschema"
+        states = [(m.log_time, json.loads(m.data)) for _, ch, m in reader.iter_messages(topics=[keys.sim_state])]
+        tf_times = [m.log_time for _, _, m in reader.iter_messages(topics=["/tf"])]
+    assert [s["tick"] for _, s in states][-n:] == list(range(1, n + 1))
+    assert all(log == round(s["t"] * 1e9) for log, s in states)  # simulation time, not the reception's
+    assert tf_times == [log for log, _ in states]  # one FrameTransforms per state, at its time
+    assert [decode(r.key, SimState, r.payload) for r in read_messages(out) if r.key == keys.sim_state][-n:] == \
+        [state(k) for k in range(1, n + 1)]

@@ -477,3 +477,39 @@ def test_a_message_built_from_numpy_arrays_equals_the_decoded_one() -> None:
     assert decode("k", m.ControllerTelemetry, encode(tel)) == tel
     with pytest.raises(AttributeError):
         built.t = 2.0  # type: ignore[misc]
+
+
+def _refs_and_untyped(node: Any, path: str = "$") -> list[str]:
+    """Where a schema refers elsewhere (`$ref`) or gives an enum or a property no JSON type."""
+    if isinstance(node, list):
+        return [p for i, v in enumerate(node) for p in _refs_and_untyped(v, f"{path}[{i}]")]
+    if not isinstance(node, dict):
+        return []
+    found = [f"{path}: $ref"] if "$ref" in node else []
+    if "enum" in node and "type" not in node:
+        found.append(f"{path}: an enum without a type")
+    for name, sub in node.get("properties", {}).items():
+        if "type" not in sub:
+            found.append(f"{path}.{name}: no type")
+    return found + [p for k, v in node.items() if k != "enum" for p in _refs_and_untyped(v, f"{path}.{k}")]
+
+
+@pytest.mark.parametrize("cls", ALL_MESSAGES, ids=lambda c: c.__name__)
+def test_the_json_form_of_a_message_validates_its_self_contained_schema_and_reads_back_as_its_msgpack(cls) -> None:
+    """A recording's Foxglove form: each message as JSON, the schema Foxglove reads field types
+    from without resolving anything, and `read_messages` turning the JSON back into the very
+    bytes the protocol encodes."""
+    from tools.record import msgpack_of_json
+
+    schema = json.loads(json_schema(cls, "json"))
+    assert _refs_and_untyped(schema) == []
+    validator = jsonschema.Draft202012Validator(schema)
+
+    @settings(max_examples=40, deadline=None)
+    @given(strategy_for(cls))
+    def check(msg) -> None:
+        as_json = msgspec.json.encode(msg)
+        validator.validate(json.loads(as_json))
+        assert msgpack_of_json(as_json) == encode(msg)
+
+    check()
