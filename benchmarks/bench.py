@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 import threading
@@ -430,12 +431,69 @@ def bench_ui() -> dict:
     return measure()
 
 
+def bench_recording(ticks: int = 2000, rounds: int = 3) -> dict:
+    """The recorder's sink, per control tick (one `sim/state` of the real simulator and one
+    `controller/telemetry`): CPU time and bytes written in the Foxglove form (JSON, the transforms
+    of the base, the beam, the leader's hand, and the robot's links every `joints_period`; and with
+    the links at every state) beside the msgpack form, best of `rounds` each."""
+    import io
+
+    import msgspec
+
+    from protocol.codec import encode
+    from protocol.keys import RigKeys
+    from protocol.messages import ControllerTelemetry
+    from services.simulator import state_message
+    from sim import Simulator
+    from tools.foxglove import FoxgloveSink, RobotFrames
+    from tools.record import FoxgloveCfg, McapSink
+
+    keys = RigKeys("bench")
+    sim = Simulator()  # standing, its posture held: states that change as real ones do, for the compression
+    tel = ControllerTelemetry(t=0.0, tick=0, mode="follower", fsm="V", x=0.1, x_d=0.1, x_0=0.12, X=0.1, xdot=0.2,
+                              v_d=0.2, V=0.2, F=3.0, F_passive=-2.0, cycle_ms=0.5, walking=True, walk_vx=0.2)
+    payloads = []
+    for _ in range(ticks):
+        state = sim.state()
+        x = 0.2 * state.t  # [m] a follower carrying at 0.2 m/s
+        payloads += [(keys.sim_state, encode(state_message(state, 0.0, False, True))),
+                     (keys.controller_telemetry, encode(msgspec.structs.replace(
+                         tel, t=state.t, tick=state.tick, x=x, x_d=x, x_0=x + 0.02, X=x,
+                         F=float(state.leader_force[0]))))]
+        sim.step_control()
+    robot = RobotFrames.load()
+    forms: dict[str, Callable[[io.BytesIO], McapSink | FoxgloveSink]] = {
+        "msgpack": lambda out: McapSink(out, keys.rig),
+        "foxglove": lambda out: FoxgloveSink(out, keys.rig, FoxgloveCfg(), robot),
+        "foxglove_all_joints": lambda out: FoxgloveSink(out, keys.rig, FoxgloveCfg(joints_period=0.0), robot),
+    }
+    res: dict[str, float] = {}
+    for name, make in forms.items():
+        best, size = math.inf, 0
+        for _ in range(rounds):
+            out = io.BytesIO()
+            sink = make(out)
+            t0 = time.process_time()
+            for key, payload in payloads:
+                sink.write(key, payload, 0)
+            sink.close()
+            best, size = min(best, time.process_time() - t0), len(out.getvalue())
+        res[f"record_{name}_us_per_tick"] = best / ticks * 1e6
+        res[f"record_{name}_bytes_per_tick"] = size / ticks
+    res["record_foxglove_to_msgpack_cpu_ratio"] = res["record_foxglove_us_per_tick"] / res["record_msgpack_us_per_tick"]
+    res["record_foxglove_to_msgpack_size_ratio"] = (res["record_foxglove_bytes_per_tick"]
+                                                    / res["record_msgpack_bytes_per_tick"])
+    res["record_foxglove_core_share_200hz"] = res["record_foxglove_us_per_tick"] * 1e-6 * 200
+    return res
+
+
 SECTIONS: dict[str, Callable[[], dict]] = {
     "protocol": bench_protocol,
     "sim": bench_sim,
     "closedloop": bench_closed_loop,
     "realtime": bench_realtime,
     "ui": bench_ui,
+    "recording": bench_recording,
 }
 
 GOALS: list[Goal] = [
@@ -447,6 +505,8 @@ GOALS: list[Goal] = [
     Goal("lockstep >= 0.6 of in-process", lambda r: r["lockstep_to_inprocess_ratio"] >= 0.6),
     Goal("UI drag to sim p95 < 80 ms", lambda r: r["ui_drag_to_sim_ms_p95"] < 80.0),
     Goal("no command gap > 50 ms beside a busy core", lambda r: r["command_gaps_per_min"] == 0),
+    Goal("the Foxglove form's recorder <= 5% of a core at 200 Hz",
+         lambda r: r["record_foxglove_core_share_200hz"] <= 0.05),
 ]
 
 

@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from benchmarks.bench import lockstep_ceiling, peer_rtt_p50_us
+from benchmarks.bench import bench_recording, lockstep_ceiling, peer_rtt_p50_us
 
 
 def test_two_peers_round_trip_a_state_sized_payload_through_the_echo_process() -> None:
@@ -19,3 +19,11 @@ def test_two_peers_round_trip_a_state_sized_payload_through_the_echo_process() -
 def test_the_lockstep_ceiling_is_the_control_period_over_the_three_sequential_floors() -> None:
     # 5 ms of simulated time per tick; 0.4 ms physics + 0.1 ms IK + 0.5 ms round trip = 1 ms
     assert lockstep_ceiling(0.005, 0.0004, 0.0001, 0.0005) == pytest.approx(5.0)
+
+
+def test_the_recording_section_writes_both_forms_of_real_states() -> None:
+    res = bench_recording(ticks=20, rounds=1)
+    for form in ("msgpack", "foxglove", "foxglove_all_joints"):
+        assert res[f"record_{form}_us_per_tick"] > 0.0 and res[f"record_{form}_bytes_per_tick"] > 0.0
+    # the robot's 66 link transforms at every state are more to write than at every 4th
+    assert res["record_foxglove_all_joints_bytes_per_tick"] > res["record_foxglove_bytes_per_tick"]
