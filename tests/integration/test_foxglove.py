@@ -241,3 +241,30 @@ def test_export_refuses_what_is_not_a_recording_with_a_clear_error(files, tmp_pa
     assert run_command(["export", str(files["src"]), str(out), "--joints-period", "-1"]) == 2
     assert "--joints-period -1: out of range" in capsys.readouterr().err
     assert not out.exists() and not list(tmp_path.glob("*.partial"))
+
+
+def test_foxgloves_own_sdk_encodes_the_transforms_as_written(files):
+    """Foxglove's SDK (foxglove-sdk) builds its `foxglove.FrameTransforms` from the JSON's field
+    names, and its protobuf encoding, read back through the SDK's own schema, holds the same
+    numbers: the JSON is Foxglove's message, not a look-alike."""
+    from foxglove.messages import FrameTransform, FrameTransforms, Quaternion, Timestamp, Vector3
+    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+
+    schema = FrameTransforms.get_schema()
+    assert schema.name == "foxglove.FrameTransforms"
+    pool = descriptor_pool.DescriptorPool()
+    for fd in descriptor_pb2.FileDescriptorSet.FromString(schema.data).file:
+        pool.Add(fd)
+    decoded_cls = message_factory.GetMessageClass(pool.FindMessageTypeByName("foxglove.FrameTransforms"))
+    ours = [tf for _, tf in transforms(files) if len(tf) > 3][-1]  # a time stamp with seconds and nanoseconds
+    sdk = FrameTransforms(transforms=[
+        FrameTransform(timestamp=Timestamp(**t["timestamp"]), parent_frame_id=t["parent_frame_id"],
+                       child_frame_id=t["child_frame_id"], translation=Vector3(**t["translation"]),
+                       rotation=Quaternion(**t["rotation"])) for t in ours])
+    theirs = decoded_cls.FromString(sdk.encode()).transforms
+    assert len(theirs) == len(ours)
+    for a, b in zip(ours, theirs, strict=True):
+        assert (a["timestamp"]["sec"], a["timestamp"]["nsec"]) == (b.timestamp.seconds, b.timestamp.nanos)
+        assert (a["parent_frame_id"], a["child_frame_id"]) == (b.parent_frame_id, b.child_frame_id)
+        assert [a["translation"][k] for k in "xyz"] == [getattr(b.translation, k) for k in "xyz"]
+        assert [a["rotation"][k] for k in "xyzw"] == [getattr(b.rotation, k) for k in "xyzw"]
