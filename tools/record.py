@@ -4,7 +4,9 @@ file, and back onto the network with its original timing.
 One MCAP channel per key (topic = the full key, message encoding "msgpack", a JSON schema named
 after the protocol message class, channel metadata `protocol_version` "1" and `rig`). log_time is
 the reception wall time [ns]; publish_time the message's own `t` [ns] when it has one (simulation
-time for the simulator and controller, wall time for clients), else log_time.
+time for the simulator and controller, wall time for clients), else log_time. `--foxglove` writes
+the form Foxglove opens instead (JSON, FrameTransforms, log time = simulation time: tools.foxglove);
+`read_messages` reads both.
 
 The zenoh callback only enqueues the raw sample; the writer loop writes. Chunks are small and
 flushed every `--flush-interval` seconds, so a recorder killed with SIGKILL leaves a file that
