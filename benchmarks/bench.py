@@ -443,6 +443,7 @@ def bench_recording(ticks: int = 2000, rounds: int = 3) -> dict:
     from protocol.codec import encode
     from protocol.keys import RigKeys
     from protocol.messages import ControllerTelemetry
+    from protocol.vocabulary import FsmState, Mode
     from services.simulator import state_message
     from sim import Simulator
     from tools.foxglove import FoxgloveSink, RobotFrames
@@ -450,8 +451,8 @@ def bench_recording(ticks: int = 2000, rounds: int = 3) -> dict:
 
     keys = RigKeys("bench")
     sim = Simulator()  # standing, its posture held: states that change as real ones do, for the compression
-    tel = ControllerTelemetry(t=0.0, tick=0, mode="follower", fsm="V", x=0.1, x_d=0.1, x_0=0.12, X=0.1, xdot=0.2,
-                              v_d=0.2, V=0.2, F=3.0, F_passive=-2.0, cycle_ms=0.5, walking=True, walk_vx=0.2)
+    tel = ControllerTelemetry(t=0.0, tick=0, mode=Mode.FOLLOWER, fsm=FsmState.V, x=0.1, x_d=0.1, x_0=0.12, X=0.1,
+                              xdot=0.2, v_d=0.2, V=0.2, F=3.0, F_passive=-2.0, cycle_ms=0.5, walking=True, walk_vx=0.2)
     payloads = []
     for _ in range(ticks):
         state = sim.state()

@@ -205,6 +205,12 @@ class FoxgloveSink:
         self._mcap.add(cid, log_ns, self._json.encode(tfs), log_ns)
         self.transforms += 1
 
+    def notes(self) -> str:
+        """The transforms written and the payloads left out, for the closing line."""
+        left_out = f"; left out {self.refused} payloads the protocol refuses and {self.unknown} on keys " \
+                   "without a message type" if self.refused or self.unknown else ""
+        return f" and {self.transforms} frame transforms on {TF_TOPIC}{left_out}"
+
     def flush(self) -> None:
         self._mcap.flush()
 
@@ -263,8 +269,6 @@ def run(args: argparse.Namespace) -> int:
         partial_out.replace(dst)
     finally:
         partial_out.unlink(missing_ok=True)
-    left_out = f"; left out {sink.refused} payloads the protocol refuses and {sink.unknown} on keys without a " \
-               "message type" if sink.refused or sink.unknown else ""
-    print(f"export: wrote {sink.count} messages on {len(sink.per_key)} channels and {sink.transforms} "
-          f"frame transforms on {TF_TOPIC} to {dst}{left_out}", file=sys.stderr, flush=True)
+    print(f"export: wrote {sink.count} messages on {len(sink.per_key)} channels{sink.notes()} to {dst}",
+          file=sys.stderr, flush=True)
     return 0

@@ -131,6 +131,10 @@ class McapSink:
         self.count += 1
         self.per_key[key] = self.per_key.get(key, 0) + 1
 
+    def notes(self) -> str:
+        """What the closing line adds to the count of messages and channels (nothing here)."""
+        return ""
+
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         self._writer.add_metadata(name, data)
 
@@ -362,7 +366,7 @@ def run_record(args: argparse.Namespace) -> int:
             close_session(session)
         status.done()
     dropped = f", {inbox.dropped} DROPPED (queue full)" if inbox.dropped else ""
-    print(f"record: wrote {sink.count} messages on {len(sink.per_key)} channels to {args.out}{dropped}",
+    print(f"record: wrote {sink.count} messages on {len(sink.per_key)} channels{sink.notes()} to {args.out}{dropped}",
           file=sys.stderr, flush=True)
     return 1 if inbox.dropped else 0
 
