@@ -116,15 +116,15 @@ def _quat_of(T: np.ndarray) -> Quaternion:
     return quaternion(wxyz)
 
 
-def state_transforms(s: SimState, at: Time, robot: RobotFrames | None, root: str) -> FrameTransforms:
-    """The world's transforms of a state: the base, the beam, the leader's hand; the robot's links
-    too when `robot` is given."""
+def state_transforms(s: SimState, at: Time, robot: RobotFrames, links: bool) -> FrameTransforms:
+    """The world's transforms of a state: the robot's base, the beam, the leader's hand; with
+    `links`, every link of the robot too."""
     tfs = [
-        FrameTransform(at, WORLD, root, vector3(s.base_pos), quaternion(s.base_quat)),
+        FrameTransform(at, WORLD, robot.root, vector3(s.base_pos), quaternion(s.base_quat)),
         FrameTransform(at, WORLD, BEAM, vector3(s.beam_pos), quaternion(s.beam_quat)),
         FrameTransform(at, WORLD, LEADER_HAND, vector3(s.leader_target), _IDENTITY),
     ]
-    if robot is not None:
+    if links:
         tfs += robot.transforms(s.q, at)
     return FrameTransforms(tfs)
 
@@ -157,11 +157,10 @@ class SimClock:
 class FoxgloveSink:
     """Writes protocol payloads in the Foxglove form; the same calls as `tools.record.McapSink`."""
 
-    def __init__(self, out: BinaryIO, rig: str, cfg: FoxgloveCfg, robot: RobotFrames | None,
+    def __init__(self, out: BinaryIO, rig: str, cfg: FoxgloveCfg, robot: RobotFrames,
                  chunk_size: int = DEFAULT_CHUNK_KIB * 1024) -> None:
         self.cfg = cfg
         self.robot = robot
-        self.root = robot.root if robot is not None else "base_link"
         self._mcap = McapSink(out, rig, chunk_size=chunk_size, form="foxglove")
         self._clock = SimClock()
         self._json = msgspec.json.Encoder()
@@ -196,11 +195,11 @@ class FoxgloveSink:
 
     def _write_transforms(self, s: SimState, log_ns: int) -> None:
         t_log = log_ns / 1e9
-        due = self.robot is not None and len(s.q) == len(self.robot.kin.joint_order) and (
+        due = len(s.q) == len(self.robot.kin.joint_order) and (  # a state of another robot: no links
             self._joints_at is None or t_log - self._joints_at >= self.cfg.joints_period - 1e-9)
         if due:
             self._joints_at = t_log
-        tfs = state_transforms(s, stamp(log_ns), self.robot if due else None, self.root)
+        tfs = state_transforms(s, stamp(log_ns), self.robot, links=due)
         cid = self._mcap.channel(TF_TOPIC, JSON_ENCODING, (FRAME_TRANSFORMS, _TF_SCHEMA))
         self._mcap.add(cid, log_ns, self._json.encode(tfs), log_ns)
         self.transforms += 1

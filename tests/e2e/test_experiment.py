@@ -1,6 +1,7 @@
 """End to end: `cocarry experiment paper --short --profiles hit` starts the services in lockstep,
 runs the paper's task and the `hit` profile with the proactive and the passive follower, and
-writes every run's report and the comparison; a second experiment writes the same figures.
+writes every run's report and the comparison; a second experiment, recording in the Foxglove form
+(`--foxglove`), writes the same figures.
 
 The paper's goals (CVP fit r >= 0.99, detection delays < 0.5 s, leader effort halved) are reported
 in comparison.json, not asserted here: the test checks that the experiment measures them."""
@@ -14,15 +15,16 @@ from pathlib import Path
 
 import pytest
 from conftest import REPO
+from mcap.reader import make_reader
 
 from services.processes import cocarry_argv
 
 pytestmark = pytest.mark.e2e
 
 
-def experiment(out: Path) -> subprocess.CompletedProcess:
-    proc = subprocess.run(cocarry_argv("experiment", "paper", "--short", "--profiles", "hit", "--out", str(out)),
-                          cwd=REPO, capture_output=True, text=True, timeout=420)
+def experiment(out: Path, *extra: str) -> subprocess.CompletedProcess:
+    proc = subprocess.run(cocarry_argv("experiment", "paper", "--short", "--profiles", "hit", "--out", str(out),
+                                       *extra), cwd=REPO, capture_output=True, text=True, timeout=420)
     assert proc.returncode == 0, proc.stderr[-4000:] + (out / "services.log").read_text()[-4000:]
     return proc
 
@@ -70,11 +72,16 @@ def test_experiment_paper_short_writes_reports_and_comparison(first):
         assert re.search(rf"^{name} +{follower} ", proc.stdout, re.MULTILINE), (name, follower)
 
 
-def test_a_second_experiment_writes_the_same_figures(first, tmp_path):
-    """Lockstep with a scripted leader is deterministic: every figure of comparison.json, to the bit."""
+def test_a_second_experiment_writes_the_same_figures_from_the_foxglove_form(first, tmp_path):
+    """Lockstep with a scripted leader is deterministic: every figure of comparison.json, to the
+    bit, and the report reads a run recorded in the Foxglove form as it reads the msgpack form."""
     out_a, _ = first
     out_b = tmp_path / "B"
-    experiment(out_b)
+    experiment(out_b, "--foxglove")
+    with open(out_b / "follower.mcap", "rb") as f:
+        summary = make_reader(f).get_summary()
+        assert {c.message_encoding for c in summary.channels.values()} == {"json"}
+        assert "/tf" in {c.topic for c in summary.channels.values()}
     a, b = (json.loads((o / "comparison.json").read_text()) for o in (out_a, out_b))
     assert a == b
     for name in ("follower", "passive", "hit-follower", "hit-passive"):
