@@ -314,6 +314,8 @@ class _Status:
 def run_record(args: argparse.Namespace) -> int:
     keys = RigKeys(args.rig)
     cfg = from_flags(RecordCfg(foxglove=args.foxglove), args, RECORD_FLAGS)
+    if cfg.form != FoxgloveCfg() and not cfg.foxglove:
+        raise ValueError("--joints-period sets the Foxglove form's transforms: it needs --foxglove")
     if args.out.parent and not args.out.parent.exists():
         raise ValueError(f"{args.out}: directory {str(args.out.parent)!r} does not exist")
     zcfg = zenoh_cfg_from_args(args)

@@ -69,3 +69,12 @@ def test_lead_profile_flags_left_out_keep_the_profiles_defaults() -> None:
     opts = lead.opts_from_args(args)
     assert (opts.speed, opts.distance, opts.hold_start, opts.short) == (0.2, None, None, True)
     assert profiles.paper(opts).duration < profiles.paper(profiles.ProfileOpts()).duration
+
+
+def test_the_foxglove_forms_flag_without_the_form_is_refused() -> None:
+    args = parser_of(record.add_record_args).parse_args(["x.mcap", "--joints-period", "0.1"])
+    with pytest.raises(ValueError, match="--joints-period .* needs --foxglove"):
+        record.run_record(args)
+    args = parser_of(record.add_record_args).parse_args(["x.mcap", "--foxglove", "--joints-period", "11"])
+    with pytest.raises(ValueError, match=r"--joints-period 11: out of range, must be <= 10"):
+        record.run_record(args)
