@@ -1,7 +1,7 @@
 """End to end: `cocarry experiment paper --short --profiles hit` starts the services in lockstep,
 runs the paper's task and the `hit` profile with the proactive and the passive follower, and
-writes every run's report and the comparison; a second experiment, recording in the Foxglove form
-(`--foxglove`), writes the same figures.
+writes every run's report and the comparison; a second experiment writes the same figures, and a
+run exported to the Foxglove form gives the same report.
 
 The paper's goals (CVP fit r >= 0.99, detection delays < 0.5 s, leader effort halved) are reported
 in comparison.json, not asserted here: the test checks that the experiment measures them."""
@@ -18,13 +18,14 @@ from conftest import REPO
 from mcap.reader import make_reader
 
 from services.processes import cocarry_argv
+from tools import report as rp
 
 pytestmark = pytest.mark.e2e
 
 
-def experiment(out: Path, *extra: str) -> subprocess.CompletedProcess:
-    proc = subprocess.run(cocarry_argv("experiment", "paper", "--short", "--profiles", "hit", "--out", str(out),
-                                       *extra), cwd=REPO, capture_output=True, text=True, timeout=420)
+def experiment(out: Path) -> subprocess.CompletedProcess:
+    proc = subprocess.run(cocarry_argv("experiment", "paper", "--short", "--profiles", "hit", "--out", str(out)),
+                          cwd=REPO, capture_output=True, text=True, timeout=420)
     assert proc.returncode == 0, proc.stderr[-4000:] + (out / "services.log").read_text()[-4000:]
     return proc
 
@@ -72,16 +73,11 @@ def test_experiment_paper_short_writes_reports_and_comparison(first):
         assert re.search(rf"^{name} +{follower} ", proc.stdout, re.MULTILINE), (name, follower)
 
 
-def test_a_second_experiment_writes_the_same_figures_from_the_foxglove_form(first, tmp_path):
-    """Lockstep with a scripted leader is deterministic: every figure of comparison.json, to the
-    bit, and the report reads a run recorded in the Foxglove form as it reads the msgpack form."""
+def test_a_second_experiment_writes_the_same_figures(first, tmp_path):
+    """Lockstep with a scripted leader is deterministic: every figure of comparison.json, to the bit."""
     out_a, _ = first
     out_b = tmp_path / "B"
-    experiment(out_b, "--foxglove")
-    with open(out_b / "follower.mcap", "rb") as f:
-        summary = make_reader(f).get_summary()
-        assert {c.message_encoding for c in summary.channels.values()} == {"json"}
-        assert "/tf" in {c.topic for c in summary.channels.values()}
+    experiment(out_b)
     a, b = (json.loads((o / "comparison.json").read_text()) for o in (out_a, out_b))
     assert a == b
     for name in ("follower", "passive", "hit-follower", "hit-passive"):
@@ -89,3 +85,23 @@ def test_a_second_experiment_writes_the_same_figures_from_the_foxglove_form(firs
         for m in (ma, mb):
             del m["recording"], m["messages"]  # the file's path; paused states republished at wall-clock rate
         assert ma == mb, name
+
+
+def test_a_run_exported_to_the_foxglove_form_gives_the_same_report(first, tmp_path):
+    """A real run's recording (paused states before the reset, the leader, the commands), exported
+    to the form Foxglove opens, is analysed by the report to the same figures, to the bit."""
+    out, _ = first
+    src = out / "follower.mcap"
+    dst = tmp_path / "follower-foxglove.mcap"
+    proc = subprocess.run(cocarry_argv("export", str(src), str(dst)), cwd=REPO, capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    with open(dst, "rb") as f:
+        summary = make_reader(f).get_summary()
+    assert {c.message_encoding for c in summary.channels.values()} == {"json"}
+    own = json.loads((out / "follower" / "metrics.json").read_text())
+    t_end = own["t_first_s"] + own["duration_s"]
+    a, b = (rp.analyse(rp.until(rp.load_run(p), t_end)) for p in (src, dst))
+    for m in (a, b):
+        del m["recording"]
+    assert a == b
