@@ -157,10 +157,12 @@ class SimClock:
 class FoxgloveSink:
     """Writes protocol payloads in the Foxglove form; the same calls as `tools.record.McapSink`."""
 
-    def __init__(self, out: BinaryIO, rig: str, cfg: FoxgloveCfg, robot: RobotFrames,
+    def __init__(self, out: BinaryIO, rig: str, cfg: FoxgloveCfg, robot: RobotFrames | None = None,
                  chunk_size: int = DEFAULT_CHUNK_KIB * 1024) -> None:
+        """`robot`: the robot's frames (default: `RobotFrames.load()`, at the first state, so that
+        a recorder subscribes as soon as the msgpack one does)."""
         self.cfg = cfg
-        self.robot = robot
+        self._robot = robot
         self._mcap = McapSink(out, rig, chunk_size=chunk_size, form="foxglove")
         self._clock = SimClock()
         self._json = msgspec.json.Encoder()
@@ -192,6 +194,12 @@ class FoxgloveSink:
         self.per_key[key] = self.per_key.get(key, 0) + 1
         if isinstance(msg, SimState):
             self._write_transforms(msg, log_ns)
+
+    @property
+    def robot(self) -> RobotFrames:
+        if self._robot is None:
+            self._robot = RobotFrames.load()
+        return self._robot
 
     def _write_transforms(self, s: SimState, log_ns: int) -> None:
         t_log = log_ns / 1e9
@@ -260,7 +268,7 @@ def run(args: argparse.Namespace) -> int:
     partial_out = dst.with_name(dst.name + ".partial")  # renamed once complete: no half file named OUT
     try:
         with open(partial_out, "wb") as f:
-            sink = FoxgloveSink(f, parts[0], cfg, RobotFrames.load())
+            sink = FoxgloveSink(f, parts[0], cfg)
             sink.write(first.key, first.payload)
             for rec in messages:
                 sink.write(rec.key, rec.payload)

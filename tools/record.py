@@ -333,9 +333,9 @@ def run_record(args: argparse.Namespace) -> int:
     with open(args.out, "wb") as f:
         sink: McapSink | FoxgloveSink
         if cfg.foxglove:
-            from tools.foxglove import FoxgloveSink, RobotFrames
+            from tools.foxglove import FoxgloveSink
 
-            sink = FoxgloveSink(f, args.rig, cfg.form, RobotFrames.load(), chunk_size=cfg.chunk_kib * 1024)
+            sink = FoxgloveSink(f, args.rig, cfg.form, chunk_size=cfg.chunk_kib * 1024)
         else:
             sink = McapSink(f, args.rig, chunk_size=cfg.chunk_kib * 1024)
         sink.flush()
@@ -347,11 +347,11 @@ def run_record(args: argparse.Namespace) -> int:
             while not stop.is_set():
                 stop.wait(0.02)
                 items = inbox.drain()
-                for key, payload, log_ns in items:
-                    sink.write(key, payload, log_ns)
-                if first and items:
+                if first and items:  # said before writing: the Foxglove form loads the robot's frames then
                     first = False
                     print(f"record: first message received ({items[0][0]})", file=sys.stderr, flush=True)
+                for key, payload, log_ns in items:
+                    sink.write(key, payload, log_ns)
                 now = time.monotonic()
                 if now - last_flush >= cfg.flush_interval:
                     sink.flush()
