@@ -1,6 +1,7 @@
 """End to end: `cocarry experiment paper --short --profiles hit` starts the services in lockstep,
 runs the paper's task and the `hit` profile with the proactive and the passive follower, and
-writes every run's report and the comparison; a second experiment writes the same figures.
+writes every run's report and the comparison; a second experiment writes the same figures, and a
+run exported to the Foxglove form gives the same report.
 
 The paper's goals (CVP fit r >= 0.99, detection delays < 0.5 s, leader effort halved) are reported
 in comparison.json, not asserted here: the test checks that the experiment measures them."""
@@ -14,8 +15,10 @@ from pathlib import Path
 
 import pytest
 from conftest import REPO
+from mcap.reader import make_reader
 
 from services.processes import cocarry_argv
+from tools import report as rp
 
 pytestmark = pytest.mark.e2e
 
@@ -82,3 +85,23 @@ def test_a_second_experiment_writes_the_same_figures(first, tmp_path):
         for m in (ma, mb):
             del m["recording"], m["messages"]  # the file's path; paused states republished at wall-clock rate
         assert ma == mb, name
+
+
+def test_a_run_exported_to_the_foxglove_form_gives_the_same_report(first, tmp_path):
+    """A real run's recording (paused states before the reset, the leader, the commands), exported
+    to the form Foxglove opens, is analysed by the report to the same figures, to the bit."""
+    out, _ = first
+    src = out / "follower.mcap"
+    dst = tmp_path / "follower-foxglove.mcap"
+    proc = subprocess.run(cocarry_argv("export", str(src), str(dst)), cwd=REPO, capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    with open(dst, "rb") as f:
+        summary = make_reader(f).get_summary()
+    assert {c.message_encoding for c in summary.channels.values()} == {"json"}
+    own = json.loads((out / "follower" / "metrics.json").read_text())
+    t_end = own["t_first_s"] + own["duration_s"]
+    a, b = (rp.analyse(rp.until(rp.load_run(p), t_end)) for p in (src, dst))
+    for m in (a, b):
+        del m["recording"]
+    assert a == b
