@@ -89,6 +89,7 @@ class SimState(Message, frozen=True):
     p99_torque_ratio: NonNegative = 0.0  # 99th percentile over ticks since reset of the tick's max |tau| / effort
     paused: bool = False
     lockstep: bool = False
+    resets: Count = 0  # scene resets since the simulator started: a tick 0 with a new count starts a new run
 
 
 class SimModel(Message, frozen=True):

@@ -139,6 +139,7 @@ class ControllerService:
         self.model: SimModel | None = None
         self.core: CarryController | None = None
         self.last_tick = -1
+        self.resets_seen = 0  # `resets` of the last answered state
         self.t_sim = 0.0  # [s] simulation time of the last answered state
         self.plan: tuple[tuple[PrimitiveKind, float, float], ...] = ()
         # the safety latch's causes: kept across a re-initialisation (a reset releases no stop)
@@ -332,7 +333,8 @@ class ControllerService:
 
     def _answer_state(self, state: SimState) -> None:
         """Step the core on `state` and publish the command and telemetry answering it."""
-        if state.tick == self.last_tick:
+        reset = state.resets != self.resets_seen  # a new run, whatever its tick says
+        if state.tick == self.last_tick and not reset:
             return  # a republished state (paused, or lockstep waiting): already answered
         gap = state.t - self.t_sim  # [s] of simulated time since the last state answered
         if self.core is not None and state.tick > self.last_tick and gap > self.service_cfg.takeover_gap:
@@ -340,9 +342,10 @@ class ControllerService:
                              "taking the robot over afresh", gap, self.last_tick, state.tick,
                              self.service_cfg.takeover_gap)
             self.core = None
-        if self.core is None or state.tick < self.last_tick:
+        if self.core is None or state.tick < self.last_tick or reset:
             if self.core is not None:
-                self.log.info("sim ticks restarted (%d -> %d): re-initialising", self.last_tick, state.tick)
+                self.log.info("sim ticks restarted (%d -> %d, resets %d -> %d): re-initialising", self.last_tick,
+                              state.tick, self.resets_seen, state.resets)
             self._init_core(state)
             self.last_state_wall = time.monotonic()  # the init took its time: not the simulator's silence
             if self.core is None:
@@ -356,6 +359,7 @@ class ControllerService:
         self.telemetry_pub.put(encode(with_cycle_ms(out.telemetry, cycle_ms)))
         self._track_stop(out, state.t)
         self.last_tick = state.tick
+        self.resets_seen = state.resets
         self.t_sim = state.t
         failed = self.core.walker.n_failed_plans
         self.core.do_pending_work()

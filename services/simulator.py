@@ -130,7 +130,7 @@ def cfg_from_args(args: argparse.Namespace) -> SimServiceCfg:
     return from_flags(cfg, args, FLAGS + NOISE_FLAGS + HIDDEN_FLAGS)
 
 
-def state_message(s: SimulatorState, leader_stamp: float, paused: bool, lockstep: bool) -> SimState:
+def state_message(s: SimulatorState, leader_stamp: float, paused: bool, lockstep: bool, resets: int = 0) -> SimState:
     """The wire message of a simulator state (building it turns the numpy vectors into tuples of floats)."""
     fields: dict[str, Any] = {
         "t": s.t, "tick": s.tick, "base_pos": s.base_pos, "base_quat": s.base_quat,
@@ -140,7 +140,7 @@ def state_message(s: SimulatorState, leader_stamp: float, paused: bool, lockstep
         "leader_active": s.leader_active, "feet_contact": s.feet_contact, "fallen": s.fallen,
         "leader_stamp": leader_stamp, "peak_torque_ratio": s.peak_torque_ratio,
         "p99_torque_ratio": s.p99_torque_ratio, "paused": paused,
-        "lockstep": lockstep,
+        "lockstep": lockstep, "resets": resets,
     }
     return SimState(**fields)
 
@@ -167,14 +167,14 @@ class StatePublisher:
             self._thread = threading.Thread(target=self._run, name="sim-state-publisher", daemon=True)
             self._thread.start()
 
-    def submit(self, raw: RawState, leader_stamp: float, paused: bool, lockstep: bool) -> None:
+    def submit(self, raw: RawState, leader_stamp: float, paused: bool, lockstep: bool, resets: int = 0) -> None:
         if self._thread is None:
-            self._publish(raw, leader_stamp, paused, lockstep)
+            self._publish(raw, leader_stamp, paused, lockstep, resets)
             return
         while self.submitted - self.done >= self._max_pending and self._thread.is_alive():
             time.sleep(0.0005)  # the publisher is behind (an overloaded machine): wait for it
         self.submitted += 1
-        self._queue.put((raw, leader_stamp, paused, lockstep))
+        self._queue.put((raw, leader_stamp, paused, lockstep, resets))
 
     def flush(self, timeout: float = 2.0) -> None:
         """Return once every state submitted so far is out (e.g. before answering a reset, so
@@ -187,8 +187,8 @@ class StatePublisher:
                 return
             time.sleep(0.0002)
 
-    def _publish(self, raw: RawState, leader_stamp: float, paused: bool, lockstep: bool) -> None:
-        self._put(encode(state_message(self._sim.state_of(raw), leader_stamp, paused, lockstep)))
+    def _publish(self, raw: RawState, leader_stamp: float, paused: bool, lockstep: bool, resets: int = 0) -> None:
+        self._put(encode(state_message(self._sim.state_of(raw), leader_stamp, paused, lockstep, resets)))
 
     def _run(self) -> None:
         while (item := self._queue.get()) is not None:
@@ -250,6 +250,9 @@ class SimService:
         self.leader_lockstep = False  # a leader answers every state in simulation time (lockstep only)
         self.leader_answered = -1  # the tick whose state the leader's last applied target answers
         self.commanded = False  # lockstep: the command answering the current tick is applied
+        # sim/reset queries answered, in every state: a controller tells a new run's tick 0 from a
+        # republished one
+        self.resets = 0
         self.command_last_t = 0.0  # [s] simulation time when the last command was applied
         self.holding = True  # on the standing posture until a controller answers
         self.safe_hold = SafeHold(info.joint_names, np.asarray(info.standing_q), cfg.safe_hold_blend,
@@ -369,6 +372,8 @@ class SimService:
             elif suffix == "sim/reset":
                 self.publisher.flush()  # every state from before the reset is out before the reply
                 self.sim.reset()
+                self.resets += 1
+                self.commands.take_all()  # answers to states from before the reset: not for this run
                 self.leader_stamp = 0.0
                 self.leader_last_wall = None
                 self.leader_stale_reported = True
@@ -398,7 +403,7 @@ class SimService:
 
     # -- loop -------------------------------------------------------------------------------
     def _publish_state(self) -> None:
-        self.publisher.submit(self.sim.snapshot(), self.leader_stamp, self.paused, self.cfg.lockstep)
+        self.publisher.submit(self.sim.snapshot(), self.leader_stamp, self.paused, self.cfg.lockstep, self.resets)
 
     def _step(self) -> None:
         t0 = time.perf_counter()

@@ -71,3 +71,20 @@ def test_controller_reinitialises_after_a_sim_reset_and_after_its_own_restart(ri
     resumed = client.wait_telemetry(timeout=120, predicate=lambda m: m.tick >= last.tick)
     state = client.wait_state(predicate=lambda s: s.tick > resumed.tick + 50, timeout=60)
     assert not state.fallen
+
+
+def test_a_reset_before_the_first_step_is_a_new_run_the_controller_answers_again(rig) -> None:
+    # paused, the simulator does not step: after a reset the controller's last answer is for
+    # tick 0, and the next reset's tick 0 looks the same but for `resets`; a controller that
+    # took it for a republished state left the new run without its tick-0 command and telemetry
+    client, _, _ = rig
+    assert client.pause(True)
+    assert client.reset()
+    first = client.wait_state(predicate=lambda s: s.tick == 0 and s.paused, timeout=30)
+    client.wait_telemetry(predicate=lambda m: m.tick == 0, timeout=30)
+    assert client.reset()
+    again = client.wait_state(predicate=lambda s: s.resets > first.resets, timeout=30)
+    assert again.tick == 0
+    client.wait_telemetry(predicate=lambda m: m.tick == 0, timeout=30)  # answered afresh
+    assert not client.pause(False)
+    assert not client.wait_state(predicate=lambda s: s.tick > 50, timeout=60).fallen
