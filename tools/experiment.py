@@ -1,6 +1,8 @@
 """`cocarry experiment paper`: the paper's transport task (Section V) with a scripted leader, once
 with the proactive follower (mode `follower`) and once with the passive one (mode `passive`);
-`--profiles` adds the other scripted leaders of `tools.profiles`, each led under both followers.
+`--profiles` adds the other scripted leaders of `tools.profiles`, each led under both followers,
+the planar ones (`sideways`, `corner`, `circle`) too; the profile flags (`--distance`, `--radius`,
+`--speed`, ...) shape those, never the paper's task, whose figures stay the paper's.
 
 Starts the services in lockstep (`cocarry up --headless --lockstep` on a free port and a unique rig)
 unless `--connect` names running ones. Each run: pause the simulation, start recording (`cocarry
@@ -8,6 +10,9 @@ record`), set the mode, reset the scene, lead the profile to its end, stop the r
 run's report up to the profile's end. The leader answers every state in lockstep, and its first
 target resumes the simulation, so every run starts on tick 0 with the leader in step: two
 experiments write the same figures (services/simulator.py says how lockstep waits for a leader).
+
+A planar profile's leader effort is |F| on the ground plane and its work F·v on the plane
+(`tools.report`: `leader_force_plane`); the others' stays along the transport axis x.
 
 The comparison of a profile's two runs covers their common span: the whole profile, or up to the
 first fall when a follower falls (said in the table and in comparison.json); each run's own
@@ -36,8 +41,8 @@ from protocol.session import ZenohCfg
 from services.processes import cocarry_argv, free_port, interrupt, spawn, wait_port
 from services.runtime import setup_logging
 from tools import report as rp
-from tools.lead import Progress, format_progress, lead
-from tools.profiles import ARM_PRESETS, BUILTIN, Profile, ProfileOpts, build_profile, paper
+from tools.lead import PROFILE_FLAGS, Progress, format_progress, lead
+from tools.profiles import ARM_PRESETS, BUILTIN, PLANAR, Profile, ProfileOpts, build_profile, paper
 from tools.record import read_messages
 
 FOLLOWERS = ("follower", "passive")  # controller modes, the proactive one first
@@ -66,7 +71,7 @@ def add_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--short", action="store_true", help="shorter profiles (the paper's transport 0.6 m; tests)")
     parser.add_argument("--profiles", default="", metavar="NAME,...",
                         help=f"other scripted leaders to run after the paper's task, each under both followers "
-                             f"({', '.join(p for p in BUILTIN if p != 'paper')}, or all)")
+                             f"({', '.join(p for p in BUILTIN + PLANAR if p != 'paper')}, or all)")
     parser.add_argument("--connect", default=None, metavar="ENDPOINT",
                         help="use services already running behind this router instead of starting them")
     parser.add_argument("--rig", default=None, help="rig of the running services (with --connect)")
@@ -74,18 +79,21 @@ def add_args(parser: argparse.ArgumentParser) -> None:
                         help="human-arm impedance preset given to the simulator it starts (default: the "
                              "simulator's own, which is `normal`)")
     add_flags(parser, ExperimentCfg(), FLAGS)
+    g = parser.add_argument_group("the profiles --profiles adds (the paper's task keeps its own)")
+    add_flags(g, ProfileOpts(), PROFILE_FLAGS)
 
 
 def profile_names(spec: str) -> list[str]:
     """The profiles `--profiles` names, after the paper's task, each once; ValueError naming an unknown one."""
     names = ["paper"]
+    known = BUILTIN + PLANAR
     for item in (x.strip() for x in spec.split(",")):
         if item == "all":
-            names += BUILTIN
-        elif item in BUILTIN:
+            names += known
+        elif item in known:
             names.append(item)
         elif item:
-            raise ValueError(f"--profiles: unknown profile {item!r}: choose from {', '.join(BUILTIN)} or all")
+            raise ValueError(f"--profiles: unknown profile {item!r}: choose from {', '.join(known)} or all")
     return list(dict.fromkeys(names))
 
 
@@ -228,9 +236,10 @@ def _rel(t: float | None, t0: float) -> float | None:
 def figures(m: dict[str, Any], own: dict[str, Any]) -> dict[str, Any]:
     """A run's figures in the comparison: from `m`, its metrics over the common span, and, for
     the fall, from `own`, its metrics over the whole profile."""
-    motion = m["leader_force_x"]["motion"] or {}
+    motion = m["leader_force_plane" if m["planar"] else "leader_force_x"]["motion"] or {}
     fit = m["cvp_fit_beam"] or {}
     return {
+        "planar": m["planar"],
         "leader_rms_N": motion.get("rms"), "leader_peak_N": motion.get("peak"), "leader_work_J": motion.get("work"),
         "detection_delays_s": m["detection_delays_s"], "cvp_fit_r": fit.get("r"),
         "torque_p99": m["p99_torque_ratio"], "torque_peak": m["peak_torque_ratio"],
@@ -309,13 +318,16 @@ def comparison_table(c: dict[str, Any]) -> str:
              "torque p99/peak", "fell")]
     for e in c["runs"]:
         d = e["detection_delays_s"]
-        rows.append((e["profile"], e["follower"], f(e["leader_rms_N"], " N"), f(e["leader_peak_N"], " N"),
+        name = e["profile"] + ("*" if e.get("planar") else "")
+        rows.append((name, e["follower"], f(e["leader_rms_N"], " N"), f(e["leader_peak_N"], " N"),
                      f(e["leader_work_J"], " J"),
                      f"{f(d['start'])} / {f(d['move_back'])} / {f(d['stop'])} s", f(e["cvp_fit_r"], "", 4),
                      f"{f(e['torque_p99'])} / {f(e['torque_peak'])}",
                      f"at {e['fell_at_s']:.2f} s" if e["fell"] else "no"))
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
     lines = ["  ".join(f"{v:<{w}}" for v, w in zip(r, widths, strict=True)).rstrip() for r in rows]
+    if any(e.get("planar") for e in c["runs"]):
+        lines.append("* planar: the leader's |force| and work on the ground plane (x, y); CVP r along x")
     for name, p in c["profiles"].items():
         lines.append(f"{name}: compared over {p['span_s'][0]:.1f}-{p['span_s'][1]:.2f} s ({p['span']}); "
                      f"proactive / passive leader RMS {f(p['rms_ratio_proactive_over_passive'])}, "
@@ -330,7 +342,8 @@ def run(args: argparse.Namespace) -> int:
     cfg = from_flags(ExperimentCfg(), args, FLAGS)
     names = profile_names(args.profiles)
     opts = ProfileOpts(short=args.short)
-    profiles = [build_profile(n, opts) for n in names]
+    added = from_flags(opts, args, PROFILE_FLAGS)
+    profiles = [build_profile(n, opts if n == "paper" else added) for n in names]
     out = args.out or Path(f"experiment-{time.strftime('%Y%m%d-%H%M%S')}")
     out.mkdir(parents=True, exist_ok=True)
     up = None

@@ -18,6 +18,7 @@ the end, one last target stamped with the wall clock tells the simulator to stop
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import threading
 import time
@@ -30,7 +31,7 @@ from protocol.keys import DEFAULT_RIG
 from protocol.messages import SimState
 from protocol.session import add_zenoh_args, zenoh_cfg_from_args
 from services.runtime import LatestSlot, setup_logging
-from tools.profiles import ARM_PRESETS, BUILTIN, Profile, ProfileOpts, build_profile
+from tools.profiles import ARM_PRESETS, BUILTIN, PLANAR, Profile, ProfileOpts, build_profile
 
 MIN_RATE = 50.0  # [Hz]
 
@@ -71,7 +72,7 @@ class LeadResult:
     t_start: float  # [s] simulation time
     t_end: float  # [s]
     wall_s: float  # [s] wall time the profile took
-    peak_leader_force: float  # [N] max |leader_force x| seen
+    peak_leader_force: float  # [N] max |leader_force| on the ground plane (x, y) seen
     fell_at: float | None  # [s] simulation time of the first fallen state, if any
 
 
@@ -119,7 +120,7 @@ def lead(client: RigClient, profile: Profile, rate: float = 100.0, wait: float =
             if new.t < state.t - 1e-9:
                 raise LeadError(f"simulation time went back from {state.t:.3f} s to {new.t:.3f} s (reset?)")
             state, last_state_wall = new, now
-            peak = max(peak, abs(state.leader_force[0]))
+            peak = max(peak, math.hypot(state.leader_force[0], state.leader_force[1]))
             if state.fallen and fell_at is None:
                 fell_at = state.t
         elif now - last_state_wall > stall:
@@ -156,8 +157,9 @@ def lead(client: RigClient, profile: Profile, rate: float = 100.0, wait: float =
 
 
 def format_progress(name: str, p: Progress) -> str:
-    return (f"lead {name}: t {p.elapsed:6.2f}/{p.duration:.2f} s  target x {p.target[0]:+.3f} m  "
-            f"beam x {p.state.beam_pos[0]:+.3f} m  leader force x {p.state.leader_force[0]:+6.1f} N  "
+    target, beam, force = p.target, p.state.beam_pos, p.state.leader_force
+    return (f"lead {name}: t {p.elapsed:6.2f}/{p.duration:.2f} s  target x, y {target[0]:+.3f}, {target[1]:+.3f} m  "
+            f"beam x, y {beam[0]:+.3f}, {beam[1]:+.3f} m  leader force x, y {force[0]:+6.1f}, {force[1]:+6.1f} N  "
             f"fsm {p.fsm:<2}" + ("  FALLEN" if p.state.fallen else ""))
 
 
@@ -178,9 +180,10 @@ FLAGS = (
 )
 PROFILE_FLAGS = (
     Flag("--distance", "distance", "how far forward (paper 1.5, trapezoid/minjerk 1.0; hit: the push's height, "
-         "0.05); default: the profile's"),
-    Flag("--speed", "speed", "cruise speed (paper 0.15; minjerk: peak speed, 0.15; trapezoid: overrides "
-         "0.6 x --speed-scale); default: the profile's"),
+         "0.05; sideways: to the left, 0.5; corner: each leg of the L, 1.5); default: the profile's"),
+    Flag("--speed", "speed", "cruise speed (paper, corner, circle 0.15; sideways 0.1; minjerk: peak speed, 0.15; "
+         "trapezoid: overrides 0.6 x --speed-scale); default: the profile's"),
+    Flag("--radius", "radius", "corner: the corner's radius, 0.5; circle: the circle's, 2; default: the profile's"),
     Flag("--speed-scale", "speed_scale", "trapezoid: V = 0.6 m/s (a human's) x this"),
     Flag("--ramp", "ramp", "time to reach the speed from rest"),
     Flag("--hold-start", "hold_start", "still before moving; default: the profile's"),
@@ -191,8 +194,9 @@ PROFILE_FLAGS = (
 
 
 def add_args(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("profile", help=f"one of {', '.join(BUILTIN)}, or csv:FILE (rows t,x,y,z: offsets "
-                        "[s, m] from the leader handle's initial position)")
+    parser.add_argument("profile", help=f"one of {', '.join(BUILTIN)} (along +x), {', '.join(PLANAR)} (on the "
+                        "ground plane), or csv:FILE (rows t,x,y,z or t,x,y: offsets [s, m] from the leader "
+                        "handle's initial position, +x the robot's heading, +y its left)")
     g = parser.add_argument_group("profile")
     add_flags(g, ProfileOpts(), PROFILE_FLAGS)
     g.add_argument("--short", action="store_true", help="shorter defaults (tests)")

@@ -10,7 +10,8 @@ from tools.experiment import comparison_table, profile_names
 def test_profiles_come_after_the_papers_each_once_and_unknown_ones_are_refused():
     assert profile_names("") == ["paper"]
     assert profile_names("hit, trapezoid,hit,paper") == ["paper", "hit", "trapezoid"]
-    assert profile_names("all") == ["paper", "trapezoid", "minjerk", "hit"]
+    assert profile_names("all") == ["paper", "trapezoid", "minjerk", "hit", "sideways", "corner", "circle"]
+    assert profile_names("corner,circle") == ["paper", "corner", "circle"]
     with pytest.raises(ValueError, match="unknown profile 'walk'"):
         profile_names("hit,walk")
 
@@ -34,3 +35,25 @@ def test_the_table_has_a_row_per_run_and_says_where_a_fall_cut_the_span():
     assert "0.81 / 1" in lines[1] and "0.4 / - / 0.3 s" in lines[1]
     assert "compared over 0.0-5.00 s (up to the passive follower's fall at 5.00 s)" in lines[3]
     assert lines[4] == "paper goal: cvp_fit_r >= 0.99: NOT met"
+
+
+def test_a_planar_profile_is_marked_and_its_effort_said_to_be_on_the_plane():
+    c = {"runs": [_entry("paper", "proactive", None), {**_entry("corner", "proactive", None), "planar": True}],
+         "profiles": {}, "goals": {}}
+    lines = comparison_table(c).splitlines()
+    assert lines[1].split()[0] == "paper" and lines[2].split()[0] == "corner*"
+    assert lines[3].startswith("* planar: the leader's |force| and work on the ground plane")
+
+
+def test_the_profile_flags_shape_the_added_profiles_and_leave_the_papers_task_alone():
+    import argparse
+
+    from tools import experiment
+
+    parser = argparse.ArgumentParser()
+    experiment.add_args(parser)
+    args = parser.parse_args(["paper", "--profiles", "circle", "--radius", "1.5", "--speed", "0.3"])
+    assert experiment.from_flags(experiment.ProfileOpts(), args, experiment.PROFILE_FLAGS).radius == 1.5
+    with pytest.raises(ValueError, match="^--radius -1: out of range"):
+        experiment.from_flags(experiment.ProfileOpts(), parser.parse_args(["paper", "--radius", "-1"]),
+                              experiment.PROFILE_FLAGS)

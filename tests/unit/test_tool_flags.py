@@ -4,6 +4,7 @@ configuration mechanism: a bad value is refused naming the flag, the field and i
 from __future__ import annotations
 
 import argparse
+import math
 from collections.abc import Callable
 
 import pytest
@@ -42,6 +43,8 @@ CASES = [
      "--speed 0: out of range, must be > 0; speed is a number in (0, 2] [m/s], or none"),
     (lead.add_args, profiles.ProfileOpts, lead.PROFILE_FLAGS, ["paper", "--hold-start", "-1"],
      "--hold-start -1: out of range, must be >= 0"),
+    (lead.add_args, profiles.ProfileOpts, lead.PROFILE_FLAGS, ["circle", "--radius", "0"],
+     "--radius 0: out of range, must be > 0; radius is a number in (0, 100] [m], or none"),
 ]
 
 
@@ -69,3 +72,10 @@ def test_lead_profile_flags_left_out_keep_the_profiles_defaults() -> None:
     opts = lead.opts_from_args(args)
     assert (opts.speed, opts.distance, opts.hold_start, opts.short) == (0.2, None, None, True)
     assert profiles.paper(opts).duration < profiles.paper(profiles.ProfileOpts()).duration
+
+
+def test_lead_takes_a_planar_profile_with_its_radius_and_distance() -> None:
+    args = parser_of(lead.add_args).parse_args(["corner", "--radius", "0.3", "--distance", "1.2"])
+    p = profiles.build_profile(args.profile, lead.opts_from_args(args))
+    assert p.offset(p.duration) == pytest.approx((1.2, 1.2, 0.0))  # the L's far end
+    assert p.length == pytest.approx(2 * (1.2 - 0.3) + math.pi / 2 * 0.3)
