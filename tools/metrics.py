@@ -241,14 +241,19 @@ class ForceStats:
 
 def force_stats(t: np.ndarray, F: np.ndarray, v: np.ndarray, t0: float | None = None,
                 t1: float | None = None) -> ForceStats:
-    """RMS (time-weighted), peak and work of the force F on a body at velocity v over [t0, t1]."""
+    """RMS (time-weighted), peak and work of the force F on a body at velocity v over [t0, t1].
+
+    F and v are along one axis (shape (N,)) or vectors (shape (N, k)): then RMS and peak are of |F|
+    and the work is the integral of the dot product F·v.
+    """
     m = window(t, t0, t1)
     t, F, v = np.asarray(t, dtype=float)[m], np.asarray(F, dtype=float)[m], np.asarray(v, dtype=float)[m]
     if t.size < 2:
         return ForceStats(float("nan"), float("nan"), float("nan"), 0.0)
     duration = float(t[-1] - t[0])
-    rms = math.sqrt(float(integrate(F**2, t)) / duration) if duration > 0 else float(abs(F[0]))
-    return ForceStats(rms, float(np.max(np.abs(F))), float(integrate(F * v, t)), duration)
+    size, power = (np.abs(F), F * v) if F.ndim == 1 else (np.linalg.norm(F, axis=1), (F * v).sum(axis=1))
+    rms = math.sqrt(float(integrate(size**2, t)) / duration) if duration > 0 else float(size[0])
+    return ForceStats(rms, float(np.max(size)), float(integrate(power, t)), duration)
 
 
 @dataclass(frozen=True)

@@ -5,10 +5,14 @@ Writes into `--out DIR` (default: RUN_report/ beside the recording):
 - fig5_trajectories.png: x, x_d, x_0, X (Fig. 5), and the leader's hand target shifted to start at x;
 - fig6_velocities.png: v, v_d, V (Fig. 6), the beam's velocity and its four-CVP fit;
 - fig7_forces.png: the robot's force F and the passive part F_passive = -b v (Fig. 7), the leader's;
-- paths_top.png: the beam's and the robot base's paths seen from above;
+- paths_top.png: the top view: the leader's hand path, the robot base's path with its heading
+  every 0.5 s, the beam centre's path, and the footprints the robot stood on (telemetry `supports`);
 - metrics.json, also printed as a table.
 
-FSM switch times are vertical dotted lines. When a recording spans a simulator reset (simulation
+A run whose leader moved off the transport axis (a planar profile, a hand dragged sideways) is
+planar: its leader's onsets come from the hand's speed on the ground plane and its leader force in
+motion is |F| on the plane (`leader_force_plane`, written for every run; a 1-DoF run's figures
+along x are unchanged). FSM switch times are vertical dotted lines. When a recording spans a simulator reset (simulation
 time going back), only the part after the last reset is analysed; `--until T` ends the analysis
 at simulation time T (`cocarry experiment` ends it where the leader's profile ended, and compares
 two runs over their common span).
@@ -19,6 +23,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 from collections import Counter
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -29,7 +34,8 @@ import numpy as np
 from cfg import Flag, add_flags, check, from_flags, num
 from protocol.codec import ProtocolError, decode
 from protocol.keys import split_key
-from protocol.messages import ControllerTelemetry, SimState
+from protocol.messages import ControllerTelemetry, SimState, Support
+from sim.config import SoleCfg
 from tools import metrics as mt
 from tools.record import read_messages
 
@@ -42,6 +48,7 @@ class Run:
     s_t: np.ndarray
     s_tick: np.ndarray
     base_pos: np.ndarray  # (N, 3)
+    base_quat: np.ndarray  # (N, 4) w, x, y, z
     beam_pos: np.ndarray  # (N, 3)
     beam_vel: np.ndarray  # (N, 6)
     leader_force: np.ndarray  # (N, 3)
@@ -64,6 +71,7 @@ class Run:
     F: np.ndarray
     F_passive: np.ndarray
     hands_pos: np.ndarray  # (M, 3)
+    supports: list[tuple[Support, ...]]  # (M) current supports first, then the planned ones
     counts: dict[str, int]  # messages per key suffix in the whole recording
 
 
@@ -111,7 +119,8 @@ def load_run(path: str | Path) -> Run:
     return Run(
         path=str(path),
         s_t=col(states, "t"), s_tick=col(states, "tick").astype(np.int64),
-        base_pos=col(states, "base_pos"), beam_pos=col(states, "beam_pos"), beam_vel=col(states, "beam_vel"),
+        base_pos=col(states, "base_pos"), base_quat=col(states, "base_quat"),
+        beam_pos=col(states, "beam_pos"), beam_vel=col(states, "beam_vel"),
         leader_force=col(states, "leader_force"), leader_target=col(states, "leader_target"),
         leader_active=np.array([s.leader_active for s in states]), fallen=np.array([s.fallen for s in states]),
         peak_torque_ratio=col(states, "peak_torque_ratio"), p99_torque_ratio=col(states, "p99_torque_ratio"),
@@ -119,14 +128,14 @@ def load_run(path: str | Path) -> Run:
         mode=[m.mode for m in tels], fsm=[m.fsm for m in tels],
         x=col(tels, "x"), x_d=col(tels, "x_d"), x_0=col(tels, "x_0"), X=col(tels, "X"), xdot=col(tels, "xdot"),
         v_d=col(tels, "v_d"), V=col(tels, "V"), F=col(tels, "F"), F_passive=col(tels, "F_passive"),
-        hands_pos=col(tels, "hands_pos"), counts=dict(counts),
+        hands_pos=col(tels, "hands_pos"), supports=[m.supports for m in tels], counts=dict(counts),
     )
 
 
-_STATE_FIELDS = ("s_t", "s_tick", "base_pos", "beam_pos", "beam_vel", "leader_force", "leader_target",
+_STATE_FIELDS = ("s_t", "s_tick", "base_pos", "base_quat", "beam_pos", "beam_vel", "leader_force", "leader_target",
                  "leader_active", "fallen", "peak_torque_ratio", "p99_torque_ratio")
 _TELEMETRY_FIELDS = ("c_t", "c_tick", "mode", "fsm", "x", "x_d", "x_0", "X", "xdot", "v_d", "V", "F", "F_passive",
-                     "hands_pos")
+                     "hands_pos", "supports")
 
 
 def until(run: Run, t_end: float | None) -> Run:
@@ -145,12 +154,87 @@ def until(run: Run, t_end: float | None) -> Run:
 # -- analysis ---------------------------------------------------------------------------------
 
 
+HEADING_ARROW = 0.12  # [m] length of the top view's heading arrows (the robot walks ~8 cm in 0.5 s)
+PLANAR_SPAN = 0.05  # [m] a leader who strays this far off the transport axis leads in the plane
+
+
+def _driven(run: Run) -> bool:
+    return bool(run.leader_active.any())
+
+
+def is_planar(run: Run) -> bool:
+    """Whether the leader moved off the transport axis: its hand target (the beam when it was not
+    driven) spans PLANAR_SPAN in y, ten times a 1-DoF run's sway."""
+    y = run.leader_target[:, 1] if _driven(run) else run.beam_pos[:, 1]
+    return bool(y.size and np.ptp(y) > PLANAR_SPAN)
+
+
 def leader_velocity(run: Run) -> tuple[np.ndarray, str]:
-    """The leader's velocity along x and its source: the (smoothed) leader target when the leader
-    was driven, else the beam's velocity."""
-    if run.leader_active.any() and np.ptp(run.leader_target[:, 0]) > 1e-6:
+    """The leader's velocity and its source: the (smoothed) leader target when the leader was
+    driven, else the beam's velocity. Along x, or for a planar run (`is_planar`) the speed on the
+    ground plane (>= 0: a planar leader starts and stops, it does not move back)."""
+    planar = is_planar(run)
+    if _driven(run) and np.ptp(run.leader_target[:, :2 if planar else 1], axis=0).max() > 1e-6:
+        if planar:
+            v = np.stack([mt.velocity(run.s_t, run.leader_target[:, i]) for i in (0, 1)], axis=1)
+            return np.hypot(v[:, 0], v[:, 1]), "leader_target speed in the plane"
         return mt.velocity(run.s_t, run.leader_target[:, 0]), "leader_target"
+    if planar:
+        return np.hypot(run.beam_vel[:, 0], run.beam_vel[:, 1]), "beam speed in the plane"
     return run.beam_vel[:, 0], "beam_vel"
+
+
+def base_yaw(run: Run) -> np.ndarray:
+    """The robot base's heading [rad] about the vertical, from +x towards +y."""
+    w, x, y, z = run.base_quat.T
+    return np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+@dataclass(frozen=True)
+class TopView:
+    """What the top view draws: paths (N, 2) [m], headings sampled every `heading_every` s, and the
+    footprints the robot stood on (x, y [m], yaw [rad], side)."""
+
+    leader: np.ndarray | None  # the leader's hand target (None when no leader drove the run)
+    base: np.ndarray
+    beam: np.ndarray
+    heading_t: np.ndarray  # [s]
+    heading_xy: np.ndarray  # (K, 2) [m] the base where each arrow starts
+    heading_yaw: np.ndarray  # (K,) [rad]
+    footprints: tuple[tuple[float, float, float, str], ...]
+
+
+def top_view(run: Run, heading_every: float = 0.5, t_end: float | None = None) -> TopView:
+    """The top view's content up to `t_end` (all of it when None).
+
+    Footprints are the first current support of each telemetry tick (the stance foot, one of the
+    two in double support) and the last tick's current and planned ones (where the feet came to
+    rest), each once to the millimetre.
+    """
+    s_ok = np.ones(run.s_t.shape, bool) if t_end is None else run.s_t <= t_end
+    c_ok = np.ones(run.c_t.shape, bool) if t_end is None else run.c_t <= t_end
+    ts = run.s_t[s_ok]
+    marks = np.arange(ts[0], ts[-1] + 1e-9, heading_every) if ts.size else np.zeros(0)
+    idx = np.clip(np.searchsorted(ts, marks), 0, max(ts.size - 1, 0))
+    yaw = base_yaw(run)[s_ok]
+    seen: dict[tuple[int, int, int, str], tuple[float, float, float, str]] = {}
+    kept = [s for s, ok in zip(run.supports, c_ok, strict=True) if ok]
+
+    def add(f: Support) -> None:
+        key = (round(f.x * 1000), round(f.y * 1000), round(math.degrees(f.yaw)), str(f.side))
+        seen.setdefault(key, (float(f.x), float(f.y), float(f.yaw), str(f.side)))
+
+    for supports in kept:
+        if supports:
+            add(supports[0])
+    for f in kept[-1] if kept else ():
+        add(f)
+    return TopView(
+        leader=run.leader_target[s_ok, :2] if _driven(run) else None,
+        base=run.base_pos[s_ok, :2], beam=run.beam_pos[s_ok, :2],
+        heading_t=ts[idx], heading_xy=run.base_pos[s_ok][idx, :2], heading_yaw=yaw[idx],
+        footprints=tuple(seen.values()),
+    )
 
 
 def _plain(x: Any) -> Any:
@@ -189,6 +273,9 @@ def analyse(run: Run, v_thr: float = mt.V_ONSET) -> dict[str, Any]:
     v_beam = run.beam_vel[:, 0]
     lead_motion = mt.force_stats(run.s_t, run.leader_force[:, 0], v_beam, *t_motion) if onsets.start else None
     lead_whole = mt.force_stats(run.s_t, run.leader_force[:, 0], v_beam)
+    F_plane, v_plane = run.leader_force[:, :2], run.beam_vel[:, :2]
+    plane_motion = mt.force_stats(run.s_t, F_plane, v_plane, *t_motion) if onsets.start else None
+    plane_whole = mt.force_stats(run.s_t, F_plane, v_plane)
     s_ok, c_ok = mt.window(run.s_t, None, t_fall), mt.window(run.c_t, None, t_fall)
     fit = fit_a = None
     if s_ok.sum() >= 8 and np.ptp(v_beam[s_ok]) > 1e-6:
@@ -234,8 +321,11 @@ def analyse(run: Run, v_thr: float = mt.V_ONSET) -> dict[str, Any]:
         "cvp_fit_admittance_v": fit_a.as_dict() if fit_a else None,
         "x0_minus_xd_m": {"median_abs_in_V": gap.median, "max_abs_in_V": gap.max, "samples_in_V": gap.n},
         "co_contraction_N": {"start": cc_start, "end": cc_end},
+        "planar": is_planar(run),
         "leader_force_x": {"motion": lead_motion.as_dict() if lead_motion else None,
                            "motion_window_s": list(t_motion), "whole": lead_whole.as_dict()},
+        "leader_force_plane": {"motion": plane_motion.as_dict() if plane_motion else None,
+                               "motion_window_s": list(t_motion), "whole": plane_whole.as_dict()},
         "reach_m": {"initial": reach0, "rms_dev": float(np.sqrt(np.mean(dev**2))),
                     "max_abs_dev": float(np.max(np.abs(dev)))},
         "fell": fell,
@@ -296,7 +386,14 @@ def table(m: dict[str, Any]) -> str:
         ("co-contraction F: start / end", f"{fmt(m['co_contraction_N']['start'], ' N')} / "
                                           f"{fmt(m['co_contraction_N']['end'], ' N')}"),
         ("leader force x in motion: RMS / peak", f"{fmt(motion.get('rms'), ' N')} / {fmt(motion.get('peak'), ' N')}"),
-        ("leader work in motion", fmt(motion.get("work"), " J")),
+    ]
+    if m["planar"]:
+        plane = m["leader_force_plane"]["motion"] or {}
+        rows.append(("leader |force| in the plane in motion: RMS / peak",
+                     f"{fmt(plane.get('rms'), ' N')} / {fmt(plane.get('peak'), ' N')}"))
+        motion = plane
+    rows += [
+        ("leader work in motion" + (" (in the plane)" if m["planar"] else ""), fmt(motion.get("work"), " J")),
         ("reach deviation: RMS / max",
          f"{fmt(m['reach_m']['rms_dev'], ' m')} / {fmt(m['reach_m']['max_abs_dev'], ' m')}"),
         ("fell", fmt(m["fell"])
@@ -393,14 +490,36 @@ def figures(run: Run, m: dict[str, Any], out: Path) -> list[Path]:
     ax.set(xlabel="time [s]", ylabel="force along x [N]", title=f"Forces (Fig. 7) - {title}")
     save(fig, ax, "fig7_forces.png")
 
-    # paths seen from above
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    for xy, label, color in ((run.beam_pos, "beam centre", "tab:brown"), (run.base_pos, "robot base", "tab:purple")):
-        ax.plot(xy[:, 0], xy[:, 1], color=color, linewidth=1.2, label=label)
+    # top view: the leader's hand and the robot, its heading, its footprints
+    view = top_view(run, t_end=None if t_fall is None else t_fall + t0)
+    paths_drawn = [(view.beam, "beam centre", "tab:brown", 0.8), (view.base, "robot base", "tab:purple", 1.4)]
+    if view.leader is not None:
+        paths_drawn.append((view.leader, "leader's hand", "tab:green", 1.4))
+    # a 1-DoF run barely leaves y = 0: keep at least a metre across so the paths read as lines
+    drawn = np.concatenate([xy for xy, *_ in paths_drawn])
+    lo, hi = drawn.min(axis=0) - 0.3, drawn.max(axis=0) + 0.3
+    mid, half = (lo + hi) / 2, np.maximum((hi - lo) / 2, 0.5)
+    fig, ax = plt.subplots(figsize=(8, float(np.clip(8 * half[1] / half[0], 3.0, 8.0)) + 1.2))
+    L, W, _ = SoleCfg().size
+    corners = np.array([[L / 2, W / 2], [-L / 2, W / 2], [-L / 2, -W / 2], [L / 2, -W / 2]])
+    for i, (x, y, yaw, side) in enumerate(view.footprints):
+        c, sn = math.cos(yaw), math.sin(yaw)
+        poly = corners @ np.array([[c, sn], [-sn, c]]) + (x, y)
+        color = {"left": "tab:blue", "right": "tab:red"}.get(side, "0.5")
+        ax.fill(poly[:, 0], poly[:, 1], facecolor=color, alpha=0.15, edgecolor=color, linewidth=0.6,
+                label="footprints (blue left, red right)" if i == 0 else None)
+    for xy, label, color, width in paths_drawn:
+        ax.plot(xy[:, 0], xy[:, 1], color=color, linewidth=width, label=label)
         ax.plot(xy[0, 0], xy[0, 1], "o", color=color, markersize=5)
         ax.plot(xy[-1, 0], xy[-1, 1], "s", color=color, markersize=5)
-    ax.set(xlabel="x [m]", ylabel="y [m]", title=f"Paths from above (o start, ■ end) - {title}")
-    ax.set_aspect("equal", adjustable="datalim")
+    if view.heading_yaw.size:
+        ax.quiver(view.heading_xy[:, 0], view.heading_xy[:, 1], np.cos(view.heading_yaw), np.sin(view.heading_yaw),
+                  color="tab:purple", angles="xy", scale_units="xy", scale=1 / HEADING_ARROW, width=0.003,
+                  label="robot heading (every 0.5 s)")
+    ax.set_xlim(mid[0] - half[0], mid[0] + half[0])
+    ax.set_ylim(mid[1] - half[1], mid[1] + half[1])
+    ax.set_aspect("equal", adjustable="box")
+    ax.set(xlabel="x [m]", ylabel="y [m]", title=f"Top view (o start, ■ end) - {title}")
     save(fig, ax, "paths_top.png")
     return paths
 

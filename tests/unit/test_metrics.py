@@ -145,6 +145,19 @@ def test_known_forces_give_known_rms_peak_and_work():
     assert force_stats(t, np.full_like(t, -10.0), np.full_like(t, 0.2)).work == pytest.approx(-20.0)
 
 
+def test_a_force_on_the_plane_counts_its_size_and_the_work_along_the_motion():
+    t = np.arange(0.0, 10.0 + DT / 2, DT)
+    # 3 N along x and 4 N along y: |F| = 5 N; on a body moving along y at 0.1 m/s it does 0.4 W
+    F = np.tile([3.0, 4.0], (t.size, 1))
+    v = np.tile([0.0, 0.1], (t.size, 1))
+    s = force_stats(t, F, v)
+    assert (s.rms, s.peak, s.work) == pytest.approx((5.0, 5.0, 4.0), rel=1e-9)
+    # a force turning with the body, always across its motion, does no work
+    th = 2 * np.pi * t / 10.0
+    across = force_stats(t, 2.0 * np.stack([-np.sin(th), np.cos(th)], 1), np.stack([np.cos(th), np.sin(th)], 1))
+    assert across.rms == pytest.approx(2.0) and across.work == pytest.approx(0.0, abs=1e-9)
+
+
 def test_level_spread_and_missing_ticks():
     t = np.arange(0.0, 4.0, 0.5)
     y = np.array([1.0, 1.0, 5.0, 1.0, 9.0, 9.0, 9.0, 2.0])
