@@ -44,10 +44,31 @@ class ActuatorCfg:
 
 @dataclass(frozen=True)
 class SoleCfg:
-    """The primitive box under each foot: the robot's only contact with the floor."""
+    """The primitive box under each foot: the robot's only contact with the floor.
+
+    Talos' foot (the URDF's `ankle_X_collision.stl`) is within 3 mm of the floor on a 0.208 x
+    0.124 m outline, x -0.110 to +0.099 m and y ±0.062 m in the sole frame. The box, 0.20 x 0.12 m
+    on the sole frame, has the same toe (to 1 mm), ends 1 cm short of the heel and 2 mm inside each
+    side: a support polygon no larger than the real one. It is also the walker's foot
+    (control/walk_config.py `foot_length`, `foot_width`).
+
+    `holds_yaw` makes the soles hold their yaw as rubber soles do (sim/scene.py
+    `sole_torsional_friction`): torsional friction (condim 4), and MuJoCo's noslip pass, which makes
+    friction hard inside its cone. Without the pass, soft contacts creep under any tangential load:
+    a standing robot under a twist 80 % of what its soles can hold turns by degrees in seconds and
+    keeps turning (tests/integration/test_sole_contact.py). It is off by default: with it, the 1-DoF
+    walker's in-process tests do not all pass (the stop's detection delay, one FSM cycle per motion
+    at 0.1 m/s, no fall at 0.4 m/s: tests/integration/test_closed_loop_inprocess.py and
+    test_gait_inprocess.py), nor with torsion alone (the FSM cycles); the walker is to be checked
+    with it before it becomes the default.
+    """
 
     size: tuple[float, float, float] = vec((0.20, 0.12, 0.02), gt=0.0, le=1.0, unit="m")  # length, width, thickness
     friction: float = num(1.0, gt=0.0, le=10.0, unit="-")  # sliding friction coefficient (floor uses the same)
+    holds_yaw: bool = flag(False)  # torsional friction and the noslip pass (above); False: condim 3, soft
+    # MuJoCo noslip iterations with `holds_yaw` (opt.noslip_iterations, for every contact: the
+    # soles', and a dropped beam's): 3 already stops the creep, 10 leaves a margin
+    noslip_iterations: int = integer(10, ge=1, le=1000, unit="-")
 
     def __post_init__(self) -> None:
         check(self)

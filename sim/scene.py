@@ -9,13 +9,14 @@ simulator applies their force to the beam's far handle (`sim.leader`).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
 from robot.description import RobotDescription, UrdfJoint, urdf_joints
-from sim.config import SimCfg
+from sim.config import SimCfg, SoleCfg
 from sim.posture import StandingPosture
 
 SIDES = ("left", "right")
@@ -48,6 +49,32 @@ class SceneIndex:
     sole_touch_adr: tuple[int, int]  # ... of the soles' normal loads (1) [N]
     sole_geoms: tuple[int, int]
     effort: np.ndarray  # [32] URDF effort limits [N·m]
+
+
+def rect_mean_radius(length: float, width: float) -> float:
+    """The mean distance [m] from the centre of a length x width [m] rectangle over its area.
+
+    With half-sides a, b and half-diagonal d, the integral of the distance over one quadrant is
+    (2abd + a³ ln((b + d) / a) + b³ ln((a + d) / b)) / 6, and the quadrant's area ab.
+    """
+    a, b = length / 2, width / 2
+    d = math.hypot(a, b)
+    return (2 * a * b * d + a**3 * math.log((b + d) / a) + b**3 * math.log((a + d) / b)) / (6 * a * b)
+
+
+def sole_torsional_friction(sole: SoleCfg) -> float:
+    """MuJoCo's torsional friction coefficient [m] of a sole's contact points: μ r_q.
+
+    A sole pressed uniformly onto the floor resists a twist about its centre up to μ N r_eff, r_eff
+    being the mean distance from the centre over its area (`rect_mean_radius`, 62 mm for 0.20 x
+    0.12 m). MuJoCo's box-on-plane contact has up to four points, at the sole's corners; their
+    sliding friction already resists a twist when the sole is flat, and no point resists one about
+    itself. Each point stands for a quarter of the sole, so each gets the torsional resistance of
+    a quarter about its own centre: μ r_q, r_q = r_eff(length/2, width/2) = r_eff / 2. It is what
+    holds the yaw of a sole rocking onto one corner or edge at a step's start and end.
+    """
+    sx, sy, _ = sole.size
+    return sole.friction * rect_mean_radius(sx / 2, sy / 2)
 
 
 def _posed_qpos(model: mujoco.MjModel, index: SceneIndex, posture: StandingPosture) -> np.ndarray:
@@ -106,7 +133,10 @@ def _robot_spec(description: RobotDescription, cfg: SimCfg, joints: tuple[UrdfJo
             type=mujoco.mjtGeom.mjGEOM_BOX,
             size=[sx / 2, sy / 2, sz / 2],
             pos=[0.0, 0.0, sz / 2],  # bottom face on the sole plane: feet at z = 0 stand on the floor
-            friction=[cfg.sole.friction, 0.005, 0.0001],
+            # holds_yaw: condim 4, sliding and torsional friction (rolling resistance is the box's
+            # own: its edges are where the centre of pressure can go); else condim 3, sliding only
+            condim=4 if cfg.sole.holds_yaw else 3,
+            friction=[cfg.sole.friction, sole_torsional_friction(cfg.sole) if cfg.sole.holds_yaw else 0.005, 0.0001],
             contype=0,
             conaffinity=_BODY_GROUP,
             group=3,
@@ -151,12 +181,13 @@ def _add_world(spec: mujoco.MjSpec, cfg: SimCfg) -> None:
     opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     opt.iterations = cfg.solver_iterations
+    opt.noslip_iterations = cfg.sole.noslip_iterations if cfg.sole.holds_yaw else 0
     opt.gravity = np.array([0.0, 0.0, -cfg.gravity])
     spec.worldbody.add_geom(
         name="floor",
         type=mujoco.mjtGeom.mjGEOM_PLANE,
         size=[0.0, 0.0, 0.05],
-        friction=[cfg.sole.friction, 0.005, 0.0001],
+        friction=[cfg.sole.friction, 0.005, 0.0001],  # a contact takes each coefficient's max
         contype=_FLOOR_GROUP,
         conaffinity=0,
     )
