@@ -14,8 +14,9 @@ import time
 
 import numpy as np
 
-from control.carry import CarryCfg, CarryController
-from sim import Simulator
+from control.carry import CarryCfg, CarryController, TickOutput
+from sim import Simulator, SimulatorState
+from tools.inprocess import closed_loop
 from tools.profiles import ProfileOpts, minjerk
 
 # a 1 m minimum-jerk move (peak 0.2 m/s) after 0.5 s
@@ -36,26 +37,20 @@ def bench_inprocess(sim_seconds: float = 10.0) -> dict:
     """
     sim = Simulator()
     info = sim.model_info()
-    state = sim.state()
-    cc = CarryController(CarryCfg(), info, state, sim.description.urdf_path, timer=time.perf_counter)
-    p_leader0 = np.array(info.leader_handle_pos)
+    cc = CarryController(CarryCfg(), info, sim.state(), sim.description.urdf_path, timer=time.perf_counter)
     n = round(sim_seconds / info.dt_control)
     step_ms = np.empty(n)
     work_ms = np.empty(n)
     ik_ms = np.empty(n)
+    k = 0
+
+    def observe(state: SimulatorState, out: TickOutput, step_s: float, work_s: float) -> None:
+        nonlocal k
+        step_ms[k], work_ms[k], ik_ms[k] = step_s * 1e3, work_s * 1e3, cc.walker.last_solve_ms
+        k += 1
+
     wall0 = time.perf_counter()
-    for k in range(n):
-        sim.set_leader_target(p_leader0 + np.array(LEADER.offset(state.t)))
-        t0 = time.perf_counter()
-        out = cc.step(state)
-        t1 = time.perf_counter()
-        worked = cc.do_pending_work()
-        step_ms[k] = (t1 - t0) * 1e3
-        work_ms[k] = (time.perf_counter() - t1) * 1e3 if worked else 0.0
-        ik_ms[k] = cc.walker.last_solve_ms
-        sim.apply_command(out.q_target)
-        sim.step_control()
-        state = sim.state()
+    state = closed_loop(sim, cc, LEADER, n, observe)
     wall = time.perf_counter() - wall0
     replans = work_ms[work_ms > 0.0]
     both = step_ms + work_ms

@@ -310,6 +310,13 @@ class _Names:
         return matches[0]
 
 
+def resolve(cfg: object, name: str, aliases: Mapping[str, str] | None = None) -> Leaf:
+    """The field that the update name `name` stands for in `cfg` (as `read` resolves it);
+    CfgError when it names no field or more than one."""
+    names = _Names(cfg, aliases)
+    return names.leaves[names.resolve(name)]
+
+
 def read(cfg: object, updates: Mapping[str, object], aliases: Mapping[str, str] | None = None) -> dict[str, Any]:
     """`updates` ({name: value}, values typed or as text) as {path: typed value} for `apply`.
 

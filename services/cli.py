@@ -41,6 +41,7 @@ COMMANDS: dict[str, Command] = {
     "replay": Command("tools.record", "republish a recording", add_args="add_replay_args", run="run_replay"),
     "report": Command("tools.report", "figures and metrics from a recording"),
     "experiment": Command("tools.experiment", "run the paper's experiment and write its report"),
+    "sweep": Command("tools.sweep.cli", "run many in-process trials over a grid or random search of settings"),
     "bench": Command("benchmarks.bench", "run the benchmarks; --json prints one JSON object"),
 }
 

@@ -1,0 +1,196 @@
+"""A sweep's results: the table, the best trials and the plots, from the ledger's rows.
+
+Written into the sweep's directory:
+
+- results.parquet: one row per trial (every parameter, every metric, status and reason), and
+  `effort_ratio_to_passive` where the sweep has passive trials to compare with;
+- best.csv: the best trials by the SPEC's objective, among those that finished standing;
+- tradeoff.png: the leader's effort (RMS force in motion) against how far the body trails the
+  hands (reach deviation RMS), one point per trial, its Pareto front drawn;
+- params.png: the objective against each parameter the SPEC varies.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tools.report import fmt
+from tools.sweep.spec import SweepSpec, resolve
+
+RESULTS = "results.parquet"
+BEST = "best.csv"
+N_BEST = 5
+
+
+def _number(x: Any) -> float | None:
+    return float(x) if isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) else None
+
+
+def with_passive_ratio(spec: SweepSpec, rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The rows, each with `effort_ratio_to_passive`: its leader RMS force over the mean of the
+    passive trials (mode passive, finished) that share its task and simulator settings (every
+    parameter outside the controller's); None where there is none."""
+    task_names = [n for n in spec.names if not resolve(n)[0].startswith("control.")]
+    mode_name = next((n for n in spec.names if resolve(n)[0] == "control.carry.mode"), None)
+    baseline: dict[tuple, list[float]] = defaultdict(list)
+
+    def key(r: dict[str, Any]) -> tuple:
+        return tuple(str(r.get(n)) for n in task_names)
+
+    if mode_name is not None:
+        for r in rows:
+            f = _number(r.get("leader_rms_N"))
+            if r.get(mode_name) == "passive" and r["status"] != "error" and f is not None:
+                baseline[key(r)].append(f)
+    out = []
+    for r in rows:
+        f, base = _number(r.get("leader_rms_N")), baseline.get(key(r))
+        ratio = f / float(np.mean(base)) if f is not None and base and np.mean(base) > 0 else None
+        out.append({**r, "effort_ratio_to_passive": ratio})
+    return out
+
+
+def best(spec: SweepSpec, rows: list[dict[str, Any]], n: int = N_BEST) -> list[dict[str, Any]]:
+    """The `n` best finished trials (status ok) by the objective."""
+    scored = [r for r in rows if r["status"] == "ok" and _number(r.get(spec.objective)) is not None]
+    return sorted(scored, key=lambda r: r[spec.objective], reverse=spec.maximize)[:n]
+
+
+def best_table(spec: SweepSpec, rows: list[dict[str, Any]]) -> str:
+    """The best trials as a printed table: trial, settings, objective and the main metrics."""
+    cols = ["trial", *[n for n, _ in spec.params], spec.objective, "leader_peak_N", "reach_rms_dev_m",
+            "delay_start_s", "cvp_fit_r"]
+    cols = list(dict.fromkeys(cols))
+    lines = [[c for c in cols]]
+    lines += [[fmt(r.get(c)) if not isinstance(r.get(c), str) else r[c] for c in cols] for r in rows]
+    widths = [max(len(line[i]) for line in lines) for i in range(len(cols))]
+    return "\n".join("  ".join(v.ljust(w) for v, w in zip(line, widths, strict=True)).rstrip() for line in lines)
+
+
+def write_table(rows: list[dict[str, Any]], path: Path) -> None:
+    """The rows as a Parquet table (list values, such as a vec setting, as lists)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    columns: dict[str, None] = {}
+    for r in rows:
+        columns.update(dict.fromkeys(r))
+    data = {c: [r.get(c) for r in rows] for c in columns}
+    tmp = path.with_suffix(".tmp")
+    pq.write_table(pa.table(data), tmp)
+    tmp.replace(path)
+
+
+def read_table(path: Path) -> list[dict[str, Any]]:
+    import pyarrow.parquet as pq
+
+    return pq.read_table(path).to_pylist()
+
+
+def write_best(spec: SweepSpec, rows: list[dict[str, Any]], path: Path) -> None:
+    import csv
+
+    cols = list(dict.fromkeys(["trial", *spec.names, spec.objective, *(rows[0] if rows else {})]))
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, cols, extrasaction="ignore")
+        w.writeheader()
+        w.writerows(rows)
+
+
+def pareto(points: np.ndarray) -> np.ndarray:
+    """Indices of the points that no other point beats on both coordinates (lower is better),
+    sorted along the first."""
+    order = np.lexsort((points[:, 1], points[:, 0]))
+    front, best_y = [], math.inf
+    for i in order:
+        if points[i, 1] < best_y:
+            front.append(i)
+            best_y = points[i, 1]
+    return np.array(front, dtype=int)
+
+
+def plots(spec: SweepSpec, rows: list[dict[str, Any]], out: Path) -> list[Path]:
+    """tradeoff.png and params.png; returns their paths."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    paths: list[Path] = []
+    done = [r for r in rows if r["status"] != "error"]
+    colour_by = next((n for n, d in spec.params if any(isinstance(v, str) for v in getattr(d, "values", ()))),
+                     None)
+    groups = sorted({str(r.get(colour_by)) for r in done}) if colour_by else [""]
+    colours = {g: plt.get_cmap("tab10")(i % 10) for i, g in enumerate(groups)}
+
+    fig, ax = plt.subplots(figsize=(8, 5.5))
+    pts = []
+    for g in groups:
+        for fell in (False, True):
+            sel = [r for r in done if (not colour_by or str(r.get(colour_by)) == g) and bool(r["fell"]) == fell
+                   and _number(r.get("reach_rms_dev_m")) is not None and _number(r.get("leader_rms_N")) is not None]
+            if not sel:
+                continue
+            x = [r["reach_rms_dev_m"] for r in sel]
+            y = [r["leader_rms_N"] for r in sel]
+            label = (f"{colour_by}={g}" if colour_by else "trials") + (" (fell)" if fell else "")
+            ax.scatter(x, y, color=colours[g], marker="x" if fell else "o", s=28, alpha=0.8, label=label)
+            if not fell:
+                pts += list(zip(x, y, strict=True))
+    if pts:
+        p = np.array(pts)
+        front = p[pareto(p)]
+        ax.plot(front[:, 0], front[:, 1], color="k", linewidth=1.0, linestyle="--", label="Pareto front (standing)")
+    ax.set(xlabel="body trailing the hands: reach deviation RMS [m]",
+           ylabel="leader's effort: force along x in motion, RMS [N]",
+           title=f"{spec.name}: effort vs tracking ({len(done)} trials)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+    fig.tight_layout()
+    paths.append(out / "tradeoff.png")
+    fig.savefig(paths[-1], dpi=120)
+    plt.close(fig)
+
+    names = [n for n, _ in spec.params]
+    if names:
+        cols = min(3, len(names))
+        nrows = math.ceil(len(names) / cols)
+        fig, axes = plt.subplots(nrows, cols, figsize=(4.5 * cols, 3.6 * nrows), squeeze=False)
+        rng = np.random.default_rng(0)  # the jitter of categorical values, the same every time
+        for ax, name in zip(axes.flat, names, strict=False):
+            values = [r.get(name) for r in done]
+            numeric = all(_number(v) is not None for v in values)
+            cats = sorted({str(v) for v in values})
+            for r, v in zip(done, values, strict=True):
+                score = _number(r.get(spec.objective))
+                if score is None:
+                    continue
+                at = _number(v) if numeric else cats.index(str(v)) + rng.uniform(-0.15, 0.15)
+                ax.scatter(at, score, color="tab:red" if r["fell"] else "tab:blue", marker="x" if r["fell"] else "o",
+                           s=20, alpha=0.7)
+            if not numeric:
+                ax.set_xticks(range(len(cats)), cats, rotation=20, fontsize=8)
+            ax.set(xlabel=name, ylabel=spec.objective)
+            ax.grid(alpha=0.3)
+        for ax in list(axes.flat)[len(names):]:
+            ax.axis("off")
+        fig.suptitle(f"{spec.name}: {spec.objective} against each parameter (red x: fell)")
+        fig.tight_layout()
+        paths.append(out / "params.png")
+        fig.savefig(paths[-1], dpi=120)
+        plt.close(fig)
+    return paths
+
+
+def write_all(spec: SweepSpec, rows: list[dict[str, Any]], out: Path) -> tuple[list[dict[str, Any]], list[Path]]:
+    """The table, best.csv and the plots; returns (the best rows, the files written)."""
+    rows = with_passive_ratio(spec, rows)
+    top = best(spec, rows)
+    write_table(rows, out / RESULTS)
+    write_best(spec, top, out / BEST)
+    return top, [out / RESULTS, out / BEST, *plots(spec, rows, out)]

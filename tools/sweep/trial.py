@@ -1,0 +1,143 @@
+"""One trial of a sweep, pure: its settings in, its row of metrics out.
+
+The simulator and the carrying controller run in this process (`tools.inprocess.closed_loop`,
+the loop `cocarry bench` times), led by the trial's scripted profile from tick 0 to the profile's
+end (or `until`, or the fall); the run is analysed by the report's own `tools.report.analyse`.
+The same trial (settings and seed) gives the same row, but for its wall time and speed.
+
+`row` never raises: a trial whose settings do not compose, or that raises anywhere, is a row
+whose `status` is ``error`` and whose `reason` says what was raised; one whose robot fell is a
+row with status ``fell``, its reason the time of the fall, and its metrics up to the fall.
+"""
+
+from __future__ import annotations
+
+import math
+import resource
+import time
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from control.carry import CarryController, TickOutput
+from protocol.messages import ControllerTelemetry
+from sim import Simulator, SimulatorState
+from tools import report as rp
+from tools.inprocess import closed_loop
+from tools.profiles import build_profile
+from tools.sweep.spec import METRICS, Trial, trial_cfg
+
+# Columns of every row besides the trial's parameters and METRICS.
+ID_COLUMNS = ("trial", "key", "seed", "status", "reason")
+# Metrics that differ between two runs of the same trial (the clock's, not the physics').
+TIMING = ("wall_s", "loop_rtf", "worker_rss_mb")
+
+
+@dataclass
+class _Collected:
+    """What a trial keeps of each tick for the analysis (the states' fields that `rp.run_of` reads)."""
+
+    states: list[SimulatorState] = field(default_factory=list)
+    tels: list[ControllerTelemetry] = field(default_factory=list)
+
+    def __call__(self, state: SimulatorState, out: TickOutput, step_s: float, work_s: float) -> None:
+        self.states.append(state)
+        self.tels.append(out.telemetry)
+
+
+class _Recording(_Collected):
+    """Collects, and writes every state and telemetry into an MCAP file as `cocarry record` would."""
+
+    RIG = "sweep"
+
+    def __init__(self, path: Path) -> None:
+        super().__init__()
+        from protocol.codec import encode
+        from protocol.keys import RigKeys
+        from services.simulator import state_message
+        from tools.record import McapSink
+
+        self._encode, self._state_message = encode, state_message
+        self._keys = RigKeys(self.RIG)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self._file = open(path, "wb")  # noqa: SIM115 - closed in close()
+        self._sink = McapSink(self._file, self.RIG)
+
+    def write_state(self, state: SimulatorState) -> None:
+        msg = self._state_message(state, leader_stamp=0.0, paused=False, lockstep=True)
+        key = self._keys.sim_state
+        self._sink.write(key, self._encode(msg), round(state.t * 1e9))
+
+    def __call__(self, state: SimulatorState, out: TickOutput, step_s: float, work_s: float) -> None:
+        super().__call__(state, out, step_s, work_s)
+        self.write_state(state)
+        key = self._keys.controller_telemetry
+        self._sink.write(key, self._encode(out.telemetry), round(out.telemetry.t * 1e9))
+
+    def close(self) -> None:
+        self._sink.close()
+        self._file.close()
+
+
+def metrics_of(m: dict[str, Any]) -> dict[str, Any]:
+    """The row's metrics from the report's (`rp.analyse`)."""
+    motion = m["leader_force_x"]["motion"] or {}
+    fit = m["cvp_fit_beam"] or {}
+    d = m["detection_delays_s"]
+    return {
+        "leader_rms_N": motion.get("rms"), "leader_peak_N": motion.get("peak"), "leader_work_J": motion.get("work"),
+        "leader_rms_whole_N": m["leader_force_x"]["whole"]["rms"],
+        "delay_start_s": d["start"], "delay_move_back_s": d["move_back"], "delay_stop_s": d["stop"],
+        "n_fsm_switches": m["n_fsm_switches"], "cvp_fit_r": fit.get("r"), "cvp_fit_rmse_mps": fit.get("rmse"),
+        "torque_p99": m["p99_torque_ratio"], "torque_peak": m["peak_torque_ratio"],
+        "reach_rms_dev_m": m["reach_m"]["rms_dev"], "reach_max_dev_m": m["reach_m"]["max_abs_dev"],
+        "fell": m["fell"], "fell_at_s": None if m["fell_at_s"] is None else m["fell_at_s"] - m["t_first_s"],
+    }
+
+
+def simulate(trial: Trial, record: Path | None = None) -> tuple[rp.Run, float]:
+    """Run the trial; returns the run (as a recording's) and the closed loop's wall seconds.
+    With `record`, every state and telemetry also goes into that MCAP file."""
+    cfg = trial_cfg(trial)
+    profile = build_profile(cfg.task.profile, cfg.task.lead)
+    duration = profile.duration if cfg.task.until is None else min(cfg.task.until, profile.duration)
+    sim = Simulator(cfg.sim)
+    info = sim.model_info()
+    cc = CarryController(cfg.control, info, sim.state(), sim.description.urdf_path)
+    keep = _Recording(record) if record is not None else _Collected()
+    try:
+        t0 = time.perf_counter()
+        last = closed_loop(sim, cc, profile, math.ceil(duration / info.dt_control - 1e-9), keep, stop_on_fall=True)
+        loop_s = time.perf_counter() - t0
+        keep.states.append(last)
+        if isinstance(keep, _Recording):
+            keep.write_state(last)
+    finally:
+        if isinstance(keep, _Recording):
+            keep.close()
+    name = str(record) if record is not None else f"trial {trial.id}"
+    return rp.run_of(name, keep.states, keep.tels, {}), loop_s
+
+
+def row(trial: Trial, record: Path | None = None) -> dict[str, Any]:
+    """The trial's row: ID_COLUMNS, its parameters (as the SPEC names them), then METRICS."""
+    out: dict[str, Any] = {"trial": trial.id, "key": trial.key(), "seed": trial.seed, "status": "ok", "reason": None}
+    out.update(trial.params)
+    metrics: dict[str, Any] = dict.fromkeys(METRICS)
+    wall0 = time.perf_counter()
+    try:
+        run, loop_s = simulate(trial, record)
+        metrics.update(metrics_of(rp.analyse(run)))
+        sim_s = float(run.s_t[-1] - run.s_t[0])
+        metrics["sim_s"], metrics["loop_rtf"] = sim_s, sim_s / loop_s if loop_s > 0 else None
+        if metrics["fell"]:
+            out["status"], out["reason"] = "fell", f"the robot fell at {metrics['fell_at_s']:.2f} s"
+    except Exception as exc:  # a trial that raises is a row, never a lost run
+        out["status"] = "error"
+        where = traceback.extract_tb(exc.__traceback__)[-1]
+        out["reason"] = f"{type(exc).__name__}: {exc} ({Path(where.filename).name}:{where.lineno})"
+    metrics["wall_s"] = time.perf_counter() - wall0
+    metrics["worker_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # [KiB] on Linux
+    out.update(metrics)
+    return out
