@@ -44,17 +44,20 @@ from tools.lead import LeadCfg
 from tools.profiles import ProfileOpts
 from tools.record import RecordCfg, ReplayCfg
 from tools.report import ReportCfg
+from tools.sweep.cli import SweepCfg
+from tools.sweep.spec import TrialCfg
 from tools.watch import WatchCfg
 from web_ui.app import UiCfg
 
 TOP = {"carry": CarryCfg(), "sim_service": SimServiceCfg(), "ui": UiCfg(), "up": UpCfg(), "record": RecordCfg(),
        "replay": ReplayCfg(), "watch": WatchCfg(), "report": ReportCfg(), "lead": LeadCfg(), "profile": ProfileOpts(),
-       "experiment": ExperimentCfg(), "controller_service": ControllerServiceCfg()}
+       "experiment": ExperimentCfg(), "controller_service": ControllerServiceCfg(), "sweep": SweepCfg(),
+       "sweep_trial": TrialCfg()}
 CASES = [pytest.param(top, leaf, id=f"{name}:{leaf.path}") for name, top in TOP.items() for leaf in leaves(top)]
 # the modules that define the project's Cfgs built on the mechanism
 CFG_MODULES = ("control.config", "control.walk_config", "control.carry", "control.safety", "sim.config",
                "services.simulator", "web_ui.app", "services.launcher", "tools.record", "tools.watch", "tools.report",
-               "tools.lead", "tools.experiment", "services.controller")
+               "tools.lead", "tools.experiment", "services.controller", "tools.sweep.cli", "tools.sweep.spec")
 
 
 def cfg_classes(obj: object) -> set[type]:

@@ -17,10 +17,8 @@ from pathlib import Path
 
 from cfg import Flag, add_flags, check, from_flags, integer
 from services.runtime import setup_logging
-from tools.sweep.runner import Outcome, run_sweep
+from tools.sweep.runner import SPEC_COPY, Outcome, run_sweep
 from tools.sweep.spec import SweepSpec, load_spec
-
-SPEC_COPY = "spec.yaml"  # the SPEC as the sweep in DIR last ran it (what --replay reads)
 
 
 @dataclass(frozen=True)
@@ -53,11 +51,11 @@ def add_args(parser: argparse.ArgumentParser) -> None:
     add_flags(parser, SweepCfg(), FLAGS)
 
 
-def _load(args: argparse.Namespace) -> tuple[SweepSpec, Path, str | None]:
-    """The SPEC, the sweep's directory and the SPEC's text (None when read from the directory)."""
+def _load(args: argparse.Namespace) -> tuple[SweepSpec, Path]:
+    """The SPEC and the sweep's directory."""
     if args.spec is not None:
         spec = load_spec(args.spec)
-        return spec, args.out or Path(f"sweep-{spec.name}"), args.spec.read_text()
+        return spec, args.out or Path(f"sweep-{spec.name}")
     if args.replay is None:
         raise ValueError("give a SPEC.yaml (or --replay ROW --out DIR)")
     if args.out is None:
@@ -65,7 +63,7 @@ def _load(args: argparse.Namespace) -> tuple[SweepSpec, Path, str | None]:
     copy = args.out / SPEC_COPY
     if not copy.is_file():
         raise ValueError(f"--out {args.out}: no {SPEC_COPY} there (not a sweep's directory)")
-    return load_spec(copy), args.out, None
+    return load_spec(copy), args.out
 
 
 def replay(spec: SweepSpec, out: Path, n: int) -> int:
@@ -112,19 +110,13 @@ def summary(outcome: Outcome) -> str:
 def run(args: argparse.Namespace) -> int:
     from tools.sweep import results
 
-    log = setup_logging("sweep")
+    setup_logging("sweep")
     cfg = from_flags(SweepCfg(), args, FLAGS)
     if args.ray is not None and not args.ray.strip():
         raise ValueError("--ray: give an address, or `local`")
-    spec, out, text = _load(args)
+    spec, out = _load(args)
     if args.replay is not None:
         return replay(spec, out, args.replay)
-    out.mkdir(parents=True, exist_ok=True)
-    copy = out / SPEC_COPY
-    if text is not None:
-        if copy.is_file() and copy.read_text() != text:
-            log.info("the SPEC differs from the one %s last ran: trials whose settings changed run again", out)
-        copy.write_text(text)
     outcome = run_sweep(spec, out, cfg.workers, cfg.limit or None, args.ray, progress=not args.no_progress)
     top, files = results.write_all(spec, outcome.rows, out)
     print(summary(outcome))

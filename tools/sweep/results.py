@@ -150,7 +150,8 @@ def plots(spec: SweepSpec, rows: list[dict[str, Any]], out: Path) -> list[Path]:
            ylabel="leader's effort: force along x in motion, RMS [N]",
            title=f"{spec.name}: effort vs tracking ({len(done)} trials)")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="best")
+    if pts:
+        ax.legend(fontsize=8, loc="best")
     fig.tight_layout()
     paths.append(out / "tradeoff.png")
     fig.savefig(paths[-1], dpi=120)

@@ -27,8 +27,10 @@ from tools.sweep.spec import SweepSpec, Trial
 from tools.sweep.trial import row
 
 LEDGER = "trials.jsonl"
+SPEC_COPY = "spec.yaml"  # the SPEC as the sweep in DIR last ran it (what --replay reads)
 # Ray's smallest object store is 75 MiB; a trial's settings and row are a few KiB.
 RAY_OBJECT_STORE_BYTES = 100 * 1024 * 1024
+log = logging.getLogger("cocarry.sweep")
 
 
 class Ledger:
@@ -143,6 +145,10 @@ def run_sweep(spec: SweepSpec, out: Path, workers: int = 0, limit: int | None = 
     on Ray, else on `workers` processes (0: one per core; 1: in this process). Ctrl-C stops it
     (the finished rows stay in the ledger; `interrupted` says so)."""
     out.mkdir(parents=True, exist_ok=True)
+    copy = out / SPEC_COPY
+    if copy.is_file() and copy.read_text() != spec.source:
+        log.info("the SPEC differs from the one %s last ran: trials whose settings changed run again", out)
+    copy.write_text(spec.source)
     ledger = Ledger(out / LEDGER)
     trials = spec.trials()
     pending = [t for t in trials if t.key() not in ledger.rows]

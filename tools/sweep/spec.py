@@ -28,6 +28,7 @@ short for its speed) is a trial that fails with that reason.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import itertools
 import json
@@ -150,6 +151,7 @@ class SweepSpec:
     params: tuple[tuple[str, Grid | Range], ...]
     objective: str
     maximize: bool
+    source: str = ""  # the SPEC's YAML text (what the sweep's directory keeps, for --replay)
 
     @property
     def names(self) -> list[str]:
@@ -308,7 +310,8 @@ def parse_spec(data: Any, source: str = "SPEC") -> SweepSpec:
     maximize = data.get("maximize", False)
     if not isinstance(maximize, bool):
         raise SpecError("maximize", "not true or false")
-    spec = SweepSpec(name, search, seed, repeats, n_trials, tuple(fixed), tuple(params), objective, maximize)
+    spec = SweepSpec(name, search, seed, repeats, n_trials, tuple(fixed), tuple(params), objective, maximize,
+                     yaml.safe_dump(dict(data), sort_keys=False))
     for trial in spec.trials()[:1]:  # the names and values compose (each was checked alone)
         read(TrialCfg(), {n: v for n, v in trial.params}, ALIASES)
     return spec
@@ -318,13 +321,14 @@ def load_spec(path: str | Path) -> SweepSpec:
     """Read and validate a SPEC file; SpecError (a ValueError) naming the file, the key and why."""
     p = Path(path)
     try:
-        data = yaml.safe_load(p.read_text())
+        text = p.read_text()
+        data = yaml.safe_load(text)
     except OSError as e:
         raise ValueError(f"{p}: {e.strerror or e}") from None
     except yaml.YAMLError as e:
         raise ValueError(f"{p}: not YAML: {e}") from None
     try:
-        return parse_spec(data, str(p))
+        return dataclasses.replace(parse_spec(data, str(p)), source=text)
     except SpecError as e:
         raise SpecError(f"{p}: {e.key}", str(e)[len(e.key) + 2:]) from None
 

@@ -1,0 +1,133 @@
+"""`cocarry sweep` on a 2 x 2 grid of short trials (the follower and the passive one under a 3 cm
+and a 6 cm push, 1.8 s each): it writes its table, an interrupted sweep resumes without running
+its finished trials again, a trial that raises is a row with its reason, the process pool and
+`--ray local` give the inline run's table (the trials are deterministic), and `--replay` records
+a trial whose recording's report gives its row.
+
+The bound on the leader's force: the leader's hand pulls the handle through its arm, F = K dx +
+D dv (`LeaderArmCfg`); a push of height A in a sin² pulse of duration T_p moves the hand at most
+A·π/T_p, so, the handle moving the same way, |F| <= K·A + D·A·π/T_p; and a higher push of the
+same duration stretches the arm more, so it costs the leader more.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+
+from services.cli import run_command
+from tools import report as rp
+from tools.profiles import ARM_PRESETS
+from tools.sweep import results, runner
+from tools.sweep.runner import LEDGER, Ledger, run_sweep
+from tools.sweep.spec import METRICS, parse_spec
+from tools.sweep.trial import TIMING, metrics_of
+
+HOLD_START, PUSH_T, HOLD_END = 0.5, 0.3, 1.0  # [s]
+PUSHES = (0.03, 0.06)  # [m]
+SPEC = parse_spec({
+    "name": "grid", "seed": 5,
+    "fixed": {"profile": "hit", "lead.hold_start": HOLD_START, "lead.push_time": PUSH_T, "lead.hold_end": HOLD_END},
+    "params": {"mode": ["follower", "passive"], "lead.distance": list(PUSHES)},
+})
+DURATION = HOLD_START + PUSH_T + HOLD_END
+DT = 0.005  # [s] a control tick
+
+
+def deterministic(rows: list[dict]) -> list[dict]:
+    return [{k: v for k, v in r.items() if k not in TIMING} for r in rows]
+
+
+@pytest.fixture(scope="module")
+def inline(tmp_path_factory) -> dict:
+    """The grid in this process, interrupted (Ctrl-C) as its third trial starts, then resumed."""
+    out = tmp_path_factory.mktemp("inline")
+    calls = []
+    real_row = runner.row
+
+    def interrupted_at_the_third(trial, record=None):
+        calls.append(trial.id)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return real_row(trial, record)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(runner, "row", interrupted_at_the_third)
+        first = run_sweep(SPEC, out, workers=1, progress=False)
+    before = dict(Ledger(out / LEDGER).rows)
+    resumed = run_sweep(SPEC, out, workers=1, progress=False)
+    results.write_all(SPEC, resumed.rows, out)
+    return {"out": out, "first": first, "before": before, "resumed": resumed}
+
+
+def test_the_grid_writes_its_table_with_every_parameter_and_metric(inline):
+    out = inline["out"]
+    table = results.read_table(out / results.RESULTS)
+    assert [r["trial"] for r in table] == [0, 1, 2, 3]
+    assert {(r["mode"], r["lead.distance"]) for r in table} == {(m, a) for m in ("follower", "passive")
+                                                                for a in PUSHES}
+    for column in ("profile", "lead.hold_start", "seed", "status", "reason", *METRICS, "effort_ratio_to_passive"):
+        assert column in table[0]
+    assert all(r["status"] == "ok" and not r["fell"] for r in table)
+    assert all(r["sim_s"] == pytest.approx(DURATION, abs=DT) for r in table)
+    K, D = ARM_PRESETS["normal"].stiffness, ARM_PRESETS["normal"].damping
+    for r in table:
+        A = r["lead.distance"]
+        assert 0 < r["leader_rms_N"] <= r["leader_peak_N"] <= K * A + D * A * math.pi / PUSH_T
+    for mode in ("follower", "passive"):
+        low, high = (next(r for r in table if r["mode"] == mode and r["lead.distance"] == a) for a in PUSHES)
+        assert high["leader_peak_N"] > low["leader_peak_N"]
+    # the passive trials are their own baseline
+    assert all(r["effort_ratio_to_passive"] == pytest.approx(1.0) for r in table if r["mode"] == "passive")
+    for name in ("tradeoff.png", "params.png", results.BEST):
+        assert (out / name).stat().st_size > 0
+
+
+def test_an_interrupted_sweep_resumes_without_running_its_finished_trials_again(inline):
+    first, before, resumed = inline["first"], inline["before"], inline["resumed"]
+    assert first.interrupted and first.ran == 2
+    assert len(before) == 2
+    assert (resumed.ran, resumed.skipped, resumed.interrupted) == (2, 2, False)
+    after = Ledger(inline["out"] / LEDGER).rows
+    for key, row in before.items():
+        assert after[key] == row  # the same row, wall time included: not run again
+    assert len((inline["out"] / LEDGER).read_text().splitlines()) == 4
+
+
+def test_a_trial_that_raises_is_a_row_with_its_reason(tmp_path: Path):
+    spec = parse_spec({"fixed": {"lead.distance": 0.05},  # too short for the paper's task at 0.15 m/s
+                       "params": {"profile": ["paper", f"csv:{tmp_path / 'missing.csv'}"]}})
+    outcome = run_sweep(spec, tmp_path / "out", workers=1, progress=False)
+    results.write_all(spec, outcome.rows, tmp_path / "out")
+    paper, csv = results.read_table(tmp_path / "out" / results.RESULTS)
+    assert paper["status"] == csv["status"] == "error"
+    assert "ValueError" in paper["reason"] and "too short" in paper["reason"]
+    assert "missing.csv" in csv["reason"]
+    assert paper["leader_rms_N"] is None
+
+
+def test_the_pool_and_ray_give_the_inline_table(inline, tmp_path: Path):
+    expected = deterministic(inline["resumed"].rows)
+    pool = run_sweep(SPEC, tmp_path / "pool", workers=2, progress=False)
+    assert deterministic(pool.rows) == expected
+    ray = run_sweep(SPEC, tmp_path / "ray", workers=2, ray_address="local", progress=False)
+    assert deterministic(ray.rows) == expected
+
+
+def test_replay_records_the_trial_and_its_report_gives_its_row(inline, capsys):
+    out = inline["out"]
+    assert run_command(["sweep", "--replay", "1", "--out", str(out)]) == 0
+    assert "gives trial 1's row" in capsys.readouterr().out
+    row = next(r for r in inline["resumed"].rows if r["trial"] == 1)
+    recorded = metrics_of(rp.analyse(rp.load_run(out / "replay" / "trial-1.mcap")))
+    assert recorded == {k: row[k] for k in recorded}
+
+
+def test_a_bad_spec_is_refused_by_the_command_naming_the_key(tmp_path: Path, capsys):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("params:\n  k_xy: {low: 80, high: 20, num: 3}\n")
+    assert run_command(["sweep", str(bad), "--out", str(tmp_path / "out")]) == 2
+    assert "params.k_xy: low (80) must be below high (20)" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()

@@ -1,0 +1,127 @@
+"""`cocarry sweep`'s SPEC: what it admits, what it refuses (naming the key and why), the trials
+it stands for; and the ledger that resumes a sweep, read back after a kill cut its last row."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from tools.profiles import ARM_PRESETS
+from tools.sweep.runner import Ledger
+from tools.sweep.spec import SpecError, load_spec, parse_spec, trial_cfg
+
+
+def refused(data: dict) -> SpecError:
+    with pytest.raises(SpecError) as info:
+        parse_spec(data, "s.yaml")
+    return info.value
+
+
+@pytest.mark.parametrize(("data", "key", "words"), [
+    ({"params": {"k_foo": [1]}}, "params.k_foo", "unknown parameter"),
+    ({"params": {"settle_time": [1]}}, "params.settle_time", "ambiguous"),
+    ({"params": {"k_xy": [40, "a"]}}, "params.k_xy[1]", "not a number"),
+    ({"params": {"k_xy": [-1]}}, "params.k_xy[0]", "out of range"),
+    ({"params": {"k_xy": {"low": 80, "high": 20, "num": 3}}}, "params.k_xy", "below high"),
+    ({"params": {"k_xy": {"low": 20, "high": 80}}}, "params.k_xy.num", "needs `num`"),
+    ({"params": {"k_xy": {"low": 0, "high": 80, "num": 2}}}, "params.k_xy.low", "out of range"),
+    ({"params": {"k_xy": {"low": 20, "high": 80, "num": 2, "step": 1}}}, "params.k_xy.step", "unknown key"),
+    ({"params": {"mode": {"low": 1, "high": 2, "num": 2}}}, "params.mode", "list of values"),
+    ({"params": {"mode": ["flying"]}}, "params.mode[0]", "one of follower"),
+    ({"params": {"k_xy": []}}, "params.k_xy", "empty"),
+    ({"params": {"k_xy": 40}}, "params.k_xy", "a list of values"),
+    ({"params": {"arm": ["stiff"], "leader.stiffness": [[500, 500, 500]]}}, "params.leader.stiffness", "arm"),
+    ({"params": {"noise.seed": [1, 2]}}, "params.noise.seed", "seed"),
+    ({"params": {"k_xy": [40], "admittance.k_xy": [30]}}, "params.admittance.k_xy", "same field"),
+    ({"fixed": {"k_xy": 40}, "params": {"k_xy": [30]}}, "params.k_xy", "same field"),
+    ({"fixed": {"profile": 3}, "params": {"k_xy": [30]}}, "fixed.profile", "not text"),
+    ({"params": {"k_xy": [40]}, "bogus": 1}, "bogus", "unknown key"),
+    ({"params": {"k_xy": [40]}, "search": "bayes"}, "search", "grid or random"),
+    ({"params": {"k_xy": [40]}, "seed": -1}, "seed", "integer >= 0"),
+    ({"params": {"k_xy": [40]}, "trials": 5}, "trials", "random search"),
+    ({"search": "random", "params": {"k_xy": [40]}}, "trials", "integer >= 1"),
+    ({"search": "random", "trials": 3, "params": {"k_xy": {"low": 20, "high": 80, "num": 3}}},
+     "params.k_xy.num", "only a grid"),
+    ({"params": {"k_xy": [40]}, "objective": "speed"}, "objective", "unknown metric"),
+    ({}, "params", "nothing to sweep"),
+])
+def test_a_bad_spec_is_refused_naming_the_key_and_why(data, key, words):
+    err = refused(data)
+    assert err.key == key
+    assert words in str(err)
+
+
+def test_a_grid_is_every_combination_each_with_its_own_seed():
+    spec = parse_spec({"seed": 7, "repeats": 2, "fixed": {"profile": "hit"},
+                       "params": {"mode": ["follower", "passive"], "k_xy": {"low": 20, "high": 80, "num": 3}}})
+    trials = spec.trials()
+    assert len(trials) == 2 * 3 * 2
+    assert [t.seed for t in trials] == [7 + i for i in range(12)]
+    combos = {(t.settings["mode"], t.settings["k_xy"]) for t in trials}
+    assert combos == {(m, k) for m in ("follower", "passive") for k in (20.0, 50.0, 80.0)}
+    assert all(t.settings["profile"] == "hit" for t in trials)
+    assert len({t.key() for t in trials}) == len(trials)
+
+
+def test_a_random_search_draws_within_its_ranges_and_the_same_spec_draws_the_same():
+    data = {"search": "random", "trials": 50, "seed": 3,
+            "params": {"k_xy": {"low": 20, "high": 80, "log": True}, "walk.planned_steps": {"low": 3, "high": 8},
+                       "arm": list(ARM_PRESETS)}}
+    a, b = parse_spec(data).trials(), parse_spec(data).trials()
+    assert a == b
+    assert all(20 <= t.settings["k_xy"] <= 80 for t in a)
+    assert all(isinstance(t.settings["walk.planned_steps"], int) and 3 <= t.settings["walk.planned_steps"] <= 8
+               for t in a)
+    assert {t.settings["arm"] for t in a} == set(ARM_PRESETS)
+
+
+def test_a_trial_gets_its_settings_its_arm_preset_and_its_seed():
+    spec = parse_spec({"seed": 11, "params": {"T": [1.5], "arm": ["stiff"], "beam.mass": [3.0],
+                                              "walk.k_c": [0.5], "lead.speed": [0.2]}})
+    (trial,) = spec.trials()
+    cfg = trial_cfg(trial)
+    assert cfg.control.controller.follower.T == 1.5
+    assert cfg.control.walk.k_c == 0.5
+    assert cfg.sim.beam.mass == 3.0
+    assert cfg.sim.leader.stiffness == (ARM_PRESETS["stiff"].stiffness,) * 3
+    assert cfg.sim.leader.damping == (ARM_PRESETS["stiff"].damping,) * 3
+    assert cfg.sim.noise.seed == 11
+    assert cfg.task.lead.speed == 0.2
+
+
+def test_settings_that_do_not_compose_fail_the_trial_not_the_spec():
+    (trial,) = parse_spec({"params": {"dt_physics": [0.003]}}).trials()  # 5 ms is no multiple of 3 ms
+    with pytest.raises(ValueError, match="dt_control"):
+        trial_cfg(trial)
+
+
+def test_load_spec_names_the_file(tmp_path: Path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("params:\n  k_xy: [40, oops]\n")
+    with pytest.raises(SpecError, match=r"bad\.yaml: params\.k_xy\[1\]: .*not a number"):
+        load_spec(bad)
+    bad.write_text("params: [\n")
+    with pytest.raises(ValueError, match="not YAML"):
+        load_spec(bad)
+
+
+@given(st.dictionaries(st.text(max_size=12), st.one_of(st.none(), st.integers(), st.text(max_size=8),
+                                                         st.lists(st.integers(), max_size=3)), max_size=4))
+def test_any_params_mapping_is_either_a_spec_or_a_spec_error(params):
+    try:
+        parse_spec({"params": params})
+    except SpecError as e:
+        assert str(e).startswith(e.key)
+
+
+def test_the_ledger_drops_a_row_cut_short_by_a_kill_and_appends_after_it(tmp_path: Path):
+    path = tmp_path / "trials.jsonl"
+    path.write_text(json.dumps({"key": "a", "status": "ok"}) + "\n" + '{"key": "b", "sta')
+    ledger = Ledger(path)
+    assert set(ledger.rows) == {"a"}
+    ledger.append({"key": "c", "status": "fell"})
+    assert set(Ledger(path).rows) == {"a", "c"}
