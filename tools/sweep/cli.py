@@ -11,7 +11,9 @@ DIR/replay/trial-ROW.mcap, which `cocarry report` and Foxglove open, and its rep
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -103,8 +105,20 @@ def summary(outcome: Outcome) -> str:
         text += (f"; this run: {outcome.ran} in {outcome.wall_s:.1f} s "
                  f"({outcome.sim_s / outcome.wall_s:.1f} simulated s per wall s)")
     if outcome.skipped:
-        text += f"; {outcome.skipped} were done before"
+        text += f"; done before: {outcome.skipped}"
     return text
+
+
+def _interrupt_on_signals() -> None:
+    """SIGINT and SIGTERM interrupt the sweep (KeyboardInterrupt in the main thread), which then
+    writes what is done, even when started with SIGINT ignored (in the background of a script)."""
+
+    def interrupt(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt(signal.Signals(signum).name)
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, interrupt)
+        signal.signal(signal.SIGTERM, interrupt)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -117,6 +131,7 @@ def run(args: argparse.Namespace) -> int:
     spec, out = _load(args)
     if args.replay is not None:
         return replay(spec, out, args.replay)
+    _interrupt_on_signals()
     outcome = run_sweep(spec, out, cfg.workers, cfg.limit or None, args.ray, progress=not args.no_progress)
     top, files = results.write_all(spec, outcome.rows, out)
     print(summary(outcome))
