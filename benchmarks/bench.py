@@ -430,12 +430,21 @@ def bench_ui() -> dict:
     return measure()
 
 
+def bench_sweep() -> dict:
+    """`cocarry sweep`: one trial beside the in-process loop, the pool's scaling over the cores,
+    Ray beside the pool, a worker's memory (`benchmarks.sweep`)."""
+    from benchmarks.sweep import bench_sweep as measure
+
+    return measure()
+
+
 SECTIONS: dict[str, Callable[[], dict]] = {
     "protocol": bench_protocol,
     "sim": bench_sim,
     "closedloop": bench_closed_loop,
     "realtime": bench_realtime,
     "ui": bench_ui,
+    "sweep": bench_sweep,
 }
 
 GOALS: list[Goal] = [
@@ -447,6 +456,10 @@ GOALS: list[Goal] = [
     Goal("lockstep >= 0.6 of in-process", lambda r: r["lockstep_to_inprocess_ratio"] >= 0.6),
     Goal("UI drag to sim p95 < 80 ms", lambda r: r["ui_drag_to_sim_ms_p95"] < 80.0),
     Goal("no command gap > 50 ms beside a busy core", lambda r: r["command_gaps_per_min"] == 0),
+    Goal("sweep trial >= 0.9 of the in-process loop", lambda r: r["sweep_trial_to_inprocess_ratio"] >= 0.9),
+    Goal("sweep scaling efficiency >= 0.8", lambda r: r["sweep_scaling_efficiency"] >= 0.8),
+    Goal("sweep on Ray >= 0.9 of the pool", lambda r: r["sweep_ray_to_pool_ratio"] >= 0.9),
+    Goal("sweep worker RSS <= 300 MB", lambda r: r["sweep_worker_rss_mb"] <= 300),
 ]
 
 

@@ -20,7 +20,6 @@ import argparse
 import dataclasses
 import json
 from collections import Counter
-from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -104,14 +103,9 @@ def load_run(path: str | Path) -> Run:
         raise ValueError(f"{path}: no sim/state in the recording")
     if not tels:
         raise ValueError(f"{path}: no controller/telemetry in the recording")
-    return run_of(path, _after_last_reset(states), _after_last_reset(tels), dict(counts))
+    states, tels = _after_last_reset(states), _after_last_reset(tels)
 
-
-def run_of(path: str | Path, states: Sequence[Any], tels: Sequence[Any], counts: dict[str, int]) -> Run:
-    """A `Run` from states (sim/state's fields: `SimState`, `sim.SimulatorState`) and telemetry
-    (`ControllerTelemetry`) in tick order: a recording's, or an in-process run's (`cocarry sweep`)."""
-
-    def col(ms: Sequence[Any], name: str) -> np.ndarray:
+    def col(ms: list[Any], name: str) -> np.ndarray:
         return np.array([getattr(m, name) for m in ms], dtype=float)
 
     return Run(
@@ -125,7 +119,7 @@ def run_of(path: str | Path, states: Sequence[Any], tels: Sequence[Any], counts:
         mode=[m.mode for m in tels], fsm=[m.fsm for m in tels],
         x=col(tels, "x"), x_d=col(tels, "x_d"), x_0=col(tels, "x_0"), X=col(tels, "X"), xdot=col(tels, "xdot"),
         v_d=col(tels, "v_d"), V=col(tels, "V"), F=col(tels, "F"), F_passive=col(tels, "F_passive"),
-        hands_pos=col(tels, "hands_pos"), counts=counts,
+        hands_pos=col(tels, "hands_pos"), counts=dict(counts),
     )
 
 

@@ -104,6 +104,8 @@ def summary(outcome: Outcome) -> str:
     if outcome.ran:
         text += (f"; this run: {outcome.ran} in {outcome.wall_s:.1f} s "
                  f"({outcome.sim_s / outcome.wall_s:.1f} simulated s per wall s)")
+        if outcome.startup_s:
+            text += f" after {outcome.startup_s:.1f} s joining the Ray cluster"
     if outcome.skipped:
         text += f"; done before: {outcome.skipped}"
     return text

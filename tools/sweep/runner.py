@@ -31,6 +31,10 @@ SPEC_COPY = "spec.yaml"  # the SPEC as the sweep in DIR last ran it (what --repl
 # Ray's smallest object store is 75 MiB; a trial's settings and row are a few KiB.
 RAY_OBJECT_STORE_BYTES = 100 * 1024 * 1024
 log = logging.getLogger("cocarry.sweep")
+# A worker is replaced after this many trials: each trial's controller builds a placo
+# HumanoidRobot, and placo keeps about 2.5 MiB of each after it is gone; a fresh worker costs
+# its imports (1-2 s) once per this many trials.
+RECYCLE_TRIALS = 8
 
 
 class Ledger:
@@ -76,16 +80,30 @@ def run_inline(trials: list[Trial]) -> Iterator[dict[str, Any]]:
         yield row(t)
 
 
+# One thread per worker for the numeric libraries, as Ray gives its workers: the workers fill the
+# cores already (a setting of the environment wins).
+WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
 def run_pool(trials: list[Trial], workers: int) -> Iterator[dict[str, Any]]:
     """The trials on `workers` processes, started with "spawn" (MuJoCo's and placo's state is
-    not forked), each trial's row as it finishes."""
-    pool = multiprocessing.get_context("spawn").Pool(workers, initializer=_ignore_sigint)
+    not forked) with `WORKER_ENV`, each trial's row as it finishes."""
+    saved = {k: os.environ.get(k) for k in WORKER_ENV}
+    for k, v in WORKER_ENV.items():
+        os.environ.setdefault(k, v)
+    pool = multiprocessing.get_context("spawn").Pool(workers, initializer=_ignore_sigint,
+                                                     maxtasksperchild=RECYCLE_TRIALS)
     try:
         yield from pool.imap_unordered(row, trials, chunksize=1)
         pool.close()
         pool.join()
     finally:
         pool.terminate()
+        for k, old in saved.items():
+            if old is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = old
 
 
 def ray_init(address: str, workers: int) -> None:
@@ -101,14 +119,14 @@ def ray_init(address: str, workers: int) -> None:
         ray.init(address=address, log_to_driver=False, logging_level=logging.ERROR)
 
 
-def run_ray(trials: list[Trial], address: str, workers: int) -> Iterator[dict[str, Any]]:
-    """The trials as Ray tasks of one CPU each (the cluster's nodes need cocarry installed)."""
+def run_ray(trials: list[Trial]) -> Iterator[dict[str, Any]]:
+    """The trials as Ray tasks of one CPU each on the cluster `ray_init` joined (its nodes need
+    cocarry installed); leaves the cluster at the end."""
     import ray
 
-    ray_init(address, workers)
     pending: list[Any] = []
     try:
-        remote = ray.remote(num_cpus=1)(row)
+        remote = ray.remote(num_cpus=1, max_calls=RECYCLE_TRIALS)(row)
         pending = [remote.remote(t) for t in trials]
         while pending:
             done, pending = ray.wait(pending, num_returns=1)
@@ -127,7 +145,8 @@ class Outcome:
     total: int  # trials in the SPEC
     ran: int  # trials run this time
     skipped: int  # trials already in the ledger
-    wall_s: float  # of this run's trials
+    wall_s: float  # of this run's trials, from their submission to the last one's end
+    startup_s: float  # joining or starting the Ray cluster before that (0 without Ray)
     sim_s: float  # simulated seconds of this run's trials
     interrupted: bool
 
@@ -140,10 +159,10 @@ def _progress(total: int, initial: int, name: str, show: bool):
 
 
 def run_sweep(spec: SweepSpec, out: Path, workers: int = 0, limit: int | None = None,
-              ray_address: str | None = None, progress: bool = True) -> Outcome:
+              ray_address: str | None = None, progress: bool = True, pool: bool | None = None) -> Outcome:
     """Run the SPEC's trials not yet in DIR's ledger (at most `limit` of them): with `ray_address`
-    on Ray, else on `workers` processes (0: one per core; 1: in this process). Ctrl-C stops it
-    (the finished rows stay in the ledger; `interrupted` says so)."""
+    on Ray, else on `workers` processes (0: one per core; 1: in this process unless `pool`).
+    Ctrl-C stops it (the finished rows stay in the ledger; `interrupted` says so)."""
     out.mkdir(parents=True, exist_ok=True)
     copy = out / SPEC_COPY
     if copy.is_file() and copy.read_text() != spec.source:
@@ -159,11 +178,15 @@ def run_sweep(spec: SweepSpec, out: Path, workers: int = 0, limit: int | None = 
     workers = min(workers, max(1, len(pending)))
     counts: Counter[str] = Counter(r["status"] for k, r in ledger.rows.items() if k in {t.key() for t in trials})
     runs: Iterable[dict[str, Any]]
+    startup = 0.0
     if not pending:
         runs = ()
     elif ray_address is not None:
-        runs = run_ray(pending, ray_address, workers)
-    elif workers == 1:
+        t0 = time.perf_counter()
+        ray_init(ray_address, workers)
+        startup = time.perf_counter() - t0
+        runs = run_ray(pending)
+    elif workers == 1 and not pool:
         runs = run_inline(pending)
     else:
         runs = run_pool(pending, workers)
@@ -187,4 +210,4 @@ def run_sweep(spec: SweepSpec, out: Path, workers: int = 0, limit: int | None = 
                 close()
     wall = time.perf_counter() - t0
     rows = [ledger.rows[t.key()] for t in trials if t.key() in ledger.rows]
-    return Outcome(rows, len(trials), ran, skipped, wall, sim_s, interrupted)
+    return Outcome(rows, len(trials), ran, skipped, wall, startup, sim_s, interrupted)

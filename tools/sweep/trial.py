@@ -16,12 +16,12 @@ import math
 import resource
 import time
 import traceback
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from control.carry import CarryController, TickOutput
-from protocol.messages import ControllerTelemetry
 from sim import Simulator, SimulatorState
 from tools import report as rp
 from tools.inprocess import closed_loop
@@ -30,20 +30,61 @@ from tools.sweep.spec import METRICS, Trial, trial_cfg
 
 # Columns of every row besides the trial's parameters and METRICS.
 ID_COLUMNS = ("trial", "key", "seed", "status", "reason")
+# the telemetry's numbers that the analysis reads (`rp.Run`), besides t and tick
+_TELEMETRY_SCALARS = ("x", "x_d", "x_0", "X", "xdot", "v_d", "V", "F", "F_passive")
 # Metrics that differ between two runs of the same trial (the clock's, not the physics').
-TIMING = ("wall_s", "loop_rtf", "worker_rss_mb")
+TIMING = ("wall_s", "loop_rtf", "worker_rss_mb", "t_start_unix_s", "t_end_unix_s")
 
 
-@dataclass
 class _Collected:
-    """What a trial keeps of each tick for the analysis (the states' fields that `rp.run_of` reads)."""
+    """What a trial keeps of each tick for the analysis, the fields of `rp.Run`, written into
+    arrays made once: a trial holds no object per tick (the garbage collector's work, and the
+    worker's memory, would grow with the trial)."""
 
-    states: list[SimulatorState] = field(default_factory=list)
-    tels: list[ControllerTelemetry] = field(default_factory=list)
+    def __init__(self, n_ticks: int) -> None:
+        n = n_ticks + 1  # the states answered, and the last one
+        self.n_states = self.n_tels = 0
+        self.s = {name: np.zeros(n) for name in ("t", "tick", "peak_torque_ratio", "p99_torque_ratio")}
+        self.s3 = {name: np.zeros((n, 3)) for name in ("base_pos", "beam_pos", "leader_force", "leader_target")}
+        self.beam_vel = np.zeros((n, 6))
+        self.flags = {name: np.zeros(n, dtype=bool) for name in ("leader_active", "fallen")}
+        self.c = {name: np.zeros(n_ticks) for name in ("t", "tick", *_TELEMETRY_SCALARS)}
+        self.hands_pos = np.zeros((n_ticks, 3))
+        self.mode: list[str] = []
+        self.fsm: list[str] = []
+
+    def add_state(self, s: SimulatorState) -> None:
+        k = self.n_states
+        for name, a in self.s.items():
+            a[k] = getattr(s, name)
+        for name, v in self.s3.items():
+            v[k] = getattr(s, name)
+        self.beam_vel[k] = s.beam_vel
+        for name, b in self.flags.items():
+            b[k] = getattr(s, name)
+        self.n_states = k + 1
 
     def __call__(self, state: SimulatorState, out: TickOutput, step_s: float, work_s: float) -> None:
-        self.states.append(state)
-        self.tels.append(out.telemetry)
+        self.add_state(state)
+        tel, k = out.telemetry, self.n_tels
+        for name, a in self.c.items():
+            a[k] = getattr(tel, name)
+        self.hands_pos[k] = tel.hands_pos
+        self.mode.append(tel.mode)
+        self.fsm.append(tel.fsm)
+        self.n_tels = k + 1
+
+    def run(self, name: str) -> rp.Run:
+        """What was kept, as a recording's run."""
+        ns, nc = self.n_states, self.n_tels
+        s3 = {name: a[:ns] for name, a in self.s3.items()}
+        c = {name: a[:nc] for name, a in self.c.items() if name not in ("t", "tick")}
+        return rp.Run(path=name, s_t=self.s["t"][:ns], s_tick=self.s["tick"][:ns].astype(np.int64),
+                      beam_vel=self.beam_vel[:ns], leader_active=self.flags["leader_active"][:ns],
+                      fallen=self.flags["fallen"][:ns], peak_torque_ratio=self.s["peak_torque_ratio"][:ns],
+                      p99_torque_ratio=self.s["p99_torque_ratio"][:ns], c_t=self.c["t"][:nc],
+                      c_tick=self.c["tick"][:nc].astype(np.int64), mode=self.mode, fsm=self.fsm,
+                      hands_pos=self.hands_pos[:nc], counts={}, **s3, **c)
 
 
 class _Recording(_Collected):
@@ -51,8 +92,8 @@ class _Recording(_Collected):
 
     RIG = "sweep"
 
-    def __init__(self, path: Path) -> None:
-        super().__init__()
+    def __init__(self, n_ticks: int, path: Path) -> None:
+        super().__init__(n_ticks)
         from protocol.codec import encode
         from protocol.keys import RigKeys
         from services.simulator import state_message
@@ -64,14 +105,14 @@ class _Recording(_Collected):
         self._file = open(path, "wb")  # noqa: SIM115 - closed in close()
         self._sink = McapSink(self._file, self.RIG)
 
-    def write_state(self, state: SimulatorState) -> None:
+    def add_state(self, state: SimulatorState) -> None:
+        super().add_state(state)
         msg = self._state_message(state, leader_stamp=0.0, paused=False, lockstep=True)
         key = self._keys.sim_state
         self._sink.write(key, self._encode(msg), round(state.t * 1e9))
 
     def __call__(self, state: SimulatorState, out: TickOutput, step_s: float, work_s: float) -> None:
         super().__call__(state, out, step_s, work_s)
-        self.write_state(state)
         key = self._keys.controller_telemetry
         self._sink.write(key, self._encode(out.telemetry), round(out.telemetry.t * 1e9))
 
@@ -105,19 +146,17 @@ def simulate(trial: Trial, record: Path | None = None) -> tuple[rp.Run, float]:
     sim = Simulator(cfg.sim)
     info = sim.model_info()
     cc = CarryController(cfg.control, info, sim.state(), sim.description.urdf_path)
-    keep = _Recording(record) if record is not None else _Collected()
+    n_ticks = math.ceil(duration / info.dt_control - 1e-9)
+    keep = _Recording(n_ticks, record) if record is not None else _Collected(n_ticks)
     try:
         t0 = time.perf_counter()
-        last = closed_loop(sim, cc, profile, math.ceil(duration / info.dt_control - 1e-9), keep, stop_on_fall=True)
+        last = closed_loop(sim, cc, profile, n_ticks, keep, stop_on_fall=True)
         loop_s = time.perf_counter() - t0
-        keep.states.append(last)
-        if isinstance(keep, _Recording):
-            keep.write_state(last)
+        keep.add_state(last)
     finally:
         if isinstance(keep, _Recording):
             keep.close()
-    name = str(record) if record is not None else f"trial {trial.id}"
-    return rp.run_of(name, keep.states, keep.tels, {}), loop_s
+    return keep.run(str(record) if record is not None else f"trial {trial.id}"), loop_s
 
 
 def row(trial: Trial, record: Path | None = None) -> dict[str, Any]:
@@ -125,6 +164,7 @@ def row(trial: Trial, record: Path | None = None) -> dict[str, Any]:
     out: dict[str, Any] = {"trial": trial.id, "key": trial.key(), "seed": trial.seed, "status": "ok", "reason": None}
     out.update(trial.params)
     metrics: dict[str, Any] = dict.fromkeys(METRICS)
+    t_start = time.time()
     wall0 = time.perf_counter()
     try:
         run, loop_s = simulate(trial, record)
@@ -139,5 +179,6 @@ def row(trial: Trial, record: Path | None = None) -> dict[str, Any]:
         out["reason"] = f"{type(exc).__name__}: {exc} ({Path(where.filename).name}:{where.lineno})"
     metrics["wall_s"] = time.perf_counter() - wall0
     metrics["worker_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # [KiB] on Linux
+    metrics["t_start_unix_s"], metrics["t_end_unix_s"] = t_start, time.time()
     out.update(metrics)
     return out
