@@ -125,3 +125,32 @@ def test_the_ledger_drops_a_row_cut_short_by_a_kill_and_appends_after_it(tmp_pat
     assert set(ledger.rows) == {"a"}
     ledger.append({"key": "c", "status": "fell"})
     assert set(Ledger(path).rows) == {"a", "c"}
+
+
+def test_a_baseline_runs_once_per_task_and_simulator_combination_with_its_controller_settings():
+    spec = parse_spec({"fixed": {"mode": "follower", "lead.short": True},
+                       "params": {"T": [0.5, 1.0], "profile": ["paper", "hit"], "arm": ["relaxed", "stiff"]},
+                       "baseline": {"mode": "passive"}})
+    trials = spec.trials()
+    main, base = trials[:8], trials[8:]
+    assert all(t.settings["mode"] == "follower" for t in main)
+    assert len(base) == 4 and all(t.settings["mode"] == "passive" and "T" not in t.settings for t in base)
+    assert {(t.settings["profile"], t.settings["arm"]) for t in base} == {
+        (p, a) for p in ("paper", "hit") for a in ("relaxed", "stiff")}
+    assert all(t.settings["lead.short"] for t in base)
+    assert [t.id for t in trials] == list(range(12)) and len({t.seed for t in trials}) == 12
+
+
+def test_a_baseline_sets_controller_settings_only():
+    err = refused({"params": {"k_xy": [40, 60]}, "baseline": {"arm": "stiff"}})
+    assert err.key == "baseline.arm" and "controller settings only" in str(err)
+
+
+def test_the_example_spec_tunes_the_follower_against_the_passive_one():
+    spec = load_spec(Path(__file__).resolve().parents[2] / "examples" / "sweep_effort.yaml")
+    trials = spec.trials()
+    passive = [t for t in trials if t.settings["mode"] == "passive"]
+    assert {t.settings["arm"] for t in trials} == set(ARM_PRESETS)
+    assert {t.settings["profile"] for t in trials} == {"paper", "trapezoid", "minjerk", "hit"}
+    assert len(passive) == 4 * len(ARM_PRESETS)
+    assert spec.objective == "effort_ratio_to_passive"

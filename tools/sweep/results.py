@@ -123,8 +123,9 @@ def plots(spec: SweepSpec, rows: list[dict[str, Any]], out: Path) -> list[Path]:
 
     paths: list[Path] = []
     done = [r for r in rows if r["status"] != "error"]
-    colour_by = next((n for n, d in spec.params if any(isinstance(v, str) for v in getattr(d, "values", ()))),
-                     None)
+    mode_name = next((n for n in spec.names if resolve(n)[0] == "control.carry.mode"), None)
+    colour_by = mode_name if spec.baseline or any(n == mode_name for n, _ in spec.params) else next(
+        (n for n, d in spec.params if any(isinstance(v, str) for v in getattr(d, "values", ()))), None)
     groups = sorted({str(r.get(colour_by)) for r in done}) if colour_by else [""]
     colours = {g: plt.get_cmap("tab10")(i % 10) for i, g in enumerate(groups)}
 
@@ -164,16 +165,22 @@ def plots(spec: SweepSpec, rows: list[dict[str, Any]], out: Path) -> list[Path]:
         fig, axes = plt.subplots(nrows, cols, figsize=(4.5 * cols, 3.6 * nrows), squeeze=False)
         rng = np.random.default_rng(0)  # the jitter of categorical values, the same every time
         for ax, name in zip(axes.flat, names, strict=False):
-            values = [r.get(name) for r in done]
+            own = [r for r in done if r.get(name) is not None]  # a baseline trial has no controller setting
+            values = [r.get(name) for r in own]
             numeric = all(_number(v) is not None for v in values)
             cats = sorted({str(v) for v in values})
-            for r, v in zip(done, values, strict=True):
+            for r, v in zip(own, values, strict=True):
                 score = _number(r.get(spec.objective))
                 if score is None:
                     continue
                 at = _number(v) if numeric else cats.index(str(v)) + rng.uniform(-0.15, 0.15)
                 ax.scatter(at, score, color="tab:red" if r["fell"] else "tab:blue", marker="x" if r["fell"] else "o",
                            s=20, alpha=0.7)
+            base = [b for r in done if r.get(name) is None and (b := _number(r.get(spec.objective))) is not None]
+            if base:
+                ax.axhline(float(np.median(base)), color="0.4", linestyle="--", linewidth=1.0,
+                           label=f"baseline trials, median ({len(base)})")
+                ax.legend(fontsize=7, loc="best")
             if not numeric:
                 ax.set_xticks(range(len(cats)), cats, rotation=20, fontsize=8)
             ax.set(xlabel=name, ylabel=spec.objective)

@@ -19,6 +19,8 @@ The SPEC (YAML)::
       mode: [follower, passive]         # a list: these values
       k_xy: {low: 20, high: 80, num: 3} # grid: num values from low to high (log: true for a log grid)
       b_xy: {low: 50, high: 150}        # random: uniform between low and high (log: true: log-uniform)
+    baseline: {mode: passive}           # one more trial per task and simulator combination of
+                                        # params, with these controller settings instead
     objective: leader_rms_N # the metric the best trials minimise (`maximize: true` to maximise)
 
 Every value is checked against its field's type and range when the SPEC is read; a combination
@@ -78,7 +80,7 @@ class TrialCfg:
 ALIASES = dict(CARRY_ALIASES)  # T: the follower's
 SEED_PATH = "sim.noise.seed"  # set from the trial's seed, never a parameter
 _ARM_PATHS = ("sim.leader.stiffness", "sim.leader.damping")
-_TOP_KEYS = {"name", "search", "seed", "repeats", "trials", "fixed", "params", "objective", "maximize"}
+_TOP_KEYS = {"name", "search", "seed", "repeats", "trials", "fixed", "params", "baseline", "objective", "maximize"}
 OBJECTIVE_DEFAULT = "leader_rms_N"
 # Derived from the whole table (`tools.sweep.results`): the trial's leader RMS force over the
 # passive follower's under the same task and simulator settings.
@@ -153,6 +155,10 @@ class SweepSpec:
     objective: str
     maximize: bool
     source: str = ""  # the SPEC's YAML text (what the sweep's directory keeps, for --replay)
+    # `baseline`'s controller settings, the fixed settings it keeps, and the params it shares
+    baseline: tuple[tuple[str, Any], ...] = ()
+    baseline_fixed: tuple[tuple[str, Any], ...] = ()
+    task_params: tuple[str, ...] = ()
 
     @property
     def names(self) -> list[str]:
@@ -168,8 +174,16 @@ class SweepSpec:
             rng = np.random.default_rng(self.seed)
             combos = [tuple(_draw(d, rng) for _, d in self.params) for _ in range(self.n_trials)]
         names = [n for n, _ in self.params]
-        return [Trial(i, self.seed + i, self.fixed + tuple(zip(names, combo, strict=True)))
-                for i, combo in enumerate(combos)]
+        out = [Trial(i, self.seed + i, self.fixed + tuple(zip(names, combo, strict=True)))
+               for i, combo in enumerate(combos)]
+        if self.baseline:
+            tasks: dict[str, tuple[tuple[str, Any], ...]] = {}
+            for t in out:
+                task = tuple((n, t.settings[n]) for n in self.task_params)
+                tasks.setdefault(json.dumps(task, default=str), task)
+            out += [Trial(len(out) + j, self.seed + len(out) + j, self.baseline_fixed + task + self.baseline)
+                    for j, task in enumerate(tasks.values())]
+        return out
 
 
 def _draw(d: Grid | Range, rng: np.random.Generator) -> Any:
@@ -284,17 +298,20 @@ def parse_spec(data: Any, source: str = "SPEC") -> SweepSpec:
 
     raw_fixed = data.get("fixed") or {}
     raw_params = data.get("params") or {}
-    for key, raw in (("fixed", raw_fixed), ("params", raw_params)):
+    raw_baseline = data.get("baseline") or {}
+    for key, raw in (("fixed", raw_fixed), ("params", raw_params), ("baseline", raw_baseline)):
         if not isinstance(raw, Mapping):
             raise SpecError(key, "expected a mapping of parameter names")
     fixed: list[tuple[str, Any]] = []
-    paths: dict[str, str] = {}
+    paths: dict[str, str] = {}  # field -> where the SPEC sets it
+    where: dict[str, str] = {}  # the other way round
     for section, names in (("fixed", raw_fixed), ("params", raw_params)):
         for pname in names:
             path, _ = resolve(pname, f"{section}.{pname}")
             if path in paths:
                 raise SpecError(f"{section}.{pname}", f"the same field as {paths[path]}")
             paths[path] = f"{section}.{pname}"
+            where[f"{section}.{pname}"] = path
     for pname, value in raw_fixed.items():
         fixed.append((pname, _plain(check_value(f"fixed.{pname}", pname, value))))
     params = [(pname, _dimension(f"params.{pname}", pname, raw, search)) for pname, raw in raw_params.items()]
@@ -302,6 +319,16 @@ def parse_spec(data: Any, source: str = "SPEC") -> SweepSpec:
         for p in _ARM_PATHS:
             if p in paths:
                 raise SpecError(paths[p], f"{paths['task.arm']} sets the arm's stiffness and damping already")
+    task_params = tuple(n for n in raw_params if not where[f"params.{n}"].startswith("control."))
+    baseline, replaced = [], set()
+    for pname, value in raw_baseline.items():
+        path, _ = resolve(pname, f"baseline.{pname}")
+        if not path.startswith("control."):
+            raise SpecError(f"baseline.{pname}", "a baseline runs the trials' own tasks and simulator: it sets "
+                                                 "controller settings only (mode, gains, FSM, walking)")
+        baseline.append((pname, _plain(check_value(f"baseline.{pname}", pname, value))))
+        replaced.add(path)
+    baseline_fixed = tuple((n, v) for n, v in fixed if where[f"fixed.{n}"] not in replaced)
     if search == "grid" and not params and repeats == 1 and not fixed:
         raise SpecError("params", "nothing to sweep: give params (or fixed settings and repeats)")
 
@@ -312,7 +339,7 @@ def parse_spec(data: Any, source: str = "SPEC") -> SweepSpec:
     if not isinstance(maximize, bool):
         raise SpecError("maximize", "not true or false")
     spec = SweepSpec(name, search, seed, repeats, n_trials, tuple(fixed), tuple(params), objective, maximize,
-                     yaml.safe_dump(dict(data), sort_keys=False))
+                     yaml.safe_dump(dict(data), sort_keys=False), tuple(baseline), baseline_fixed, task_params)
     for trial in spec.trials()[:1]:  # the names and values compose (each was checked alone)
         read(TrialCfg(), {n: v for n, v in trial.params}, ALIASES)
     return spec
