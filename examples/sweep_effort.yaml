@@ -1,7 +1,7 @@
 # What the proactive follower costs the leader, against the passive one, over the scripted
-# leaders and three human-arm stiffnesses: the FSM's primitive duration T and its start velocity
-# V_default are tuned; each task and arm also runs once under the passive follower (x_0 = x, the
-# same walker), the baseline of `effort_ratio_to_passive`.
+# leaders and three human-arm stiffnesses: the FSM's primitive duration T is tuned; each task and
+# arm also runs once, first, under the passive follower (x_0 = x, the same walker), the baseline
+# of `effort_ratio_to_passive`. 36 trials, about 430 simulated seconds.
 #
 #   cocarry sweep examples/sweep_effort.yaml            # into sweep-effort/, on every core
 #   cocarry sweep examples/sweep_effort.yaml --limit 4  # a taste; the same command goes on
@@ -16,7 +16,6 @@ params:
   profile: [paper, trapezoid, minjerk, hit]
   arm: [relaxed, normal, stiff]
   T: [0.5, 1.0]           # [s] the FSM's primitive duration (Section IV-B)
-  V_default: [0.15, 0.2]  # [m/s] the velocity planned on a start
 baseline:
   mode: passive
 objective: effort_ratio_to_passive

@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tools.profiles import ARM_PRESETS
@@ -109,6 +109,7 @@ def test_load_spec_names_the_file(tmp_path: Path):
         load_spec(bad)
 
 
+@settings(deadline=None)  # each draw builds the trial's cfgs: slow on a loaded machine, never timed
 @given(st.dictionaries(st.text(max_size=12), st.one_of(st.none(), st.integers(), st.text(max_size=8),
                                                          st.lists(st.integers(), max_size=3)), max_size=4))
 def test_any_params_mapping_is_either_a_spec_or_a_spec_error(params):
@@ -132,7 +133,7 @@ def test_a_baseline_runs_once_per_task_and_simulator_combination_with_its_contro
                        "params": {"T": [0.5, 1.0], "profile": ["paper", "hit"], "arm": ["relaxed", "stiff"]},
                        "baseline": {"mode": "passive"}})
     trials = spec.trials()
-    main, base = trials[:8], trials[8:]
+    base, main = trials[:4], trials[4:]
     assert all(t.settings["mode"] == "follower" for t in main)
     assert len(base) == 4 and all(t.settings["mode"] == "passive" and "T" not in t.settings for t in base)
     assert {(t.settings["profile"], t.settings["arm"]) for t in base} == {

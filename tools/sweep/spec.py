@@ -19,7 +19,7 @@ The SPEC (YAML)::
       mode: [follower, passive]         # a list: these values
       k_xy: {low: 20, high: 80, num: 3} # grid: num values from low to high (log: true for a log grid)
       b_xy: {low: 50, high: 150}        # random: uniform between low and high (log: true: log-uniform)
-    baseline: {mode: passive}           # one more trial per task and simulator combination of
+    baseline: {mode: passive}           # first, one trial per task and simulator combination of
                                         # params, with these controller settings instead
     objective: leader_rms_N # the metric the best trials minimise (`maximize: true` to maximise)
 
@@ -174,16 +174,14 @@ class SweepSpec:
             rng = np.random.default_rng(self.seed)
             combos = [tuple(_draw(d, rng) for _, d in self.params) for _ in range(self.n_trials)]
         names = [n for n, _ in self.params]
-        out = [Trial(i, self.seed + i, self.fixed + tuple(zip(names, combo, strict=True)))
-               for i, combo in enumerate(combos)]
-        if self.baseline:
+        settings = [self.fixed + tuple(zip(names, combo, strict=True)) for combo in combos]
+        if self.baseline:  # first: every other trial is compared with them
             tasks: dict[str, tuple[tuple[str, Any], ...]] = {}
-            for t in out:
-                task = tuple((n, t.settings[n]) for n in self.task_params)
+            for params in settings:
+                task = tuple((n, dict(params)[n]) for n in self.task_params)
                 tasks.setdefault(json.dumps(task, default=str), task)
-            out += [Trial(len(out) + j, self.seed + len(out) + j, self.baseline_fixed + task + self.baseline)
-                    for j, task in enumerate(tasks.values())]
-        return out
+            settings = [self.baseline_fixed + task + self.baseline for task in tasks.values()] + settings
+        return [Trial(i, self.seed + i, params) for i, params in enumerate(settings)]
 
 
 def _draw(d: Grid | Range, rng: np.random.Generator) -> Any:
