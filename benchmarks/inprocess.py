@@ -27,7 +27,8 @@ def bench_inprocess(sim_seconds: float = 10.0) -> dict:
     """Run the loop for `sim_seconds` of simulated time and return its timings.
 
     - inprocess_rtf: simulated seconds per wall second of the whole loop (leader, controller step,
-      replans, physics, state readout);
+      replans, physics, state readout); inprocess_cpu_rtf: per second of this process's CPU time
+      (what the loop costs, whatever else the machine runs);
     - controller_tick_p50_ms / _p99_ms: `CarryController.step` alone (admittance, FSM, walk
       tasks, IK solve; a replan lands inside it only when it was not precomputed);
     - controller_tick_with_replan_p50_ms / _p99_ms: step plus that tick's `do_pending_work`
@@ -49,14 +50,15 @@ def bench_inprocess(sim_seconds: float = 10.0) -> dict:
         step_ms[k], work_ms[k], ik_ms[k] = step_s * 1e3, work_s * 1e3, cc.walker.last_solve_ms
         k += 1
 
-    wall0 = time.perf_counter()
+    wall0, cpu0 = time.perf_counter(), time.process_time()
     state = closed_loop(sim, cc, LEADER, n, observe)
-    wall = time.perf_counter() - wall0
+    wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
     replans = work_ms[work_ms > 0.0]
     both = step_ms + work_ms
     return {
         "sim_seconds": sim_seconds,
         "inprocess_rtf": sim_seconds / wall,
+        "inprocess_cpu_rtf": sim_seconds / cpu,
         "controller_tick_p50_ms": float(np.percentile(step_ms, 50)),
         "controller_tick_p99_ms": float(np.percentile(step_ms, 99)),
         "controller_tick_with_replan_p50_ms": float(np.percentile(both, 50)),

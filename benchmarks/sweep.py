@@ -2,8 +2,10 @@
 
 - sweep_trial_to_inprocess_ratio: one trial's closed-loop real-time factor (`loop_rtf`: the
   trial led by `benchmarks.inprocess`'s leader for as long) over `inprocess_rtf`, measured in
-  turn, twice each, medians; `sweep_trial_rtf` beside it counts the whole trial (building the
-  simulator and the controller, the analysis) in its wall time;
+  turn, `ROUNDS` times each, medians; `sweep_trial_to_inprocess_cpu_ratio` is the same per second
+  of CPU time (on a machine that others load, what the trial itself adds per tick);
+  `sweep_trial_rtf` counts the whole trial (building the simulator and the controller, the
+  analysis) in its wall time;
 - sweep_scaling_efficiency: simulated seconds per wall second of a sweep with one worker per
   core over (cores x the same with one worker), both on the process pool, `TRIALS_PER_WORKER`
   trials per worker; the wall time runs from the first trial's start to the last one's end
@@ -29,6 +31,7 @@ from tools.sweep.spec import parse_spec
 from tools.sweep.trial import row
 
 SIM_S = 10.0  # [s] of the trial beside the in-process loop
+ROUNDS = 3  # the loop and the trial in turn, this many times each
 SCALING_SIM_S = 10.0  # [s] of each trial of the scaling sweeps
 TRIALS_PER_WORKER = 3
 # `benchmarks.inprocess`'s leader as a SPEC's settings
@@ -54,13 +57,16 @@ def _rate(o: Outcome) -> float:
 def bench_sweep() -> dict[str, Any]:
     """The four figures and the runs behind them (see the module docstring)."""
     (trial,) = _spec(SIM_S, 1).trials()
-    inprocess, trial_loop, trial_whole = [], [], []
-    for _ in range(2):
-        inprocess.append(bench_inprocess(SIM_S)["inprocess_rtf"])
+    inprocess, inprocess_cpu, trial_loop, trial_cpu, trial_whole = [], [], [], [], []
+    for _ in range(ROUNDS):
+        b = bench_inprocess(SIM_S)
+        inprocess.append(b["inprocess_rtf"])
+        inprocess_cpu.append(b["inprocess_cpu_rtf"])
         r = row(trial)
         if r["status"] != "ok":
             raise RuntimeError(f"the benchmark's trial did not finish standing: {r['reason']}")
         trial_loop.append(r["loop_rtf"])
+        trial_cpu.append(r["loop_cpu_rtf"])
         trial_whole.append(r["sim_s"] / r["wall_s"])
     cores = default_workers()
     with tempfile.TemporaryDirectory(prefix="cocarry-bench-sweep-") as tmp:
@@ -79,6 +85,7 @@ def bench_sweep() -> dict[str, Any]:
         "sweep_trial_loop_rtf": loop_rtf,
         "sweep_trial_rtf": float(np.median(trial_whole)),
         "sweep_trial_to_inprocess_ratio": loop_rtf / inprocess_rtf,
+        "sweep_trial_to_inprocess_cpu_ratio": float(np.median(trial_cpu)) / float(np.median(inprocess_cpu)),
         "sweep_cores": cores,
         "sweep_one_worker_sim_s_per_s": _rate(one),
         "sweep_pool_sim_s_per_s": _rate(pool),

@@ -5,7 +5,7 @@ the best trials and the plots (`tools.sweep.results`) into DIR (default sweep-<n
 command resumes an interrupted sweep: finished trials are not run again.
 
 `cocarry sweep --replay ROW [--out DIR]` runs trial ROW of DIR's sweep again with recording on:
-DIR/replay/trial-ROW.mcap, which `cocarry report` and Foxglove open, and its report beside it.
+DIR/replay/trial-ROW.mcap, as `cocarry record` writes it, and its report beside it.
 """
 
 from __future__ import annotations

@@ -146,7 +146,8 @@ def plots(spec: SweepSpec, rows: list[dict[str, Any]], out: Path) -> list[Path]:
     if pts:
         p = np.array(pts)
         front = p[pareto(p)]
-        ax.plot(front[:, 0], front[:, 1], color="k", linewidth=1.0, linestyle="--", label="Pareto front (standing)")
+        ax.plot(front[:, 0], front[:, 1], color="k", linewidth=1.0, linestyle="--", marker="s", markersize=9,
+                markerfacecolor="none", label="Pareto front (standing)")
     ax.set(xlabel="body trailing the hands: reach deviation RMS [m]",
            ylabel="leader's effort: force along x in motion, RMS [N]",
            title=f"{spec.name}: effort vs tracking ({len(done)} trials)")

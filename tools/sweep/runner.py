@@ -170,13 +170,14 @@ def run_sweep(spec: SweepSpec, out: Path, workers: int = 0, limit: int | None = 
     copy.write_text(spec.source)
     ledger = Ledger(out / LEDGER)
     trials = spec.trials()
-    pending = [t for t in trials if t.key() not in ledger.rows]
+    keys = [t.key() for t in trials]
+    pending = [t for t, k in zip(trials, keys, strict=True) if k not in ledger.rows]
     skipped = len(trials) - len(pending)
     if limit is not None:
         pending = pending[:limit]
     workers = workers or default_workers()
     workers = min(workers, max(1, len(pending)))
-    counts: Counter[str] = Counter(r["status"] for k, r in ledger.rows.items() if k in {t.key() for t in trials})
+    counts: Counter[str] = Counter(ledger.rows[k]["status"] for k in keys if k in ledger.rows)
     runs: Iterable[dict[str, Any]]
     startup = 0.0
     if not pending:
@@ -200,8 +201,8 @@ def run_sweep(spec: SweepSpec, out: Path, workers: int = 0, limit: int | None = 
                 ran += 1
                 sim_s += r["sim_s"] or 0.0
                 counts[r["status"]] += 1
-                bar.set_postfix(counts)
                 bar.update()
+                bar.set_postfix(counts)
         except KeyboardInterrupt:
             interrupted = True
         finally:
@@ -209,5 +210,5 @@ def run_sweep(spec: SweepSpec, out: Path, workers: int = 0, limit: int | None = 
             if close is not None:
                 close()
     wall = time.perf_counter() - t0
-    rows = [ledger.rows[t.key()] for t in trials if t.key() in ledger.rows]
+    rows = [ledger.rows[k] for k in keys if k in ledger.rows]
     return Outcome(rows, len(trials), ran, skipped, wall, startup, sim_s, interrupted)

@@ -89,13 +89,14 @@ DERIVED = ("effort_ratio_to_passive",)
 # the leader's force along x in motion (RMS, peak [N]) and work [J], the FSM's detection delays
 # [s], the four-CVP fit of the beam's velocity, the joints' torque over their limits, the reach
 # deviation (the hands off their start about the body: how far the body trails them) [m], the
-# fall, and the trial's own simulated and wall seconds, its closed loop's real-time factor and the
+# fall, and the trial's own simulated and wall seconds, its closed loop's real-time factor (per
+# wall second and per second of its process's CPU time) and the
 # peak resident memory [MiB] of the process that ran it, its start and end (Unix time [s]).
 METRICS = ("leader_rms_N", "leader_peak_N", "leader_work_J", "leader_rms_whole_N",
            "delay_start_s", "delay_move_back_s", "delay_stop_s", "n_fsm_switches",
            "cvp_fit_r", "cvp_fit_rmse_mps", "torque_p99", "torque_peak",
-           "reach_rms_dev_m", "reach_max_dev_m", "fell", "fell_at_s", "sim_s", "wall_s", "loop_rtf", "worker_rss_mb",
-           "t_start_unix_s", "t_end_unix_s")
+           "reach_rms_dev_m", "reach_max_dev_m", "fell", "fell_at_s", "sim_s", "wall_s", "loop_rtf", "loop_cpu_rtf",
+           "worker_rss_mb", "t_start_unix_s", "t_end_unix_s")
 
 
 class SpecError(ValueError):

@@ -33,7 +33,7 @@ ID_COLUMNS = ("trial", "key", "seed", "status", "reason")
 # the telemetry's numbers that the analysis reads (`rp.Run`), besides t and tick
 _TELEMETRY_SCALARS = ("x", "x_d", "x_0", "X", "xdot", "v_d", "V", "F", "F_passive")
 # Metrics that differ between two runs of the same trial (the clock's, not the physics').
-TIMING = ("wall_s", "loop_rtf", "worker_rss_mb", "t_start_unix_s", "t_end_unix_s")
+TIMING = ("wall_s", "loop_rtf", "loop_cpu_rtf", "worker_rss_mb", "t_start_unix_s", "t_end_unix_s")
 
 
 class _Collected:
@@ -137,8 +137,8 @@ def metrics_of(m: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def simulate(trial: Trial, record: Path | None = None) -> tuple[rp.Run, float]:
-    """Run the trial; returns the run (as a recording's) and the closed loop's wall seconds.
+def simulate(trial: Trial, record: Path | None = None) -> tuple[rp.Run, float, float]:
+    """Run the trial; returns the run (as a recording's) and the closed loop's wall and CPU seconds.
     With `record`, every state and telemetry also goes into that MCAP file."""
     cfg = trial_cfg(trial)
     profile = build_profile(cfg.task.profile, cfg.task.lead)
@@ -149,14 +149,14 @@ def simulate(trial: Trial, record: Path | None = None) -> tuple[rp.Run, float]:
     n_ticks = math.ceil(duration / info.dt_control - 1e-9)
     keep = _Recording(n_ticks, record) if record is not None else _Collected(n_ticks)
     try:
-        t0 = time.perf_counter()
+        t0, cpu0 = time.perf_counter(), time.process_time()
         last = closed_loop(sim, cc, profile, n_ticks, keep, stop_on_fall=True)
-        loop_s = time.perf_counter() - t0
+        loop_s, loop_cpu_s = time.perf_counter() - t0, time.process_time() - cpu0
         keep.add_state(last)
     finally:
         if isinstance(keep, _Recording):
             keep.close()
-    return keep.run(str(record) if record is not None else f"trial {trial.id}"), loop_s
+    return keep.run(str(record) if record is not None else f"trial {trial.id}"), loop_s, loop_cpu_s
 
 
 def row(trial: Trial, record: Path | None = None) -> dict[str, Any]:
@@ -167,10 +167,11 @@ def row(trial: Trial, record: Path | None = None) -> dict[str, Any]:
     t_start = time.time()
     wall0 = time.perf_counter()
     try:
-        run, loop_s = simulate(trial, record)
+        run, loop_s, loop_cpu_s = simulate(trial, record)
         metrics.update(metrics_of(rp.analyse(run)))
         sim_s = float(run.s_t[-1] - run.s_t[0])
         metrics["sim_s"], metrics["loop_rtf"] = sim_s, sim_s / loop_s if loop_s > 0 else None
+        metrics["loop_cpu_rtf"] = sim_s / loop_cpu_s if loop_cpu_s > 0 else None
         if metrics["fell"]:
             out["status"], out["reason"] = "fell", f"the robot fell at {metrics['fell_at_s']:.2f} s"
     except Exception as exc:  # a trial that raises is a row, never a lost run
