@@ -488,6 +488,14 @@ def bench_recording(ticks: int = 2000, rounds: int = 3) -> dict:
     return res
 
 
+def bench_sweep() -> dict:
+    """`cocarry sweep`: one trial beside the in-process loop, the pool's scaling over the cores,
+    Ray beside the pool, a worker's memory (`benchmarks.sweep`)."""
+    from benchmarks.sweep import bench_sweep as measure
+
+    return measure()
+
+
 SECTIONS: dict[str, Callable[[], dict]] = {
     "protocol": bench_protocol,
     "sim": bench_sim,
@@ -495,6 +503,7 @@ SECTIONS: dict[str, Callable[[], dict]] = {
     "realtime": bench_realtime,
     "ui": bench_ui,
     "recording": bench_recording,
+    "sweep": bench_sweep,
 }
 
 GOALS: list[Goal] = [
@@ -508,6 +517,10 @@ GOALS: list[Goal] = [
     Goal("no command gap > 50 ms beside a busy core", lambda r: r["command_gaps_per_min"] == 0),
     Goal("the Foxglove form's recorder <= 5% of a core at 200 Hz",
          lambda r: r["record_foxglove_core_share_200hz"] <= 0.05),
+    Goal("sweep trial >= 0.9 of the in-process loop", lambda r: r["sweep_trial_to_inprocess_ratio"] >= 0.9),
+    Goal("sweep scaling efficiency >= 0.8", lambda r: r["sweep_scaling_efficiency"] >= 0.8),
+    Goal("sweep on Ray >= 0.9 of the pool", lambda r: r["sweep_ray_to_pool_ratio"] >= 0.9),
+    Goal("sweep worker RSS <= 300 MB", lambda r: r["sweep_worker_rss_mb"] <= 300),
 ]
 
 

@@ -14,8 +14,9 @@ import time
 
 import numpy as np
 
-from control.carry import CarryCfg, CarryController
-from sim import Simulator
+from control.carry import CarryCfg, CarryController, TickOutput
+from sim import Simulator, SimulatorState
+from tools.inprocess import closed_loop
 from tools.profiles import ProfileOpts, minjerk
 
 # a 1 m minimum-jerk move (peak 0.2 m/s) after 0.5 s
@@ -26,7 +27,8 @@ def bench_inprocess(sim_seconds: float = 10.0) -> dict:
     """Run the loop for `sim_seconds` of simulated time and return its timings.
 
     - inprocess_rtf: simulated seconds per wall second of the whole loop (leader, controller step,
-      replans, physics, state readout);
+      replans, physics, state readout); inprocess_cpu_rtf: per second of this process's CPU time
+      (what the loop costs, whatever else the machine runs);
     - controller_tick_p50_ms / _p99_ms: `CarryController.step` alone (admittance, FSM, walk
       tasks, IK solve; a replan lands inside it only when it was not precomputed);
     - controller_tick_with_replan_p50_ms / _p99_ms: step plus that tick's `do_pending_work`
@@ -36,32 +38,27 @@ def bench_inprocess(sim_seconds: float = 10.0) -> dict:
     """
     sim = Simulator()
     info = sim.model_info()
-    state = sim.state()
-    cc = CarryController(CarryCfg(), info, state, sim.description.urdf_path, timer=time.perf_counter)
-    p_leader0 = np.array(info.leader_handle_pos)
+    cc = CarryController(CarryCfg(), info, sim.state(), sim.description.urdf_path, timer=time.perf_counter)
     n = round(sim_seconds / info.dt_control)
     step_ms = np.empty(n)
     work_ms = np.empty(n)
     ik_ms = np.empty(n)
-    wall0 = time.perf_counter()
-    for k in range(n):
-        sim.set_leader_target(p_leader0 + np.array(LEADER.offset(state.t)))
-        t0 = time.perf_counter()
-        out = cc.step(state)
-        t1 = time.perf_counter()
-        worked = cc.do_pending_work()
-        step_ms[k] = (t1 - t0) * 1e3
-        work_ms[k] = (time.perf_counter() - t1) * 1e3 if worked else 0.0
-        ik_ms[k] = cc.walker.last_solve_ms
-        sim.apply_command(out.q_target)
-        sim.step_control()
-        state = sim.state()
-    wall = time.perf_counter() - wall0
+    k = 0
+
+    def observe(state: SimulatorState, out: TickOutput, step_s: float, work_s: float) -> None:
+        nonlocal k
+        step_ms[k], work_ms[k], ik_ms[k] = step_s * 1e3, work_s * 1e3, cc.walker.last_solve_ms
+        k += 1
+
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    state = closed_loop(sim, cc, LEADER, n, observe)
+    wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
     replans = work_ms[work_ms > 0.0]
     both = step_ms + work_ms
     return {
         "sim_seconds": sim_seconds,
         "inprocess_rtf": sim_seconds / wall,
+        "inprocess_cpu_rtf": sim_seconds / cpu,
         "controller_tick_p50_ms": float(np.percentile(step_ms, 50)),
         "controller_tick_p99_ms": float(np.percentile(step_ms, 99)),
         "controller_tick_with_replan_p50_ms": float(np.percentile(both, 50)),

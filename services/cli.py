@@ -42,6 +42,7 @@ COMMANDS: dict[str, Command] = {
     "export": Command("tools.foxglove", "rewrite a recording in the form Foxglove opens (JSON, FrameTransforms)"),
     "report": Command("tools.report", "figures and metrics from a recording"),
     "experiment": Command("tools.experiment", "run the paper's experiment and write its report"),
+    "sweep": Command("tools.sweep.cli", "run many in-process trials over a grid or random search of settings"),
     "bench": Command("benchmarks.bench", "run the benchmarks; --json prints one JSON object"),
 }
 
