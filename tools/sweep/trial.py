@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from control.carry import CarryController, TickOutput
+from protocol.messages import Support
 from sim import Simulator, SimulatorState
 from tools import report as rp
 from tools.inprocess import closed_loop
@@ -47,11 +48,13 @@ class _Collected:
         self.s = {name: np.zeros(n) for name in ("t", "tick", "peak_torque_ratio", "p99_torque_ratio")}
         self.s3 = {name: np.zeros((n, 3)) for name in ("base_pos", "beam_pos", "leader_force", "leader_target")}
         self.beam_vel = np.zeros((n, 6))
+        self.base_quat = np.zeros((n, 4))  # w, x, y, z
         self.flags = {name: np.zeros(n, dtype=bool) for name in ("leader_active", "fallen")}
         self.c = {name: np.zeros(n_ticks) for name in ("t", "tick", *_TELEMETRY_SCALARS)}
         self.hands_pos = np.zeros((n_ticks, 3))
         self.mode: list[str] = []
         self.fsm: list[str] = []
+        self.supports: list[tuple[Support, ...]] = []
 
     def add_state(self, s: SimulatorState) -> None:
         k = self.n_states
@@ -60,6 +63,7 @@ class _Collected:
         for name, v in self.s3.items():
             v[k] = getattr(s, name)
         self.beam_vel[k] = s.beam_vel
+        self.base_quat[k] = s.base_quat
         for name, b in self.flags.items():
             b[k] = getattr(s, name)
         self.n_states = k + 1
@@ -72,6 +76,7 @@ class _Collected:
         self.hands_pos[k] = tel.hands_pos
         self.mode.append(tel.mode)
         self.fsm.append(tel.fsm)
+        self.supports.append(tel.supports)
         self.n_tels = k + 1
 
     def run(self, name: str) -> rp.Run:
@@ -80,11 +85,12 @@ class _Collected:
         s3 = {name: a[:ns] for name, a in self.s3.items()}
         c = {name: a[:nc] for name, a in self.c.items() if name not in ("t", "tick")}
         return rp.Run(path=name, s_t=self.s["t"][:ns], s_tick=self.s["tick"][:ns].astype(np.int64),
-                      beam_vel=self.beam_vel[:ns], leader_active=self.flags["leader_active"][:ns],
+                      beam_vel=self.beam_vel[:ns], base_quat=self.base_quat[:ns],
+                      leader_active=self.flags["leader_active"][:ns],
                       fallen=self.flags["fallen"][:ns], peak_torque_ratio=self.s["peak_torque_ratio"][:ns],
                       p99_torque_ratio=self.s["p99_torque_ratio"][:ns], c_t=self.c["t"][:nc],
                       c_tick=self.c["tick"][:nc].astype(np.int64), mode=self.mode, fsm=self.fsm,
-                      hands_pos=self.hands_pos[:nc], counts={}, **s3, **c)
+                      hands_pos=self.hands_pos[:nc], supports=self.supports, counts={}, **s3, **c)
 
 
 class _Recording(_Collected):
