@@ -19,8 +19,9 @@ publishes):
 - the *view loop* (`_view_loop`, the main thread, 30 Hz) owns everything viser shows and what it
   is computed from: the `Scene` (the gizmo included) and the `Panel` handles, the viser clients'
   notifications, `Health`, `History`, the model, the last state and telemetry, the last
-  `LeaderStatus`. It drains every inbox but `to_leader` at the start of a tick and updates the
-  scene (every tick), the panel (5 Hz) and the plots (10 Hz).
+  `LeaderStatus`, the `Paths` and the cameras' `Follow`. It drains every inbox but `to_leader` at
+  the start of a tick and updates the scene and each tab's camera (every tick), the paths and the
+  top view (2 Hz), the panel (5 Hz) and the plots (10 Hz).
 """
 
 from __future__ import annotations
@@ -48,10 +49,12 @@ from protocol.session import ZenohCfg, add_zenoh_args, is_loopback_host, zenoh_c
 from robot.description import load_description
 from services.processes import rss_mb
 from services.runtime import Inbox, Schedule, Service, setup_logging
+from web_ui.camera import Follow, frame, middle, refit
 from web_ui.health import Health
 from web_ui.history import FIGURES, History
 from web_ui.leader import Action, HandleArbiter, MoveGizmo, Publish, Refuse
-from web_ui.panel import ModeShown, Panel, set_value
+from web_ui.panel import ModeShown, Panel, fsm_text, set_value
+from web_ui.paths import Footprint, Paths, TopView, top_view_svg, yaw_of
 from web_ui.requests import (
     Answer,
     Disconnect,
@@ -70,6 +73,7 @@ from web_ui.requests import (
     SetGrip,
     SetMode,
     SetParam,
+    ShowAxis,
     StateArrived,
     TogglePause,
 )
@@ -91,6 +95,10 @@ class UiCfg:
     hold_hz: float = num(30.0, gt=0.0, le=240.0, unit="Hz")
     plot_window: float = num(20.0, gt=0.0, le=600.0, unit="s")
     plot_points: int = integer(400, ge=2, le=100_000, unit="samples")  # per plotted series
+    path_hz: float = num(2.0, gt=0.0, le=30.0, unit="Hz")  # the paths in the scene and the top view
+    path_points: int = integer(2000, ge=2, le=100_000, unit="samples")  # kept per path (oldest dropped)
+    path_step: float = num(0.02, gt=0.0, le=1.0, unit="m")  # a path takes a point this far from its last
+    follow_tau: float = num(0.6, gt=0.0, le=10.0, unit="s")  # the cameras follow the robot filtered by this
     model_retry: float = num(2.0, gt=0.0, le=60.0, unit="s")  # between sim/model queries until one answers
     stats_file: str = text("")  # JSON figures rewritten every second (benchmarks read it); "" for none
 
@@ -162,6 +170,9 @@ class App:
         # the view loop's
         self.health = Health()
         self.history = History(window=cfg.plot_window)
+        self.paths = Paths(cfg.path_points, cfg.path_step)
+        self.follow = Follow(tau=cfg.follow_tau)
+        self._framed: dict[int, tuple[float, float]] = {}  # tab -> (aspect, fov [rad]) its camera was framed for
         self.model: SimModel | None = None
         self.state: SimState | None = None
         self.tel: ControllerTelemetry | None = None
@@ -377,6 +388,7 @@ class App:
                 if not failed and self.model is not None:
                     self._to_leader(Home(self.model.leader_handle_pos))
                     self.history.clear()
+                    self.paths.clear()
             case Pause():
                 if failed:
                     self.panel.sim_status.content = f"pause failed: {_reason(a.error)}"
@@ -409,6 +421,9 @@ class App:
                 self._to_leader(req)
             case Estop():
                 self.urgent.put(req)
+            case ShowAxis(axis):
+                self.panel.show_axis(axis)
+                self._update_plots()
             case _:
                 assert_never(req)
 
@@ -434,11 +449,14 @@ class App:
             if h.ticks.add(st.tick, st.t, arrived.wall):
                 self.log.info("simulator ticks went back (%d): re-reading sim/model", st.tick)
                 self._query_model()
+                self.paths.clear()
             h.latency.seen(st.leader_stamp, arrived.wall)
             h.last_state_wall = time.monotonic()
             self.state = st
+            self.paths.add_state(st)
         for tel in self.telemetry.drain():
             self.history.add(tel)
+            self.paths.add_telemetry(tel)
             h.cycle_ms.append(tel.cycle_ms)
             h.last_telemetry_wall = time.monotonic()
             self.tel = tel
@@ -466,7 +484,7 @@ class App:
     def _update_panel(self) -> None:
         p, h = self.panel, self.health
         if self.tel is not None:
-            set_value(p.fsm, f"{self.tel.fsm} · {self.tel.mode}" + (" · STOPPED" if self.tel.estop else ""))
+            set_value(p.fsm, fsm_text(self.tel))
             p.set_estop(self.tel.estop, self.tel.estop_causes)
             if (mode := self._mode.follow(self.tel.mode, time.monotonic())) is not None:
                 set_value(p.mode, mode)
@@ -482,7 +500,53 @@ class App:
         if not len(self.history):
             return
         for fig in FIGURES:
-            self.panel.plots[fig.key].data = self.history.chart(fig, self.cfg.plot_points)
+            self.panel.set_plot(fig, self.history.chart(fig, self.cfg.plot_points, self.panel.axis))
+
+    def _update_paths(self) -> None:
+        self.scene.update_paths(self.paths)
+        st = self.state
+        now = None
+        if st is not None:
+            ends = self.scene.beam_ends(st)
+            supports = tuple(Footprint(s.x, s.y, s.yaw, str(s.side)) for s in self.tel.supports) \
+                if self.tel is not None else ()
+            now = TopView((st.base_pos[0], st.base_pos[1]), yaw_of(st.base_quat),
+                          ((ends[0][0], ends[0][1]), (ends[1][0], ends[1][1])),
+                          (st.leader_target[0], st.leader_target[1]), supports)
+        svg = top_view_svg(self.paths, now)
+        if svg != self.panel.top_view.content:
+            self.panel.top_view.content = svg
+
+    def _update_cameras(self, now: float) -> None:
+        """Frame each new tab (and a tab whose canvas changed shape) on the pair; carry every tab's
+        camera along by the pair's filtered displacement, its orbit and zoom left as they are."""
+        st = self.state
+        if st is None or self.server is None:
+            return
+        delta = self.follow.update(middle(st.base_pos, st.leader_target), now)
+        clients = self.server.get_clients()
+        for gone in set(self._framed) - set(clients):
+            del self._framed[gone]
+        for cid, client in clients.items():
+            cam = client.camera
+            try:
+                aspect, fov = cam.aspect, cam.fov
+            except (AssertionError, ZeroDivisionError):  # no camera report from this tab yet
+                continue
+            framed = self._framed.get(cid)
+            # viser's `position` setter carries `look_at` along by the same offset (a translation);
+            # a new look-at point is set after it
+            if framed is None or abs(aspect / framed[0] - 1.0) > 0.03 or abs(fov - framed[1]) > 1e-3:
+                pos, look = frame(st.base_pos, st.leader_target, aspect, fov) if framed is None else \
+                    refit(cam.position, cam.look_at, st.base_pos, st.leader_target, aspect, fov)
+                with client.atomic():
+                    cam.position = pos
+                    cam.look_at = look
+            elif delta is not None:
+                cam.position = cam.position + delta
+            else:
+                continue
+            self._framed[cid] = (aspect, fov)
 
     def stats(self) -> dict[str, Any]:
         """The UI's figures (also written to `--stats-file`)."""
@@ -511,7 +575,7 @@ class App:
 
     def _view_loop(self) -> None:
         sched = Schedule(1.0 / self.cfg.scene_hz)
-        next_plot = next_panel = next_stats = 0.0
+        next_plot = next_panel = next_stats = next_paths = 0.0
         rendered: SimState | None = None
         errors_logged = 0
         while not self.stop.is_set():
@@ -524,6 +588,10 @@ class App:
                     self._frame_times.append(now)
                     self._frame_times = [t for t in self._frame_times if t > now - 2.0]
                     self.health.ui_hz = len(self._frame_times) / 2.0
+                    self._update_cameras(now)
+                if now >= next_paths:
+                    next_paths = now + 1.0 / self.cfg.path_hz
+                    self._update_paths()
                 if now >= next_plot:
                     next_plot = now + 1.0 / self.cfg.plot_hz
                     self._update_plots()

@@ -1,5 +1,8 @@
 """The last seconds of the paper's signals for the live plots, and the FSM switch markers. Pure.
 
+Every sample keeps the signals on all three planar axes (x, y, yaw: `web_ui.plots.signal`) and
+each axis's FSM switches, so the panel's axis selector redraws at once from what is already here.
+
 The plots follow Bussy et al. 2012: positions x, x_d, x_0, X (Fig. 5), velocities v, v_d, V
 (Fig. 6), forces F and F_passive (Fig. 7). uPlot draws one shared x array per chart, so an FSM
 switch at time ts is two extra samples at ts in a series of its own, on a scale fixed to
@@ -18,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from protocol.messages import FSM_STATES, ControllerTelemetry
+from web_ui.plots import AXES, fsm_of, signal
 
 MARKER_Y = 2.0  # beyond the marker scale's [-1, 1] range
 SIGNALS = ("x", "x_d", "x_0", "X", "xdot", "v_d", "V", "F", "F_passive")
@@ -50,9 +54,10 @@ class History:
         self.min_dt = min_dt  # [s]
         cap = int(math.ceil(window / min_dt)) + 16
         self._t: deque[float] = deque(maxlen=cap)
-        self._v: dict[str, deque[float]] = {s: deque(maxlen=cap) for s in SIGNALS}
-        self.switches: deque[tuple[float, str]] = deque(maxlen=256)  # (t, state entered)
-        self.fsm: str | None = None
+        self._v: dict[tuple[str, str], deque[float]] = {(a, s): deque(maxlen=cap) for a in AXES for s in SIGNALS}
+        # per axis: (t, state entered) of its FSM's switches
+        self.switches: dict[str, deque[tuple[float, str]]] = {a: deque(maxlen=256) for a in AXES}
+        self.fsm: dict[str, str | None] = dict.fromkeys(AXES)
         self.last_t = -math.inf
         self.restarts = 0
 
@@ -60,8 +65,9 @@ class History:
         self._t.clear()
         for d in self._v.values():
             d.clear()
-        self.switches.clear()
-        self.fsm = None
+        for sw in self.switches.values():
+            sw.clear()
+        self.fsm = dict.fromkeys(AXES)
         self.last_t = -math.inf
 
     def add(self, tel: ControllerTelemetry) -> None:
@@ -69,22 +75,25 @@ class History:
         if tel.t < self.last_t - 1e-9:
             self.clear()
             self.restarts += 1
-        if self.fsm is not None and tel.fsm != self.fsm:
-            self.switches.append((tel.t, tel.fsm))
-        self.fsm = tel.fsm
+        for axis in AXES:
+            state = fsm_of(tel, axis)
+            last = self.fsm[axis]
+            if last is not None and state is not None and state != last:
+                self.switches[axis].append((tel.t, state))
+            self.fsm[axis] = state
         if self._t and tel.t - self._t[-1] < self.min_dt:
             self.last_t = max(self.last_t, tel.t)
             return
         self.last_t = tel.t
         self._t.append(tel.t)
-        for s in SIGNALS:
-            self._v[s].append(float(getattr(tel, s)))
+        for (axis, name), d in self._v.items():
+            d.append(signal(tel, name, axis))
 
     def __len__(self) -> int:
         return len(self._t)
 
-    def chart(self, fig: Figure, max_points: int = 400) -> tuple[np.ndarray, ...]:
-        """uPlot data for `fig`: (t, *signals, *one marker series per FSM state)."""
+    def chart(self, fig: Figure, max_points: int = 400, axis: str = "x") -> tuple[np.ndarray, ...]:
+        """uPlot data for `fig` on `axis`: (t, *signals, *one marker series per FSM state)."""
         t = np.fromiter(self._t, dtype=float, count=len(self._t))
         if len(t) == 0:
             empty = np.zeros(0)
@@ -96,8 +105,8 @@ class History:
         if idx[-1] != len(t) - 1:
             idx = np.append(idx, len(t) - 1)
         ts = t[idx]
-        values = [np.fromiter(self._v[s], dtype=float, count=len(t))[idx] for s in fig.signals]
-        marks = [(mt, st) for mt, st in self.switches if mt >= t0]
+        values = [np.fromiter(self._v[axis, s], dtype=float, count=len(t))[idx] for s in fig.signals]
+        marks = [(mt, st) for mt, st in self.switches[axis] if mt >= t0]
         m = len(marks)
         x = np.concatenate([ts, np.repeat([mt for mt, _ in marks], 2)]) if m else ts
         order = np.argsort(x, kind="stable")

@@ -14,10 +14,11 @@ import numpy as np
 import viser
 import viser.uplot as uplot
 
-from protocol.messages import FSM_STATES, MODES
+from protocol.messages import FSM_STATES, MODES, ControllerTelemetry
 from protocol.vocabulary import Mode, StopCause
 from web_ui.history import FIGURES, Figure
-from web_ui.requests import Estop, PanelInput, Reset, SetGrip, SetMode, SetParam, TogglePause
+from web_ui.plots import AXES, MIN_SPAN, AxisScale, Ticks, unit_of
+from web_ui.requests import Estop, PanelInput, Reset, SetGrip, SetMode, SetParam, ShowAxis, TogglePause
 
 SERIES_COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd")
 FSM_COLORS = {"0": "#7f7f7f", "TV": "#ff7f0e", "V": "#17becf", "T0": "#bcbd22"}
@@ -29,6 +30,30 @@ def estop_markdown(engaged: bool, causes: tuple[StopCause, ...]) -> str:
     if not engaged:
         return "following (**E-STOP** stops it)"
     return f"**STOPPED**: {', '.join(STOP_CAUSE_TEXT.get(c, str(c)) for c in causes) or 'engaged'}"
+
+
+def fsm_text(tel: ControllerTelemetry) -> str:
+    """The FSM line: the 1-DoF state, or each planar FSM's state with what it runs on."""
+    if tel.planar and tel.plane_fsm:
+        names = tel.plane_fsm_axes + ("?",) * (len(tel.plane_fsm) - len(tel.plane_fsm_axes))
+        states = " ".join(f"{n} {s}" for n, s in zip(names, tel.plane_fsm, strict=False))
+    else:
+        states = tel.fsm
+    return f"{states} · {tel.mode}" + (" · STOPPED" if tel.estop else "")
+
+
+def plot_title(fig: Figure, axis: str) -> str:
+    return f"{fig.title}, {axis} [{unit_of(fig.key, axis)}]"
+
+
+def y_axis(ticks: Ticks) -> tuple[uplot.Axis, uplot.Axis]:
+    """uPlot axes (time, y) with the y ticks and labels given as they are (no "-0")."""
+    return (uplot.Axis(), uplot.Axis(scale="y", splits=ticks.splits, values=ticks.labels, size=56))
+
+
+def y_scales(ticks: Ticks | None) -> dict[str, uplot.Scale]:
+    y = uplot.Scale(auto=True) if ticks is None else uplot.Scale(auto=False, range=(ticks.lo, ticks.hi))
+    return {"x": uplot.Scale(time=False, auto=True), "y": y, "fsm": uplot.Scale(auto=False, range=(-1.0, 1.0))}
 
 
 class ModeShown:
@@ -129,8 +154,14 @@ class Panel:
             self.health = gui.add_markdown("_starting_")
         with gui.add_folder("Errors"):
             self.errors = gui.add_markdown("_no errors_")
+        with gui.add_folder("Top view"):
+            self.top_view = gui.add_html("<i>waiting for sim/state</i>")
         self.plots: dict[str, viser.GuiUplotHandle] = {}
+        self.axis = AXES[0]
+        self.scales: dict[str, AxisScale] = {}
         with gui.add_folder("Plots (last 20 s)"):
+            self.axis_select = gui.add_dropdown("axis", AXES, initial_value=AXES[0],
+                                                hint="which planar degree of freedom of the beam the plots show")
             for fig in FIGURES:
                 self.plots[fig.key] = self._add_plot(gui, fig)
         self.params_folder = gui.add_folder("Controller parameters")
@@ -140,6 +171,11 @@ class Panel:
         self.more_folder: viser.GuiFolderHandle | None = None
         self.param_values: dict[str, float] = {}
         self.paused = False
+
+        @self.axis_select.on_update
+        def _(event: viser.GuiEvent) -> None:
+            if event.client_id is not None:
+                self._submit(ShowAxis(str(self.axis_select.value)))
 
         @self.mode.on_update
         def _(event: viser.GuiEvent) -> None:
@@ -178,12 +214,35 @@ class Panel:
         return gui.add_uplot(
             data=empty,
             series=tuple(series),
-            title=f"{fig.title} [{fig.unit}]",
-            scales={"x": uplot.Scale(time=False, auto=True), "y": uplot.Scale(auto=True),
-                    "fsm": uplot.Scale(auto=False, range=(-1.0, 1.0))},
+            title=plot_title(fig, self.axis),
+            scales=y_scales(None),
             legend=uplot.Legend(show=True, live=False),
             aspect=2.0,
         )
+
+    def show_axis(self, axis: str) -> None:
+        """Plot `axis` from now on: titles and units change, the y axes are chosen afresh."""
+        if axis not in AXES:
+            raise ValueError(f"axis {axis!r}: not one of {', '.join(AXES)}")
+        self.axis = axis
+        set_value(self.axis_select, axis)
+        self.scales.clear()
+        for fig in FIGURES:
+            self.plots[fig.key].title = plot_title(fig, axis)
+
+    def set_plot(self, fig: Figure, data: tuple[np.ndarray, ...]) -> None:
+        """New data for `fig`'s chart; its y range and ticks change only when the data call for it."""
+        plot = self.plots[fig.key]
+        scale = self.scales.setdefault(fig.key, AxisScale(MIN_SPAN[unit_of(fig.key, self.axis)]))
+        values = np.concatenate([np.asarray(c, dtype=float) for c in data[1:1 + len(fig.signals)]]) \
+            if len(data) > 1 else np.zeros(0)
+        finite = values[np.isfinite(values)]
+        ticks = scale.update(float(finite.min()), float(finite.max())) if len(finite) else None
+        with self.server.atomic():
+            if ticks is not None:
+                plot.scales = y_scales(ticks)
+                plot.axes = y_axis(ticks)
+            plot.data = data
 
     def set_params(self, params: dict[str, float]) -> None:
         """Show the controller's parameters (created on first sight, rebuilt when the set changes):

@@ -79,7 +79,14 @@ class SetGrip:
     grip: bool
 
 
-PanelInput = SetMode | SetParam | Reset | TogglePause | SetGrip | Estop
+@dataclass(frozen=True)
+class ShowAxis:
+    """The plots' axis selector: which planar axis (x, y, yaw) the plots show."""
+
+    axis: str
+
+
+PanelInput = SetMode | SetParam | Reset | TogglePause | SetGrip | Estop | ShowAxis
 Query = ReadModel | ReadConfig | SetMode | SetParam | Reset | Pause | Estop
 
 

@@ -1,5 +1,10 @@
 """The 3D scene: Talos with its meshes, the beam, the floor, footprints, force arrows, the leader's
-handle gizmo. A thin viser shell: it is handed decoded messages and only sets node properties.
+handle gizmo, the leader's hand and forearm, the robot's and the leader's paths and the footprints
+the robot has stood on. A thin viser shell: it is handed decoded messages and only sets node
+properties.
+
+The gizmo moves the leader's hand in x and y on the floor (its arrows and its xy plane) and in
+height (its z arrow): it is not limited to the transport axis.
 """
 
 from __future__ import annotations
@@ -16,7 +21,9 @@ import viser
 from viser.extras import ViserUrdf
 
 from protocol.messages import ControllerTelemetry, SimModel, SimState
+from web_ui.camera import FOV_Y, frame
 from web_ui.kinematics import Kinematics, quat_to_matrix, world_point
+from web_ui.paths import Paths, sole_corners
 
 if TYPE_CHECKING:
     import yourdfpy
@@ -32,6 +39,16 @@ JOINT_DEADBAND = 5e-4  # [rad] smaller joint changes are not sent to the browser
 DEFAULT_HANDLE = (2.15, 0.0, 0.85)  # [m] until sim/model says where the leader's handle is
 
 WRIST_FRAMES = ("left_hand", "right_hand")
+
+# the leader's hand and forearm, an adult's proportions
+HAND_RADIUS = 0.045  # [m] a closed fist around the handle
+FOREARM_LENGTH = 0.27  # [m] wrist to elbow
+FOREARM_RADIUS = 0.033  # [m]
+SLEEVE_RADIUS = 0.045  # [m]
+ELBOW_RISE = math.radians(25.0)  # [rad] the elbow above the hand, carrying at waist height
+PULL_BLEND = 5.0  # [N] a horizontal pull this strong turns the forearm half-way onto its line
+SKIN, SLEEVE = (224, 172, 140), (70, 90, 140)
+PATH_LIFT = 0.004  # [m] the paths lie just above the floor
 
 
 def joint_frame(server: viser.ViserServer, urdf: yourdfpy.URDF, child_link: str) -> viser.SceneNodeHandle:
@@ -51,17 +68,6 @@ def joint_frame(server: viser.ViserServer, urdf: yourdfpy.URDF, child_link: str)
     return handle
 
 
-def camera_for(leader_handle, robot_base=(0.0, 0.0, 0.0)) -> tuple[np.ndarray, np.ndarray]:
-    """A fixed view from the robot's right, a little ahead and above, framing the whole robot and
-    the leader's handle with room around the handle to drag it: (position, look_at)."""
-    a = np.asarray(robot_base, dtype=float)
-    b = np.asarray(leader_handle, dtype=float)
-    look = 0.5 * (a + b)
-    look[2] = 0.7
-    span = max(1.5, float(np.linalg.norm((b - a)[:2])))
-    return look + np.array([0.25 * span, -1.7 * span, 0.75 * span]), look
-
-
 def arrow_points(origins: np.ndarray, forces: np.ndarray) -> np.ndarray:
     """(N, 2, 3) arrow start/end points for forces [N] drawn at origins [m]."""
     vec = np.asarray(forces, dtype=float) * FORCE_SCALE
@@ -70,6 +76,38 @@ def arrow_points(origins: np.ndarray, forces: np.ndarray) -> np.ndarray:
     vec = np.where(n < 1e-4, np.array([0.0, 0.0, 1e-4]), vec)  # a zero-length arrow has no direction
     o = np.asarray(origins, dtype=float)
     return np.stack([o, o + vec], axis=1)
+
+
+def forearm_axis(pull, outward) -> np.ndarray:
+    """Unit vector from the leader's hand to the elbow: on the leader's side of the handle
+    (`outward`, from the robot to the hand), turned onto the line of the horizontal pull [N] as the
+    pull grows (half-way at PULL_BLEND), the elbow ELBOW_RISE above the hand."""
+    out = np.asarray(outward, dtype=float)[:2]
+    out = out / n if (n := float(np.linalg.norm(out))) > 1e-9 else np.array([1.0, 0.0])
+    f = np.asarray(pull, dtype=float)[:2]
+    fn = float(np.linalg.norm(f))
+    h = out
+    if fn > 1e-9:
+        line = f / fn if float(f @ out) >= 0.0 else -f / fn  # a push lies along the forearm too
+        w = fn / (fn + PULL_BLEND)
+        mixed = (1.0 - w) * out + w * line
+        h = mixed / n if (n := float(np.linalg.norm(mixed))) > 1e-9 else out
+    return np.array([math.cos(ELBOW_RISE) * h[0], math.cos(ELBOW_RISE) * h[1], math.sin(ELBOW_RISE)])
+
+
+def z_to(direction) -> np.ndarray:
+    """(w, x, y, z) turning the z axis onto `direction` (a cylinder's axis)."""
+    q = np.empty(4)
+    mujoco.mju_quatZ2Vec(q, np.asarray(direction, dtype=float))
+    return q
+
+
+def polyline_segments(points: np.ndarray) -> np.ndarray:
+    """(N-1, 2, 3) segments joining consecutive points; one degenerate segment for fewer than 2."""
+    p = np.asarray(points, dtype=np.float32).reshape(-1, 3)
+    if len(p) < 2:
+        return np.zeros((1, 2, 3), dtype=np.float32)
+    return np.stack([p[:-1], p[1:]], axis=1)
 
 
 def beam_axis(model: SimModel, beam_quat) -> int:
@@ -128,16 +166,33 @@ class Scene:
             for i in range(MAX_SUPPORTS)
         ]
         self._supports_key: tuple = ()
+        self.hand = sc.add_icosphere("/leader/hand", radius=HAND_RADIUS, color=SKIN, position=DEFAULT_HANDLE,
+                                     cast_shadow=False)
+        self.forearm = sc.add_cylinder("/leader/forearm", radius=FOREARM_RADIUS, height=FOREARM_LENGTH, color=SKIN,
+                                       cast_shadow=False)
+        self.sleeve = sc.add_cylinder("/leader/sleeve", radius=SLEEVE_RADIUS, height=0.5 * FOREARM_LENGTH,
+                                      color=SLEEVE, cast_shadow=False)
+        self.elbow = sc.add_icosphere("/leader/elbow", radius=SLEEVE_RADIUS, color=SLEEVE, cast_shadow=False)
+        self.robot_path = sc.add_line_segments("/paths/robot", points=polyline_segments(np.zeros((0, 3))),
+                                               colors=(31, 119, 180), thickness=0.02)
+        self.leader_path = sc.add_line_segments("/paths/leader", points=polyline_segments(np.zeros((0, 3))),
+                                                colors=(224, 100, 30), thickness=0.02)
+        self.footprint_trail = sc.add_line_segments("/paths/footprints", points=polyline_segments(np.zeros((0, 3))),
+                                                    colors=(60, 160, 90), thickness=0.008)
+        self._paths_shown: tuple[int, int, int] | None = None
         self.gizmo = sc.add_transform_controls(GIZMO_NAME, scale=0.35, disable_rotations=True, depth_test=False,
                                                position=DEFAULT_HANDLE)
         self.set_camera(DEFAULT_HANDLE)
 
     def set_camera(self, leader_handle, robot_base=(0.0, 0.0, 0.0)) -> None:
-        pos, look = camera_for(leader_handle, robot_base)
+        """The view a new tab opens with and "Reset View" returns to (each tab is framed again for
+        its own canvas once it reports its size: `web_ui.camera`); fitted to a portrait canvas, the
+        tallest it is likely to be."""
+        pos, look = frame(robot_base, leader_handle, aspect=0.6)
         cam = self.server.initial_camera
-        cam.position = tuple(pos)
-        cam.look_at = tuple(look)
-        cam.fov = math.radians(50.0)
+        cam.position = _t3(pos)
+        cam.look_at = _t3(look)
+        cam.fov = FOV_Y
 
     def set_model(self, model: SimModel) -> None:
         """A (new) simulator: map its joint order to the URDF's, resize the beam, reset the view."""
@@ -194,16 +249,51 @@ class Scene:
             origins = np.array([wrists[0], wrists[1], self._leader_grip_point(state)])
             forces = np.array([state.wrench_left[:3], state.wrench_right[:3], state.leader_force[:3]])
             self.arrows.points = arrow_points(origins, forces).astype(np.float32)
+            self._update_partner(state, origins[2])
             if tel is not None:
                 self._update_supports(tel)
 
-    def _leader_grip_point(self, state: SimState) -> np.ndarray:
-        """The beam end nearest the leader's hand: where the leader's force acts."""
+    def _update_partner(self, state: SimState, grip_point: np.ndarray) -> None:
+        """The leader's hand on the handle (at its target once it let go), the forearm along its pull."""
+        hand = grip_point if state.leader_active or np.linalg.norm(state.leader_force) > 1e-6 \
+            else np.asarray(state.leader_target, dtype=float)
+        axis = forearm_axis(state.leader_force, hand - np.asarray(state.base_pos, dtype=float))
+        self.hand.position = _t3(hand)
+        wrist = hand + HAND_RADIUS * 0.6 * axis
+        q = _t4(z_to(axis))
+        self.forearm.position = _t3(wrist + 0.5 * FOREARM_LENGTH * axis)
+        self.forearm.wxyz = q
+        self.sleeve.position = _t3(wrist + 0.75 * FOREARM_LENGTH * axis)
+        self.sleeve.wxyz = q
+        self.elbow.position = _t3(wrist + FOREARM_LENGTH * axis)
+
+    def update_paths(self, paths: Paths) -> None:
+        """Redraw the paths and the footprint trail if they changed since last shown."""
+        if paths.version == self._paths_shown:
+            return
+        self._paths_shown = paths.version
+        lift = np.array([0.0, 0.0, PATH_LIFT])
+        robot = paths.robot.points()  # on the floor
+        leader = paths.leader.points()  # at the hand's height: where the person's hand went
+        feet = [np.column_stack([sole_corners(f), np.zeros(4)]) for f in paths.feet.footprints()]
+        outline = np.concatenate([np.stack([c, np.roll(c, -1, axis=0)], axis=1) for c in feet]) if feet \
+            else np.zeros((1, 2, 3))
+        with self.server.atomic():
+            self.robot_path.points = polyline_segments(robot + lift)
+            self.leader_path.points = polyline_segments(leader + lift)
+            self.footprint_trail.points = (outline + 2 * lift).astype(np.float32)
+
+    def beam_ends(self, state: SimState) -> tuple[np.ndarray, np.ndarray]:
+        """[m] the two ends of the beam's long axis."""
         R = quat_to_matrix(state.beam_quat)
         half = np.zeros(3)
         half[self._beam_axis] = 0.5 * self._beam_len
         c = np.asarray(state.beam_pos)
-        ends = (c + R @ half, c - R @ half)
+        return c + R @ half, c - R @ half
+
+    def _leader_grip_point(self, state: SimState) -> np.ndarray:
+        """The beam end nearest the leader's hand: where the leader's force acts."""
+        ends = self.beam_ends(state)
         target = np.asarray(state.leader_target)
         return min(ends, key=lambda e: float(np.linalg.norm(e - target)))
 
@@ -224,9 +314,9 @@ class Scene:
                 box.visible = False
 
 
-def _t3(v: Sequence[float]) -> tuple[float, float, float]:
+def _t3(v: Sequence[float] | np.ndarray) -> tuple[float, float, float]:
     return float(v[0]), float(v[1]), float(v[2])
 
 
-def _t4(v: Sequence[float]) -> tuple[float, float, float, float]:
+def _t4(v: Sequence[float] | np.ndarray) -> tuple[float, float, float, float]:
     return float(v[0]), float(v[1]), float(v[2]), float(v[3])

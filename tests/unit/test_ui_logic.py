@@ -77,7 +77,7 @@ def test_fsm_switches_are_full_height_markers_whose_joins_are_clipped() -> None:
     states = ["0"] * 100 + ["TV"] * 100 + ["V"] * 100 + ["TV"] * 100
     for k, s in enumerate(states):
         h.add(_tel(0.01 * k, s, x=0.01 * k))
-    assert [st for _, st in h.switches] == ["TV", "V", "TV"]
+    assert [st for _, st in h.switches["x"]] == ["TV", "V", "TV"]
     data = h.chart(FIGURES[0])
     x, signals, markers = data[0], data[1:5], data[5:]
     assert len(markers) == len(FSM_STATES) and all(len(c) == len(x) for c in data)
@@ -187,3 +187,166 @@ def test_the_mode_selector_keeps_a_fresh_choice_and_follows_telemetry_after_the_
     assert m.follow("leader", now=42.5) == "leader"
     m.shown("follower")  # a query's answer put into the selector
     assert m.follow("follower", now=50.0) is None
+
+
+# -- the planar UI (issue 14): plots per axis, tick labels, paths, camera, the leader's forearm ----------
+
+
+def _planar(t: float, fsm: tuple[str, ...] = ("0", "0"), axes: tuple[str, ...] = ("travel", "yaw"),
+            psi: float = 0.0) -> ControllerTelemetry:
+    return ControllerTelemetry(
+        t=t, tick=int(t * 100), mode="follower", fsm=fsm[0], x=1.0, x_d=1.0, x_0=1.0, X=1.0, xdot=0.1, v_d=0.1,
+        V=0.1, F=3.0, F_passive=-2.0, cycle_ms=0.5, planar=True, plane_x=(1.0, 2.0, psi), plane_x_d=(1.0, 2.0, psi),
+        plane_x_0=(1.0, 2.0, psi), plane_X=(1.0, 2.0, psi), plane_xdot=(0.1, 0.2, 0.05), plane_v_d=(0.1, 0.2, 0.05),
+        plane_V=(0.1, 0.2, 0.05), plane_F=(3.0, 4.0, 5.0), plane_fsm=fsm, plane_fsm_axes=axes)
+
+
+def test_each_axis_plots_its_own_planar_signals_and_a_1dof_controller_fills_only_x() -> None:
+    from web_ui.plots import fsm_of, signal
+
+    one = _tel(1.0, "TV", x=0.4)
+    assert signal(one, "x", "x") == 0.4 and signal(one, "F_passive", "x") == -1.0
+    assert math.isnan(signal(one, "x", "y")) and math.isnan(signal(one, "F", "yaw"))
+    assert fsm_of(one, "x") == "TV" and fsm_of(one, "y") is None
+    tel = _planar(1.0, fsm=("V", "TV"), psi=math.pi / 2)
+    assert signal(tel, "x_d", "y") == 2.0 and signal(tel, "F", "yaw") == 5.0
+    assert signal(tel, "x", "yaw") == pytest.approx(90.0)  # shown in degrees
+    assert signal(tel, "xdot", "yaw") == pytest.approx(math.degrees(0.05))
+    assert signal(tel, "F_passive", "x") == -2.0 and math.isnan(signal(tel, "F_passive", "y"))
+    # one FSM on the travel direction drives x and y; the yaw FSM its own axis
+    assert (fsm_of(tel, "x"), fsm_of(tel, "y"), fsm_of(tel, "yaw")) == ("V", "V", "TV")
+    per_axis = _planar(1.0, fsm=("0", "TV", "V"), axes=("x", "y", "yaw"))
+    assert (fsm_of(per_axis, "x"), fsm_of(per_axis, "y"), fsm_of(per_axis, "yaw")) == ("0", "TV", "V")
+    with pytest.raises(ValueError, match="axis 'z'"):
+        signal(tel, "x", "z")
+
+
+def test_the_history_keeps_every_axis_so_switching_needs_no_new_data() -> None:
+    h = History(window=20.0, min_dt=0.02)
+    for k in range(300):
+        yaw_fsm = "0" if k < 100 else "TV" if k < 200 else "V"
+        h.add(_planar(0.01 * k, fsm=("0", yaw_fsm), psi=0.001 * k))
+    x, *signals = h.chart(FIGURES[0], axis="yaw")[:5]
+    finite = ~np.isnan(signals[0])
+    assert np.allclose(signals[0][finite][-1], math.degrees(0.001 * 299))
+    assert [st for _, st in h.switches["yaw"]] == ["TV", "V"] and not h.switches["x"]
+    assert np.allclose(h.chart(FIGURES[0], axis="y")[1][~np.isnan(h.chart(FIGURES[0], axis="y")[1])], 2.0)
+
+
+def test_axis_labels_read_small_values_and_never_minus_zero() -> None:
+    from web_ui.plots import AxisScale, nice_step, ticks_for
+
+    t = ticks_for(-0.0004, 0.0003, min_span=0.05)  # a standing robot's velocity noise [m/s]
+    assert t.hi - t.lo >= 0.05 and t.lo <= -0.0004 and t.hi >= 0.0003
+    assert "-0" not in t.labels and "0.00" in t.labels and len(set(t.labels)) == len(t.labels)
+    t = ticks_for(-0.12, 0.31, min_span=0.05)
+    assert t.labels == tuple(f"{v:.1f}" for v in t.splits) and t.splits[0] <= -0.12 and t.splits[-1] >= 0.31
+    for span in (0.003, 0.07, 4.0, 900.0):
+        assert nice_step(span) in {m * 10.0 ** e for m in (1, 2, 5) for e in range(-4, 4)}
+    scale = AxisScale(min_span=0.05)
+    assert scale.update(0.0, 0.3) is not None
+    assert scale.update(0.05, 0.25) is None  # inside and filling most of it: the axis stays
+    assert scale.update(0.0, 0.6) is not None  # out of range
+    assert scale.update(0.0, 0.01) is not None  # fills a small part: shrinks
+
+
+def test_paths_are_bounded_spaced_and_cleared() -> None:
+    from web_ui.paths import Footprint, FootprintTrail, Trail
+
+    trail = Trail(capacity=50, min_step=0.02)
+    for k in range(1000):
+        trail.add((0.001 * k, 0.0, 0.0))  # 1 mm apart: one point in twenty is kept
+    p = trail.points()
+    assert len(p) == 50 and np.all(np.diff(p[:, 0]) >= 0.02 - 1e-12)
+    assert p[-1, 0] == pytest.approx(0.98, abs=0.02)  # the newest kept, the oldest dropped
+    assert not trail.add((float("nan"), 0.0, 0.0))
+    trail.clear()
+    assert len(trail) == 0
+    feet = FootprintTrail(capacity=4)
+    assert feet.add(Footprint(0.0, 0.1, 0.0, "left"))
+    assert not feet.add(Footprint(0.005, 0.1, 0.01, "left"))  # the same support, seen again
+    assert feet.add(Footprint(0.0, -0.1, 0.0, "right"))
+    assert feet.add(Footprint(0.0, 0.1, 0.3, "left"))  # turned on the spot: a new footprint
+    for k in range(5):
+        feet.add(Footprint(0.2 * (k + 1), 0.1, 0.0, "left"))
+    assert len(feet) == 4
+
+
+def test_the_top_view_draws_both_paths_the_footprints_and_the_heading() -> None:
+    import xml.etree.ElementTree as ET
+
+    from web_ui.paths import Footprint, Paths, TopView, top_view_svg
+
+    paths = Paths(capacity=100, min_step=0.02)
+    for k in range(60):  # an L: 1.2 m along x, then along y
+        s = min(k, 30) * 0.04
+        paths.robot.add((s, max(k - 30, 0) * 0.04, 0.0))
+        paths.leader.add((s + 1.8, max(k - 30, 0) * 0.04 + 0.1, 0.85))
+    paths.feet.add(Footprint(1.2, 1.2, math.pi / 2, "left"))
+    svg = top_view_svg(paths, TopView((1.2, 1.2), math.pi / 2, ((1.2, 1.5), (1.2, 3.3)), (1.2, 3.4)), px=300)
+    root = ET.fromstring(svg)
+    ns = "{http://www.w3.org/2000/svg}"
+    lines = root.findall(f"{ns}polyline")
+    assert len(lines) == 2
+    for line in lines:
+        pts = np.array([[float(v) for v in p.split(",")] for p in line.get("points", "").split()])
+        assert np.all((pts >= 0) & (pts <= 300))  # everything inside the square
+    robot = np.array([[float(v) for v in p.split(",")] for p in lines[1].get("points", "").split()])
+    assert robot[-1, 1] < robot[0, 1]  # y up on the page: the path's second leg goes up
+    heading = root.findall(f"{ns}polygon")[-1]  # the robot's triangle, tip first
+    tip, *_ = [[float(v) for v in p.split(",")] for p in heading.get("points", "").split()]
+    assert tip[1] < robot[-1, 1]  # facing +y: the tip is above the base
+
+
+def test_the_camera_frames_the_pair_in_any_window_shape() -> None:
+    from web_ui.camera import FOV_Y, frame, frame_points, project
+
+    base, hand = (0.0, 0.0, 0.97), (2.15, 0.0, 0.85)
+    for aspect in (0.4, 0.6725, 1.0, 1.7, 3.0):  # 1400x1600 with the docked panel is 0.67
+        pos, look = frame(base, hand, aspect)
+        ndc = project(frame_points(base, hand), pos, look, FOV_Y, aspect)
+        assert np.all(ndc[:, 2] > 0) and np.all(np.abs(ndc[:, :2]) <= 1.0 + 1e-9)
+        # tight: some point lies on the margin (a camera twice as far would also "frame" it)
+        assert np.abs(ndc[:, :2]).max() == pytest.approx(1.0 - 0.06, abs=1e-6)
+    # the pair turned any way about its middle (which the camera follows): the robot's feet and
+    # head and the leader's hand stay in the view framed for heading 0
+    pos, look = frame(base, hand, 0.6725)
+    for yaw in np.linspace(0, 2 * math.pi, 9):
+        u = np.array([math.cos(yaw), math.sin(yaw), 0.0])
+        robot, leader = np.array([1.075, 0, 0]) - 1.075 * u, np.array([1.075, 0, 0.85]) + 1.075 * u
+        pts = np.array([robot + [0.3, 0.3, 0.0], robot + [-0.3, -0.3, 1.75], leader])
+        assert np.all(np.abs(project(pts, pos, look, FOV_Y, 0.6725)[:, :2]) <= 1.0)
+
+
+def test_the_camera_follows_the_filtered_displacement_and_jumps_on_a_reset() -> None:
+    from web_ui.camera import Follow
+
+    f = Follow(tau=0.5, min_step=0.01, jump=1.0)
+    assert f.update((0.0, 0.0, 0.8), t=0.0) is None
+    moved = np.zeros(3)
+    for k in range(1, 301):  # walking at 0.2 m/s along y for 3 s, ticks of 10 ms
+        d = f.update((0.0, 0.002 * k, 0.8), t=0.01 * k)
+        if d is not None:
+            assert np.linalg.norm(d) >= 0.01 and d[2] == 0.0
+            moved += d
+    # a first-order filter lags a ramp by v*tau = 0.1 m; the steps lag at most min_step more
+    assert 0.6 - 0.1 - 0.01 - 0.01 <= moved[1] <= 0.6 - 0.1 + 0.01
+    sway = [f.update((0.004 * (-1) ** k, 0.6, 0.8), t=3.0 + 0.5 * k) for k in range(8)]
+    assert sum(np.linalg.norm(d) for d in sway if d is not None) < 0.2  # a step's sway barely moves it
+    assert f.shown is not None
+    before = float(f.shown[1])
+    d = f.update((0.0, -1.0, 0.8), t=7.1)  # reset (1.6 m away): back at once, not over seconds
+    assert d is not None and d[1] == pytest.approx(-1.0 - before)
+
+
+def test_the_leaders_forearm_lies_on_its_side_of_the_handle_along_the_pull() -> None:
+    from web_ui.scene import ELBOW_RISE, forearm_axis
+
+    out = (1.0, 0.0, 0.0)  # the leader stands at +x of the robot
+    a = forearm_axis((0.0, 0.0, 20.0), out)  # holding the beam up, no pull: straight back, elbow up
+    assert np.allclose(a, [math.cos(ELBOW_RISE), 0.0, math.sin(ELBOW_RISE)])
+    assert np.linalg.norm(a) == pytest.approx(1.0)
+    pull = forearm_axis((0.0, 40.0, 20.0), out)  # a strong sideways pull turns it onto the pull
+    assert pull[1] > 0.85 * math.cos(ELBOW_RISE) and pull[0] > 0.0
+    push = forearm_axis((-30.0, 0.0, 20.0), out)  # a push still lies on the leader's side
+    assert push[0] == pytest.approx(math.cos(ELBOW_RISE))
