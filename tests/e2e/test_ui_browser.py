@@ -1,5 +1,6 @@
 """The web UI end to end: `cocarry up` (router, simulator, controller, UI) and one headless Chromium
-page driving it as a person would: drag the leader's handle, switch the mode in the panel, press
+page driving it as a person would: drag the leader's handle (along and across the beam), see the
+robot and the beam in a tall window, switch the plots' axis and the mode in the panel, press
 E-STOP and Release, survive bad payloads, stop leading when the tab closes.
 
 Software WebGL is slow (a mouse step of a drag takes seconds on two cores), so the whole module
@@ -21,7 +22,7 @@ from pathlib import Path
 import msgpack
 import pytest
 
-from benchmarks.browser import CHROMIUM, drag_handle, open_page, wait_for_scene
+from benchmarks.browser import CHROMIUM, drag_handle, open_page, project, wait_for_scene
 from protocol.client import RigClient
 from protocol.codec import ProtocolError, decode, encode
 from protocol.messages import ErrorReport, LeaderHand
@@ -31,6 +32,7 @@ from tests.conftest import cocarry, free_port, stop, wait_port
 pytestmark = [pytest.mark.e2e, pytest.mark.browser]
 
 DRAG = 0.15  # [m] along +x (the transport axis): slow and short enough for the follower to keep up
+SIDE_DRAG = 0.1  # [m] along +y: the leader steps sideways
 HOLD_RATE = 20.0  # [Hz] the UI must re-send a held target at least this often (sim staleness: 250 ms)
 
 
@@ -144,7 +146,54 @@ def test_dragging_the_handle_leads_the_simulated_leader(rig: Rig) -> None:
     rig.page.screenshot(path=str(rig.artifacts / "ui-after-drag.png"))
 
 
+def test_a_drag_across_the_beam_moves_the_leader_sideways(rig: Rig) -> None:
+    c = rig.client
+    before = c.wait_state()
+    drag_handle(rig.page, SIDE_DRAG, axis=1, steps=3)
+    moved = c.wait_state(timeout=10.0,
+                         predicate=lambda s: s.leader_target[1] - before.leader_target[1] > 0.5 * SIDE_DRAG)
+    # sideways, at the same height: the person's hand moved across the beam, not up or along it
+    assert abs(moved.leader_target[2] - before.leader_target[2]) < 0.25 * SIDE_DRAG
+    assert abs(moved.leader_target[0] - before.leader_target[0]) < 0.25 * SIDE_DRAG + 0.05  # the beam's own pull
+    rig.page.screenshot(path=str(rig.artifacts / "ui-after-side-drag.png"))
+
+
+CANVAS_JS = ("() => { const r = window.__viserMutable.canvas.getBoundingClientRect();"
+             " return [r.left, r.top, r.right, r.bottom]; }")
+
+
+def test_a_tall_window_shows_the_whole_robot_and_the_beam(rig: Rig) -> None:
+    page = rig.page
+    page.set_viewport_size({"width": 1400, "height": 1600})  # the robot was cut off at its left edge
+    try:
+        def in_view() -> bool:
+            left, top, right, bottom = page.evaluate(CANVAS_JS)
+            # the robot's feet and head (the base is at the pelvis, 0.97 m up), the beam's ends, the handle
+            pts = project(page, "/robot", [[0.0, 0.0, -0.95], [0.0, 0.0, 0.8]])
+            pts += project(page, "/beam", [[0.0, 0.0, 0.0]])
+            pts += project(page, "/leader/handle", [[0.0, 0.0, 0.0]])
+            return all(left <= x <= right and top <= y <= bottom for x, y in pts)
+        _wait(in_view, 20.0, "the robot and the beam inside the 1400x1600 window's canvas", poll=0.5)
+        page.screenshot(path=str(rig.artifacts / "ui-1400x1600.png"))
+    finally:
+        page.set_viewport_size({"width": 1100, "height": 650})
+
+
 INPUT_VALUES_JS = "() => [...document.querySelectorAll('input')].map((i) => i.value)"
+
+
+def test_the_plots_show_the_axis_chosen_in_the_panel(rig: Rig) -> None:
+    page = rig.page
+    page.get_by_label("axis", exact=True).click(force=True)
+    page.get_by_role("option", name="yaw", exact=True).click(force=True)
+    _wait(lambda: "Velocities (Fig. 6), yaw [deg/s]" in page.inner_text("body"), 20.0,
+          "the velocity plot titled for yaw", poll=0.5)
+    page.get_by_label("axis", exact=True).click(force=True)
+    page.get_by_role("option", name="x", exact=True).click(force=True)
+    _wait(lambda: "Velocities (Fig. 6), x [m/s]" in page.inner_text("body"), 20.0,
+          "the velocity plot titled for x", poll=0.5)
+    page.get_by_text("Velocities (Fig. 6), x [m/s]").scroll_into_view_if_needed()
+    page.screenshot(path=str(rig.artifacts / "ui-plots.png"))
 
 
 def test_mode_is_switched_from_the_panel(rig: Rig) -> None:
