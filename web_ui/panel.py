@@ -17,7 +17,7 @@ import viser.uplot as uplot
 from protocol.messages import FSM_STATES, MODES, ControllerTelemetry
 from protocol.vocabulary import Mode, StopCause
 from web_ui.history import FIGURES, Figure
-from web_ui.plots import AXES, MIN_SPAN, AxisScale, Ticks, unit_of
+from web_ui.plots import AXES, TICK_INCREMENTS, unit_of
 from web_ui.requests import Estop, PanelInput, Reset, SetGrip, SetMode, SetParam, ShowAxis, TogglePause
 
 SERIES_COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd")
@@ -44,16 +44,6 @@ def fsm_text(tel: ControllerTelemetry) -> str:
 
 def plot_title(fig: Figure, axis: str) -> str:
     return f"{fig.title}, {axis} [{unit_of(fig.key, axis)}]"
-
-
-def y_axis(ticks: Ticks) -> tuple[uplot.Axis, uplot.Axis]:
-    """uPlot axes (time, y) with the y ticks and labels given as they are (no "-0")."""
-    return (uplot.Axis(), uplot.Axis(scale="y", splits=ticks.splits, values=ticks.labels, size=56))
-
-
-def y_scales(ticks: Ticks | None) -> dict[str, uplot.Scale]:
-    y = uplot.Scale(auto=True) if ticks is None else uplot.Scale(auto=False, range=(ticks.lo, ticks.hi))
-    return {"x": uplot.Scale(time=False, auto=True), "y": y, "fsm": uplot.Scale(auto=False, range=(-1.0, 1.0))}
 
 
 class ModeShown:
@@ -156,14 +146,17 @@ class Panel:
             self.errors = gui.add_markdown("_no errors_")
         with gui.add_folder("Top view"):
             self.top_view = gui.add_html("<i>waiting for sim/state</i>")
-        self.plots: dict[str, viser.GuiUplotHandle] = {}
+        # a set of charts per axis, only the chosen one shown: a chart's options (title, axes)
+        # are never changed once made, since viser's uPlot stopped drawing new data after an
+        # options change that followed a resize of the panel
+        self.plots: dict[tuple[str, str], viser.GuiUplotHandle] = {}
         self.axis = AXES[0]
-        self.scales: dict[str, AxisScale] = {}
         with gui.add_folder("Plots (last 20 s)"):
             self.axis_select = gui.add_dropdown("axis", AXES, initial_value=AXES[0],
                                                 hint="which planar degree of freedom of the beam the plots show")
-            for fig in FIGURES:
-                self.plots[fig.key] = self._add_plot(gui, fig)
+            for axis in AXES:
+                for fig in FIGURES:
+                    self.plots[axis, fig.key] = self._add_plot(gui, fig, axis)
         self.params_folder = gui.add_folder("Controller parameters")
         with self.params_folder:
             self.config_status = gui.add_markdown("_waiting for controller/config_")
@@ -203,7 +196,7 @@ class Panel:
         def _(event: viser.GuiEvent) -> None:
             self._submit(TogglePause())
 
-    def _add_plot(self, gui, fig: Figure) -> viser.GuiUplotHandle:
+    def _add_plot(self, gui, fig: Figure, axis: str) -> viser.GuiUplotHandle:
         series = [uplot.Series(label="t [s]")]
         for label, color in zip(fig.labels, SERIES_COLORS, strict=False):
             series.append(uplot.Series(label=label, stroke=color, width=1.5, scale="y"))
@@ -214,35 +207,27 @@ class Panel:
         return gui.add_uplot(
             data=empty,
             series=tuple(series),
-            title=plot_title(fig, self.axis),
-            scales=y_scales(None),
+            title=plot_title(fig, axis),
+            scales={"x": uplot.Scale(time=False, auto=True), "y": uplot.Scale(auto=True),
+                    "fsm": uplot.Scale(auto=False, range=(-1.0, 1.0))},
+            axes=(uplot.Axis(), uplot.Axis(scale="y", incrs=TICK_INCREMENTS, size=58)),  # room for "-0.001"
             legend=uplot.Legend(show=True, live=False),
             aspect=2.0,
+            visible=axis == self.axis,
         )
 
     def show_axis(self, axis: str) -> None:
-        """Plot `axis` from now on: titles and units change, the y axes are chosen afresh."""
+        """Show `axis`'s charts from now on (the view loop fills them from the history at once)."""
         if axis not in AXES:
             raise ValueError(f"axis {axis!r}: not one of {', '.join(AXES)}")
         self.axis = axis
         set_value(self.axis_select, axis)
-        self.scales.clear()
-        for fig in FIGURES:
-            self.plots[fig.key].title = plot_title(fig, axis)
+        for (a, _), plot in self.plots.items():
+            plot.visible = a == axis
 
     def set_plot(self, fig: Figure, data: tuple[np.ndarray, ...]) -> None:
-        """New data for `fig`'s chart; its y range and ticks change only when the data call for it."""
-        plot = self.plots[fig.key]
-        scale = self.scales.setdefault(fig.key, AxisScale(MIN_SPAN[unit_of(fig.key, self.axis)]))
-        values = np.concatenate([np.asarray(c, dtype=float) for c in data[1:1 + len(fig.signals)]]) \
-            if len(data) > 1 else np.zeros(0)
-        finite = values[np.isfinite(values)]
-        ticks = scale.update(float(finite.min()), float(finite.max())) if len(finite) else None
-        with self.server.atomic():
-            if ticks is not None:
-                plot.scales = y_scales(ticks)
-                plot.axes = y_axis(ticks)
-            plot.data = data
+        """New data for `fig`'s chart on the axis shown."""
+        self.plots[self.axis, fig.key].data = data
 
     def set_params(self, params: dict[str, float]) -> None:
         """Show the controller's parameters (created on first sight, rebuilt when the set changes):

@@ -6,16 +6,14 @@ controller (`planar` false) fills only the transport-axis fields, which are then
 shown in degrees, which a person reads at a glance (the wire carries radians).
 
 uPlot's default tick labels print at most three decimals, so the ticks of a scale spanning a few
-thousandths all read "0" or "-0". The plots instead get a fixed y range and their own ticks and
-labels (static arrays, which uPlot takes as they are), chosen here with a minimum span per unit and
-kept until the data leaves the range or fills less than a quarter of it: the axis neither shows
-noise at the millimetre scale nor rescales on every update.
+ten-thousandths all read "0" or "-0". The plots' y axes therefore take their tick increments only
+from `TICK_INCREMENTS` (1-2-5 steps from 0.001 up): every label is exact to three decimals, and a
+range tinier than a millimetre shows one tick or none rather than a column of "-0".
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 from protocol.messages import ControllerTelemetry
 
@@ -30,8 +28,6 @@ PLANE_FIELD = {"x": "plane_x", "x_d": "plane_x_d", "x_0": "plane_x_0", "X": "pla
                "v_d": "plane_v_d", "V": "plane_V", "F": "plane_F"}
 # figure key -> unit on (x, y, yaw) as shown
 UNITS = {"positions": ("m", "m", "deg"), "velocities": ("m/s", "m/s", "deg/s"), "forces": ("N", "N", "N·m")}
-# the smallest span [shown unit] a y axis covers: below it the plot would magnify noise
-MIN_SPAN = {"m": 0.05, "m/s": 0.05, "N": 5.0, "deg": 5.0, "deg/s": 5.0, "N·m": 2.0}
 
 
 def signal(tel: ControllerTelemetry, name: str, axis: str) -> float:
@@ -65,66 +61,4 @@ def unit_of(figure: str, axis: str) -> str:
     return UNITS[figure][AXES.index(axis)]
 
 
-def nice_step(span: float, n: int = 4) -> float:
-    """A tick step of 1, 2 or 5 times a power of ten that cuts `span` into about `n` intervals."""
-    raw = max(span, 1e-12) / n
-    mag = 10.0 ** math.floor(math.log10(raw))
-    return next(m * mag for m in (1.0, 2.0, 5.0, 10.0) if m * mag >= raw * (1 - 1e-9))
-
-
-def tick_label(value: float, step: float) -> str:
-    """`value` with as many decimals as `step` needs (never "-0")."""
-    decimals = max(0, -math.floor(math.log10(step) + 1e-9))
-    text = f"{value:.{decimals}f}"
-    return text[1:] if text.startswith("-") and float(text) == 0.0 else text
-
-
-@dataclass(frozen=True)
-class Ticks:
-    """A fixed y range with its ticks and their labels."""
-
-    lo: float
-    hi: float
-    splits: tuple[float, ...]
-    labels: tuple[str, ...]
-
-    def holds(self, lo: float, hi: float) -> bool:
-        return self.lo <= lo and hi <= self.hi
-
-
-def ticks_for(lo: float, hi: float, min_span: float, n: int = 4) -> Ticks:
-    """A range that holds [lo, hi] (at least `min_span` wide, centred on the data when wider than
-    it), with ends on ticks of a 1-2-5 step."""
-    if not (math.isfinite(lo) and math.isfinite(hi)) or hi < lo:
-        lo, hi = 0.0, 0.0
-    if hi - lo < min_span:
-        mid = 0.5 * (lo + hi)
-        lo, hi = mid - 0.5 * min_span, mid + 0.5 * min_span
-    step = nice_step(hi - lo, n)
-    k0, k1 = math.floor(lo / step + 1e-9), math.ceil(hi / step - 1e-9)
-    splits = tuple(k * step for k in range(k0, k1 + 1))
-    return Ticks(k0 * step, k1 * step, splits, tuple(tick_label(s, step) for s in splits))
-
-
-class AxisScale:
-    """The y axis of one plot: `update(lo, hi)` returns new `Ticks` when the data left the range or
-    fills less than a quarter of it (or on the first data), else None: the axis stays put."""
-
-    def __init__(self, min_span: float) -> None:
-        self.min_span = min_span
-        self.ticks: Ticks | None = None
-
-    def reset(self) -> None:
-        self.ticks = None
-
-    def update(self, lo: float, hi: float) -> Ticks | None:
-        if not (math.isfinite(lo) and math.isfinite(hi)):
-            return None
-        t = self.ticks
-        if t is not None and t.holds(lo, hi) and hi - lo >= 0.25 * (t.hi - t.lo):
-            return None
-        new = ticks_for(lo, hi, self.min_span)
-        if new == t:  # already the smallest range for these data
-            return None
-        self.ticks = new
-        return new
+TICK_INCREMENTS = tuple(m * 10.0 ** e for e in range(-3, 6) for m in (1.0, 2.0, 5.0))

@@ -233,21 +233,20 @@ def test_the_history_keeps_every_axis_so_switching_needs_no_new_data() -> None:
     assert np.allclose(h.chart(FIGURES[0], axis="y")[1][~np.isnan(h.chart(FIGURES[0], axis="y")[1])], 2.0)
 
 
-def test_axis_labels_read_small_values_and_never_minus_zero() -> None:
-    from web_ui.plots import AxisScale, nice_step, ticks_for
+def test_axis_ticks_are_never_finer_than_the_labels_print() -> None:
+    from web_ui.plots import TICK_INCREMENTS
 
-    t = ticks_for(-0.0004, 0.0003, min_span=0.05)  # a standing robot's velocity noise [m/s]
-    assert t.hi - t.lo >= 0.05 and t.lo <= -0.0004 and t.hi >= 0.0003
-    assert "-0" not in t.labels and "0.00" in t.labels and len(set(t.labels)) == len(t.labels)
-    t = ticks_for(-0.12, 0.31, min_span=0.05)
-    assert t.labels == tuple(f"{v:.1f}" for v in t.splits) and t.splits[0] <= -0.12 and t.splits[-1] >= 0.31
-    for span in (0.003, 0.07, 4.0, 900.0):
-        assert nice_step(span) in {m * 10.0 ** e for m in (1, 2, 5) for e in range(-4, 4)}
-    scale = AxisScale(min_span=0.05)
-    assert scale.update(0.0, 0.3) is not None
-    assert scale.update(0.05, 0.25) is None  # inside and filling most of it: the axis stays
-    assert scale.update(0.0, 0.6) is not None  # out of range
-    assert scale.update(0.0, 0.01) is not None  # fills a small part: shrinks
+    # uPlot prints a tick with at most 3 decimals (Intl.NumberFormat's default): a tick of a finer
+    # increment (a standing robot's velocity noise spans ~1e-4 m/s) printed as "0" or "-0"
+    assert min(TICK_INCREMENTS) >= 1e-3
+    for incr in TICK_INCREMENTS:
+        ticks = np.arange(-7, 8) * incr
+        printed = [f"{v:.3f}" for v in ticks]
+        assert all(abs(float(p) - v) < 1e-9 * max(1.0, abs(v)) for p, v in zip(printed, ticks, strict=True))
+        assert len(set(printed)) == len(printed)  # no two ticks read the same
+    # 1-2-5 steps, so that some increment gives 3 to 10 ticks on any span from 3 mm to 10 km
+    for span in (0.003, 0.07, 4.0, 900.0, 1e4):
+        assert any(3 <= span / incr <= 10 for incr in TICK_INCREMENTS)
 
 
 def test_paths_are_bounded_spaced_and_cleared() -> None:
