@@ -29,19 +29,19 @@ SIGNALS = ("x", "x_d", "x_0", "X", "xdot", "v_d", "V", "F", "F_passive")
 
 @dataclass(frozen=True)
 class Figure:
-    """One chart: title, signal names (telemetry fields), legend labels, y unit."""
+    """One chart: title, signal names (telemetry fields), legend labels (its unit on each axis:
+    `web_ui.plots.UNITS`)."""
 
     key: str
     title: str
     signals: tuple[str, ...]
     labels: tuple[str, ...]
-    unit: str
 
 
 FIGURES = (
-    Figure("positions", "Positions (Fig. 5)", ("x", "x_d", "x_0", "X"), ("x", "x_d", "x_0", "X"), "m"),
-    Figure("velocities", "Velocities (Fig. 6)", ("xdot", "v_d", "V"), ("v", "v_d", "V"), "m/s"),
-    Figure("forces", "Forces (Fig. 7)", ("F", "F_passive"), ("F", "F_passive"), "N"),
+    Figure("positions", "Positions (Fig. 5)", ("x", "x_d", "x_0", "X"), ("x", "x_d", "x_0", "X")),
+    Figure("velocities", "Velocities (Fig. 6)", ("xdot", "v_d", "V"), ("v", "v_d", "V")),
+    Figure("forces", "Forces (Fig. 7)", ("F", "F_passive"), ("F", "F_passive")),
 )
 
 

@@ -153,8 +153,9 @@ def test_a_drag_across_the_beam_moves_the_leader_sideways(rig: Rig) -> None:
     moved = c.wait_state(timeout=10.0,
                          predicate=lambda s: s.leader_target[1] - before.leader_target[1] > 0.5 * SIDE_DRAG)
     # sideways, at the same height: the person's hand moved across the beam, not up or along it
+    # (the simulator's hand is critically damped towards the target, which the drag moves in y only)
     assert abs(moved.leader_target[2] - before.leader_target[2]) < 0.25 * SIDE_DRAG
-    assert abs(moved.leader_target[0] - before.leader_target[0]) < 0.25 * SIDE_DRAG + 0.05  # the beam's own pull
+    assert abs(moved.leader_target[0] - before.leader_target[0]) < 0.25 * SIDE_DRAG
     rig.page.screenshot(path=str(rig.artifacts / "ui-after-side-drag.png"))
 
 
