@@ -25,6 +25,7 @@ from web_ui.plots import AXES, fsm_of, signal
 
 MARKER_Y = 2.0  # beyond the marker scale's [-1, 1] range
 SIGNALS = ("x", "x_d", "x_0", "X", "xdot", "v_d", "V", "F", "F_passive")
+X_ONLY = {"F_passive"}  # signals the telemetry carries on the transport axis only
 
 
 @dataclass(frozen=True)
@@ -36,6 +37,12 @@ class Figure:
     title: str
     signals: tuple[str, ...]
     labels: tuple[str, ...]
+
+    def on(self, axis: str) -> tuple[tuple[str, str], ...]:
+        """(signal, label) pairs this chart draws on `axis`: the telemetry has a passive force
+        only on the transport axis (uPlot draws no chart at all with a series of no values)."""
+        return tuple((s, lab) for s, lab in zip(self.signals, self.labels, strict=True)
+                     if axis == "x" or s not in X_ONLY)
 
 
 FIGURES = (
@@ -97,7 +104,7 @@ class History:
         t = np.fromiter(self._t, dtype=float, count=len(self._t))
         if len(t) == 0:
             empty = np.zeros(0)
-            return (empty,) * (1 + len(fig.signals) + len(FSM_STATES))
+            return (empty,) * (1 + len(fig.on(axis)) + len(FSM_STATES))
         t0 = t[-1] - self.window
         first = int(np.searchsorted(t, t0))
         stride = max(1, int(math.ceil((len(t) - first) / max_points)))
@@ -105,7 +112,7 @@ class History:
         if idx[-1] != len(t) - 1:
             idx = np.append(idx, len(t) - 1)
         ts = t[idx]
-        values = [np.fromiter(self._v[axis, s], dtype=float, count=len(t))[idx] for s in fig.signals]
+        values = [np.fromiter(self._v[axis, s], dtype=float, count=len(t))[idx] for s, _ in fig.on(axis)]
         marks = [(mt, st) for mt, st in self.switches[axis] if mt >= t0]
         m = len(marks)
         x = np.concatenate([ts, np.repeat([mt for mt, _ in marks], 2)]) if m else ts

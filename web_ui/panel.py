@@ -198,7 +198,7 @@ class Panel:
 
     def _add_plot(self, gui, fig: Figure, axis: str) -> viser.GuiUplotHandle:
         series = [uplot.Series(label="t [s]")]
-        for label, color in zip(fig.labels, SERIES_COLORS, strict=False):
+        for (_, label), color in zip(fig.on(axis), SERIES_COLORS, strict=False):
             series.append(uplot.Series(label=label, stroke=color, width=1.5, scale="y"))
         for state in FSM_STATES:
             series.append(uplot.Series(label=f"→{state}", stroke=FSM_COLORS[state], width=1, dash=(4.0, 3.0),

@@ -231,6 +231,9 @@ def test_the_history_keeps_every_axis_so_switching_needs_no_new_data() -> None:
     assert np.allclose(signals[0][finite][-1], math.degrees(0.001 * 299))
     assert [st for _, st in h.switches["yaw"]] == ["TV", "V"] and not h.switches["x"]
     assert np.allclose(h.chart(FIGURES[0], axis="y")[1][~np.isnan(h.chart(FIGURES[0], axis="y")[1])], 2.0)
+    # the yaw moment is drawn, and no passive-force series without values (uPlot then draws nothing)
+    forces = h.chart(FIGURES[2], axis="yaw")
+    assert len(forces) == 1 + 1 + len(FSM_STATES) and np.nanmax(forces[1]) == 5.0
 
 
 def test_axis_ticks_are_never_finer_than_the_labels_print() -> None:
