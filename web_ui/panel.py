@@ -14,10 +14,11 @@ import numpy as np
 import viser
 import viser.uplot as uplot
 
-from protocol.messages import FSM_STATES, MODES
+from protocol.messages import FSM_STATES, MODES, ControllerTelemetry
 from protocol.vocabulary import Mode, StopCause
 from web_ui.history import FIGURES, Figure
-from web_ui.requests import Estop, PanelInput, Reset, SetGrip, SetMode, SetParam, TogglePause
+from web_ui.plots import AXES, TICK_INCREMENTS, unit_of
+from web_ui.requests import Estop, PanelInput, Reset, SetGrip, SetMode, SetParam, ShowAxis, TogglePause
 
 SERIES_COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd")
 FSM_COLORS = {"0": "#7f7f7f", "TV": "#ff7f0e", "V": "#17becf", "T0": "#bcbd22"}
@@ -29,6 +30,20 @@ def estop_markdown(engaged: bool, causes: tuple[StopCause, ...]) -> str:
     if not engaged:
         return "following (**E-STOP** stops it)"
     return f"**STOPPED**: {', '.join(STOP_CAUSE_TEXT.get(c, str(c)) for c in causes) or 'engaged'}"
+
+
+def fsm_text(tel: ControllerTelemetry) -> str:
+    """The FSM line: the 1-DoF state, or each planar FSM's state with what it runs on."""
+    if tel.planar and tel.plane_fsm:
+        names = tel.plane_fsm_axes + ("?",) * (len(tel.plane_fsm) - len(tel.plane_fsm_axes))
+        states = " ".join(f"{n} {s}" for n, s in zip(names, tel.plane_fsm, strict=False))
+    else:
+        states = tel.fsm
+    return f"{states} · {tel.mode}" + (" · STOPPED" if tel.estop else "")
+
+
+def plot_title(fig: Figure, axis: str) -> str:
+    return f"{fig.title}, {axis} [{unit_of(fig.key, axis)}]"
 
 
 class ModeShown:
@@ -129,10 +144,19 @@ class Panel:
             self.health = gui.add_markdown("_starting_")
         with gui.add_folder("Errors"):
             self.errors = gui.add_markdown("_no errors_")
-        self.plots: dict[str, viser.GuiUplotHandle] = {}
+        with gui.add_folder("Top view"):
+            self.top_view = gui.add_html("<i>waiting for sim/state</i>")
+        # a set of charts per axis, only the chosen one shown: a chart's options (title, axes)
+        # are never changed once made, since viser's uPlot stopped drawing new data after an
+        # options change that followed a resize of the panel
+        self.plots: dict[tuple[str, str], viser.GuiUplotHandle] = {}
+        self.axis = AXES[0]
         with gui.add_folder("Plots (last 20 s)"):
-            for fig in FIGURES:
-                self.plots[fig.key] = self._add_plot(gui, fig)
+            self.axis_select = gui.add_dropdown("axis", AXES, initial_value=AXES[0],
+                                                hint="which planar degree of freedom of the beam the plots show")
+            for axis in AXES:
+                for fig in FIGURES:
+                    self.plots[axis, fig.key] = self._add_plot(gui, fig, axis)
         self.params_folder = gui.add_folder("Controller parameters")
         with self.params_folder:
             self.config_status = gui.add_markdown("_waiting for controller/config_")
@@ -140,6 +164,11 @@ class Panel:
         self.more_folder: viser.GuiFolderHandle | None = None
         self.param_values: dict[str, float] = {}
         self.paused = False
+
+        @self.axis_select.on_update
+        def _(event: viser.GuiEvent) -> None:
+            if event.client_id is not None:
+                self._submit(ShowAxis(str(self.axis_select.value)))
 
         @self.mode.on_update
         def _(event: viser.GuiEvent) -> None:
@@ -167,9 +196,9 @@ class Panel:
         def _(event: viser.GuiEvent) -> None:
             self._submit(TogglePause())
 
-    def _add_plot(self, gui, fig: Figure) -> viser.GuiUplotHandle:
+    def _add_plot(self, gui, fig: Figure, axis: str) -> viser.GuiUplotHandle:
         series = [uplot.Series(label="t [s]")]
-        for label, color in zip(fig.labels, SERIES_COLORS, strict=False):
+        for (_, label), color in zip(fig.on(axis), SERIES_COLORS, strict=False):
             series.append(uplot.Series(label=label, stroke=color, width=1.5, scale="y"))
         for state in FSM_STATES:
             series.append(uplot.Series(label=f"→{state}", stroke=FSM_COLORS[state], width=1, dash=(4.0, 3.0),
@@ -178,12 +207,27 @@ class Panel:
         return gui.add_uplot(
             data=empty,
             series=tuple(series),
-            title=f"{fig.title} [{fig.unit}]",
+            title=plot_title(fig, axis),
             scales={"x": uplot.Scale(time=False, auto=True), "y": uplot.Scale(auto=True),
                     "fsm": uplot.Scale(auto=False, range=(-1.0, 1.0))},
+            axes=(uplot.Axis(), uplot.Axis(scale="y", incrs=TICK_INCREMENTS, size=58)),  # room for "-0.001"
             legend=uplot.Legend(show=True, live=False),
             aspect=2.0,
+            visible=axis == self.axis,
         )
+
+    def show_axis(self, axis: str) -> None:
+        """Show `axis`'s charts from now on (the view loop fills them from the history at once)."""
+        if axis not in AXES:
+            raise ValueError(f"axis {axis!r}: not one of {', '.join(AXES)}")
+        self.axis = axis
+        set_value(self.axis_select, axis)
+        for (a, _), plot in self.plots.items():
+            plot.visible = a == axis
+
+    def set_plot(self, fig: Figure, data: tuple[np.ndarray, ...]) -> None:
+        """New data for `fig`'s chart on the axis shown."""
+        self.plots[self.axis, fig.key].data = data
 
     def set_params(self, params: dict[str, float]) -> None:
         """Show the controller's parameters (created on first sight, rebuilt when the set changes):
