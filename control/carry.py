@@ -52,11 +52,12 @@ from typing import Protocol
 
 import numpy as np
 
-from cfg import apply, check, check_live, choice, num, read
+from cfg import apply, check, check_live, choice, flag, num, read
 from cfg import params as cfg_params
 from control.config import ControllerCfg
 from control.fsm import FsmEvent
-from control.law import AdmittanceController, LawOutput
+from control.law import AdmittanceController, AxisOutput, LawOutput
+from control.planar import R_z2, YawLaw, wrap_angle, yaw_follower_cfg, yaw_moment
 from control.planners import FollowerPlanner, LeaderPlanner, PassivePlanner, Planner, StandalonePlanner
 from control.primitives import CvpSequence, Primitive
 from control.safety import SafetyCfg, SafetyInput, SafetyLatch, StopPlanner, StopState, partner_force
@@ -97,8 +98,18 @@ class CouplingCfg:
     # edge, up to v_max at the edge: there the arms can give no more, so the object (and the
     # partner pulling it) would otherwise drag the standing or lagging body over; 0 turns it off.
     reach_push_band: float = num(0.04, ge=0.0, le=0.2, unit="m", live=True)
-    lateral_reach: float = num(0.08, ge=0.0, le=0.3, unit="m", live=True)  # hands' box across the axis, about the start
+    # hands' box across the axis: about the start (1-DoF), about the planned CoM (planar)
+    lateral_reach: float = num(0.08, ge=0.0, le=0.3, unit="m", live=True)
     vertical_reach: float = num(0.08, ge=0.0, le=0.3, unit="m", live=True)  # hands' box in height, about the start
+    # The law and intention in the plane (`control.planar`): x, y and yaw, the walker stepping in
+    # (vx, vy, ωz); false is the paper's 1-DoF law along the initial heading.
+    planar: bool = flag(True)
+    # The grasp's yaw stays within this of the planned trunk's [rad]: turning the hands 20° about
+    # their midpoint moves each (0.2 m off it) 7 cm along the arm, inside the arms' reach.
+    yaw_reach: float = num(0.35, ge=0.0, le=1.0, unit="rad", live=True)
+    # The grasp's yaw off the walk's heading by less than this turns the body no faster than the
+    # yaw plan: 3°, the yaw answer (M = k_ψ·ψ) to a 7 N·m residual, a 4 N pull at the handle.
+    yaw_deadband: float = num(0.05, ge=0.0, le=0.5, unit="rad", live=True)
 
     def __post_init__(self) -> None:
         check(self)
@@ -273,6 +284,16 @@ class CarryController:
         self._set_reach(cfg.walk)
         self.admittance = AdmittanceController(cfg.controller)
         self.admittance.reset(self._p_hands0, self.axis)
+        self.planar = cfg.carry.planar
+        self._theta = self.walker.yaw_planned  # the planned heading, unwrapped [rad]
+        self.yaw = YawLaw(cfg.controller.admittance, PassivePlanner())
+        self.yaw.reset(self._theta)
+        # Hands minus planned CoM in the heading frame at the start (forward, lateral) [m]
+        self._reach_h0 = R_z2(self._theta).T @ (self._p_hands0 - self.walker.p_world_com_target)[:2]
+        self._p_walk = self.walker.p_world_com_target[:2].copy()  # planar s_walk [m]
+        self._theta_walk = self._theta  # [rad]
+        self._v_h = np.zeros(2)  # [m/s] the last planar walk command (forward, lateral), heading frame
+        self._wz = 0.0  # [rad/s]
         self._plan = _default_plan(cfg.controller)
         self.safety = SafetyLatch(cfg.safety)
         self._stopped = False  # the StopPlanner is in charge
@@ -321,6 +342,16 @@ class CarryController:
         self.walker.cfg = self._walk_cfg()
         self._set_reach(cfg.walk)
         self.safety.cfg = cfg.safety
+        self.yaw.cfg = cfg.controller.admittance
+        if self.admittance.cross is not None:
+            self.admittance.cross.set_cfg(cfg.controller)
+        self.yaw.planner.set_cfg(self._yaw_controller_cfg())
+
+    def _yaw_controller_cfg(self) -> ControllerCfg:
+        """The control core's settings as the yaw planner sees them: the follower's speeds at the
+        partner's hand (`planar.yaw_follower_cfg`)."""
+        c = self.cfg.controller
+        return dataclasses.replace(c, follower=yaw_follower_cfg(c.follower, c.admittance.yaw_arm))
 
     def _planner_for(self, mode: Mode) -> Planner:
         c = self.cfg.controller
@@ -332,6 +363,29 @@ class CarryController:
             return LeaderPlanner(self._plan, c.primitive, c.leader)
         return PassivePlanner()
 
+    def _plane_planners(self, mode: Mode | None) -> tuple[Planner, Planner]:
+        """The planners of the axis across the heading and of yaw for `mode` (None: stopped).
+
+        The follower's FSMs run on them as on x; passive, they are dampers; the standalone and
+        leader plans run along the heading, and the other planar axes hold their desired
+        position (a plan that stays at V = 0)."""
+        c = self.cfg.controller
+        if mode is None:
+            return StopPlanner(), StopPlanner()
+        if mode is Mode.FOLLOWER:
+            yaw = self._yaw_controller_cfg()
+            return FollowerPlanner(c.follower, c.primitive), FollowerPlanner(yaw.follower, c.primitive)
+        if mode is Mode.PASSIVE:
+            return PassivePlanner(), PassivePlanner()
+        return StandalonePlanner(_default_plan(c), c.primitive), StandalonePlanner(_default_plan(c), c.primitive)
+
+    def _set_plane_planners(self, mode: Mode | None) -> None:
+        if not self.planar:
+            return
+        cross, yaw = self._plane_planners(mode)
+        self.admittance.set_cross_planner(cross)
+        self.yaw.set_planner(yaw)
+
     def set_mode(self, mode: Mode) -> None:
         """Switch planners at the next tick without a jump in x_d (Section III-C); the standalone
         and leader modes start the last plan (`set_plan`) from its beginning."""
@@ -342,6 +396,7 @@ class CarryController:
         self._mode = mode
         if not self._stopped:
             self.admittance.set_planner(self._planner_for(mode))
+            self._set_plane_planners(mode)
 
     def set_plan(self, primitives: Sequence[tuple[PrimitiveKind, float, float]], start: bool = True) -> float:
         """Set the CVP sequence of the standalone and leader modes; returns its duration [s].
@@ -374,6 +429,7 @@ class CarryController:
         if stop.engaged != self._stopped:
             self._stopped = stop.engaged
             self.admittance.set_planner(StopPlanner() if stop.engaged else self._planner_for(self._mode))
+            self._set_plane_planners(None if stop.engaged else self._mode)
             self.walker.cfg = self._walk_cfg()
 
     def _walk_cfg(self) -> WalkCfg:
@@ -421,31 +477,27 @@ class CarryController:
         ), dt_n)
         self._sync_stop(stop)
         s_body = float(a @ wc.p_world_com_target)
+        self._theta += wrap_angle(wc.yaw_planned - self._theta)
         box = self._reach_box(s_body)
         # A walker closing its walk (zero command, still stepping) pushes the beam with its own
         # stopping body, which the wrists read as the partner: no FSM start from state 0 then.
-        closing = wc.is_walking and self._vx == 0.0 and self._fsm is FsmState.ZERO
+        closing = bool(wc.is_walking and self._fsm is FsmState.ZERO and (
+            not np.any(self._v_h) and self._wz == 0.0 if self.planar else self._vx == 0.0))
         law = self._law_step(F_meas, n, box, closing)
+        yaw_out = self._yaw_step(obs, n, closing, law.estimating, law.m) if self.planar else None
         fsm = FsmState.ZERO if law.fsm is None else law.fsm  # "0" outside the follower mode
         if not wc.is_walking:
             self._s_walk = s_body
-        if law.estimating:
-            vx = 0.0
+            self._p_walk = wc.p_world_com_target[:2].copy()
+            self._theta_walk = self._theta
+        if self.planar:
+            vx, vy, wz = self._planar_walk(law, yaw_out, stop.engaged, dt_n)
+        elif law.estimating:
+            vx, vy, wz = 0.0, 0.0, 0.0
         else:
+            vy, wz = 0.0, 0.0
             c = cfg.carry
-            # In T0 the plan brakes to V = 0 whatever the object does next; the body must keep
-            # the hands in reach all the same, so it follows the object's velocity (a partner
-            # who reverses already moves it the other way, and the walker lags it).
-            V_walk = law.V
-            if law.fsm is FsmState.T0:
-                V_walk = law.v_object
-            elif law.fsm is FsmState.ZERO:  # the follower's state 0; other planners walk at their V
-                v_start = cfg.controller.follower.v_start
-                V_walk = math.copysign(max(abs(law.v_object) - v_start, 0.0), law.v_object)
-            elif law.V * law.v_object > 0.0 and abs(law.v_object) > abs(law.V):
-                # A partner faster than the plan takes the object ahead of it: the body keeps up
-                # with the object, or the hands run into their reach and the partner drags it.
-                V_walk = law.v_object
+            V_walk = self._V_walk(law.fsm, law.V, law.v_object)
             err = law.x - self._s_walk - (self.reach.nominal - c.walk_lead * V_walk)
             dz = math.copysign(max(abs(err) - c.reach_deadband, 0.0), err)
             vx = walk_velocity(V_walk, self.reach.nominal + dz, 0.0, self.reach, cfg.walk.k_c, cfg.walk.v_max)
@@ -456,12 +508,15 @@ class CarryController:
             vx = min(max(target, self._vx - dv), self._vx + dv)
             if abs(vx) < c.v_walk_min:  # starts and stops at once from and to v_walk_min
                 vx = math.copysign(c.v_walk_min, target) if target else 0.0
-        self._s_walk += vx * dt_n
+        if not self.planar:
+            self._s_walk += vx * dt_n
         self._vx = vx
         if self._supports_key != self._supports_wanted:
             self._update_footprints()  # do_pending_work was skipped: same result, computed here
-        # The command is in the heading frame: forward = the transport axis.
-        q = wc.step(WalkCommand(vx), law.x_world, _robot_state(obs), ticks=n)
+        # The command is in the heading frame: forward = the transport axis (1-DoF), the planned
+        # trunk's heading (planar: placo's footsteps turn with it).
+        q = wc.step(WalkCommand(vx, vy, wz), law.x_world, _robot_state(obs), ticks=n,
+                    hands_yaw=None if yaw_out is None else yaw_out.x)
         self._supports_wanted = self._footprints_key()
         self._fsm = fsm
         telemetry = ControllerTelemetry(
@@ -485,6 +540,7 @@ class CarryController:
             supports=self._supports,
             estop=stop.engaged,
             estop_causes=stop.causes,
+            **self._plane_telemetry(law, yaw_out, vy, wz),
         )
         diagnostics = TickDiagnostics(
             saturated=law.saturated,
@@ -508,6 +564,125 @@ class CarryController:
         return worked
 
     # ------------------------------------------------------------------------------ internals
+
+    def _V_walk(self, fsm: FsmState | None, V: float, v_object: float, scale: float = 1.0) -> float:
+        """The velocity the body walks at on one axis, from its planner's FSM state, V and the
+        object's velocity the FSM saw; `scale` divides the follower's v_start (yaw: the arm)."""
+        # In T0 the plan brakes to V = 0 whatever the object does next; the body must keep
+        # the hands in reach all the same, so it follows the object's velocity (a partner
+        # who reverses already moves it the other way, and the walker lags it).
+        if fsm is FsmState.T0:
+            return v_object
+        if fsm is FsmState.ZERO:  # the follower's state 0; other planners walk at their V
+            v_start = self.cfg.controller.follower.v_start / scale
+            return math.copysign(max(abs(v_object) - v_start, 0.0), v_object)
+        if V * v_object > 0.0 and abs(v_object) > abs(V):
+            # A partner faster than the plan takes the object ahead of it: the body keeps up
+            # with the object, or the hands run into their reach and the partner drags it.
+            return v_object
+        return V
+
+    def _yaw_step(self, obs: ObsLike, n: int, hold: bool, estimating: bool, m: float) -> AxisOutput:
+        """The yaw law over n ticks with the measured moment held, the grasp's yaw kept within
+        `yaw_reach` of the planned heading."""
+        p_left, p_right = self.walker.p_world_wrist_sensors()
+        M_meas = yaw_moment(obs.wrench_left, obs.wrench_right, p_left, p_right)
+        r = self.cfg.carry.yaw_reach
+        reach = (self._theta - r, self._theta + r)
+        mass = None if estimating else m
+        out = self.yaw.step(M_meas, mass, self.dt, reach, hold)
+        events = list(out.events)
+        for _ in range(min(n, _MAX_LAW_TICKS) - 1):
+            out = self.yaw.step(M_meas, mass, self.dt, reach, hold)
+            events += out.events
+        if n > _MAX_LAW_TICKS:
+            out = self.yaw.step(M_meas, mass, (n - _MAX_LAW_TICKS) * self.dt, reach, hold)
+            events += out.events
+        return dataclasses.replace(out, events=tuple(events)) if n > 1 else out
+
+    def _planar_walk(self, law: LawOutput, yaw: AxisOutput | None, stopped: bool, dt: float
+                     ) -> tuple[float, float, float]:
+        """The walk command (vx, vy [m/s] in the planned heading frame, ωz [rad/s]) in the plane.
+
+        The 1-DoF law of the module docstring on each heading-frame axis: the body walks at the
+        planners' world velocity (`_V_walk` per world axis) turned into the heading frame, plus
+        k_c times the dead-banded error of the hands about their nominal place ahead of where
+        the walk takes the CoM (`_p_walk`, the command's integral), which leads by walk_lead·V;
+        forward capped at v_max with the reach push, sideways at vy_max. It turns at the yaw
+        plan's rate plus k_c times the dead-banded yaw of the grasp off the walk's heading
+        (`_theta_walk`), capped at wz_max: the body turns by stepping until the beam is in front.
+        Each changes by at most a_max per second (yaw: a_max / yaw_arm)."""
+        cfg, c, w = self.cfg, self.cfg.carry, self.cfg.walk
+        if law.estimating or yaw is None:
+            self._v_h, self._wz = np.zeros(2), 0.0
+            return 0.0, 0.0, 0.0
+        arm = cfg.controller.admittance.yaw_arm
+        a, n_ax = self.axis[:2], self.admittance.n_axis[:2]
+        V_world = self._V_walk(law.fsm, law.V, law.v_object) * a
+        if law.cross is not None:
+            V_world = V_world + self._V_walk(law.cross.fsm, law.cross.V, law.cross.v_object) * n_ax
+        R = R_z2(self._theta)
+        hands = law.x_world[:2]
+        err_h = R.T @ (hands - self._p_walk + c.walk_lead * V_world) - self._reach_h0
+        dz = np.sign(err_h) * np.maximum(np.abs(err_h) - c.reach_deadband, 0.0)
+        target = R.T @ V_world + w.k_c * dz
+        target[0] = float(np.clip(target[0], -w.v_max, w.v_max))
+        target[1] = float(np.clip(target[1], -w.vy_max, w.vy_max))
+        reach_fwd = float((R.T @ (hands - self.walker.p_world_com_target[:2]))[0])
+        target[0] = self._reach_push(float(target[0]), reach_fwd)
+        e_psi = yaw.x - self._theta_walk
+        dz_psi = math.copysign(max(abs(e_psi) - c.yaw_deadband, 0.0), e_psi)
+        wz_target = min(max(self._V_walk(yaw.fsm, yaw.V, yaw.v_object, arm) + w.k_c * dz_psi, -w.wz_max), w.wz_max)
+        v_min, wz_min = c.v_walk_min, c.v_walk_min / arm
+        target[np.abs(target) < v_min] = 0.0
+        if abs(wz_target) < wz_min:
+            wz_target = 0.0
+        if stopped:  # stopped: stand, whatever the forces
+            target[:], wz_target = 0.0, 0.0
+        dv, dw = w.a_max * dt, w.a_max / arm * dt
+        v_h = np.clip(target, self._v_h - dv, self._v_h + dv)
+        for i in range(2):  # starts and stops at once from and to v_walk_min
+            if abs(v_h[i]) < v_min:
+                v_h[i] = math.copysign(v_min, target[i]) if target[i] else 0.0
+        wz = min(max(wz_target, self._wz - dw), self._wz + dw)
+        if abs(wz) < wz_min:
+            wz = math.copysign(wz_min, wz_target) if wz_target else 0.0
+        self._p_walk = self._p_walk + R @ v_h * dt
+        self._theta_walk += wz * dt
+        self._v_h, self._wz = v_h, wz
+        return float(v_h[0]), float(v_h[1]), wz
+
+    def _plane_telemetry(self, law: LawOutput, yaw: AxisOutput | None, vy: float, wz: float) -> dict:
+        """The telemetry's planar fields (`protocol.messages.ControllerTelemetry`), world (x, y, ψ)."""
+        if yaw is None or law.cross is None:
+            return {}
+        a, n_ax = self.axis, self.admittance.n_axis
+        i, j = int(np.argmax(np.abs(a))), int(np.argmax(np.abs(n_ax)))
+
+        def on_axes(along: float, across: float, about: float) -> tuple[float, float, float]:
+            v = [0.0, 0.0, about]
+            v[i] += a[i] * along
+            v[j] += n_ax[j] * across
+            return (float(v[0]), float(v[1]), float(v[2]))
+
+        cr = law.cross
+        fsms = (law.fsm, cr.fsm, yaw.fsm)
+        names = ["x", "y"] if i == 0 else ["y", "x"]
+        return dict(
+            planar=True,
+            plane_x=on_axes(law.x, cr.x, yaw.x),
+            plane_x_d=on_axes(law.x_d, cr.x_d, yaw.x_d),
+            plane_x_0=on_axes(law.x_0, cr.x_0, yaw.x_0),
+            plane_X=on_axes(law.X, cr.X, yaw.X),
+            plane_xdot=on_axes(law.v, cr.v, yaw.v),
+            plane_v_d=on_axes(law.v_d, cr.v_d, yaw.v_d),
+            plane_V=on_axes(law.V, cr.V, yaw.V),
+            plane_F=on_axes(law.F, cr.F, yaw.F),
+            plane_fsm=tuple(f for f in fsms if f is not None),
+            plane_fsm_axes=tuple(nm for nm, f in zip((*names, "yaw"), fsms, strict=True) if f is not None),
+            walk_vy=vy,
+            walk_wz=wz,
+        )
 
     def _law_step(self, F_meas: np.ndarray, n: int, box: tuple[np.ndarray, np.ndarray], hold: bool) -> LawOutput:
         """The admittance and planner over n ticks with `F_meas` held: the last tick's output,
@@ -547,8 +722,18 @@ class CarryController:
         """World box for the hands: the reach (less the margin) along the axis about the planned
         CoM, the lateral and vertical reach about the start across it."""
         c, r = self.cfg.carry, self.reach
-        lo_s, hi_s = s_body + r.min + c.reach_margin, s_body + r.max - c.reach_margin
         p0 = self._p_hands0
+        if self.planar:
+            # The reach (forward) and the lateral reach about the planned CoM in the heading
+            # frame, as the world box around that rectangle (per world axis, as the law clamps)
+            lat0 = float(self._reach_h0[1])
+            corners = np.array([[f, l] for f in (r.min + c.reach_margin, r.max - c.reach_margin)
+                                for l in (lat0 - c.lateral_reach, lat0 + c.lateral_reach)])
+            world = self.walker.p_world_com_target[:2] + corners @ R_z2(self._theta).T
+            lo = np.array([*world.min(axis=0), p0[2] - c.vertical_reach])
+            hi = np.array([*world.max(axis=0), p0[2] + c.vertical_reach])
+            return lo, hi
+        lo_s, hi_s = s_body + r.min + c.reach_margin, s_body + r.max - c.reach_margin
         lo = np.array([p0[0] - c.lateral_reach, p0[1] - c.lateral_reach, p0[2] - c.vertical_reach])
         hi = np.array([p0[0] + c.lateral_reach, p0[1] + c.lateral_reach, p0[2] + c.vertical_reach])
         i = int(np.argmax(np.abs(self.axis)))

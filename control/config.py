@@ -28,6 +28,13 @@ class AdmittanceCfg:
     b_xy: float = num(85.0, gt=0.0, unit="N·s/m", live=True)  # damping b on world x and y
     k_z: float = num(250.0, gt=0.0, unit="N/m", live=True)  # stiffness k on world z
     b_z: float = num(200.0, gt=0.0, unit="N·s/m", live=True)  # damping b on world z
+    # Yaw about the vertical (the planar law, `control.planar`): the partner's lateral force F at
+    # `yaw_arm` from the grasp is a moment F·yaw_arm, and yaw moves their hand sideways by
+    # yaw_arm·ψ, so k_xy·yaw_arm² and b_xy·yaw_arm² (1.8 m: 130, 275) feel to them like x and y;
+    # the inertia is m·yaw_arm² (m the robot's share of the object).
+    k_yaw: float = num(130.0, gt=0.0, unit="N·m/rad", live=True)
+    b_yaw: float = num(275.0, gt=0.0, unit="N·m·s/rad", live=True)
+    yaw_arm: float = num(1.8, gt=0.0, le=10.0, unit="m", live=True)  # grasp to the partner's hand
     # m is the mean vertical force over the first `mass_samples` samples (hands held still) / g;
     # 0 skips the estimation and uses m_default.
     mass_samples: int = integer(50, ge=0, le=100_000, unit="samples", live=True)

@@ -21,6 +21,11 @@ tick (zero-order hold, so x trails a ramp x_d by about dt/2):
 
 Everything reported is at the tick's end time t. Planners can be switched at any tick
 (Section III-C): the new planner starts from the current x_d, v_d, a_d, so x_d does not jump.
+
+In the plane (`set_cross_planner`, issue 14) a second planner plans the world axis across `a` on
+the ground, n = e_z × a, the same way: eq. (2) already runs on every world axis, and the cross
+planner's plan replaces the held desired position across the axis in eq. (3). Saturation across
+is the clamp's (no riding of a moving bound there). Without a cross planner nothing changes.
 """
 
 from __future__ import annotations
@@ -64,6 +69,25 @@ class LawOutput:
     m: float  # robot's share of the object mass [kg], nan while estimating
     x_world: np.ndarray  # (3,) hands' commanded position for IK [m]
     events: tuple[FsmEvent, ...]
+    cross: AxisOutput | None = None  # the axis across `a` on the ground, with a cross planner
+
+
+@dataclass(frozen=True)
+class AxisOutput:
+    """One tick of the law on one more planar axis (across the transport axis, or yaw)."""
+
+    x: float  # [m] or [rad]
+    x_d: float
+    x_0: float
+    X: float
+    v: float  # [m/s] or [rad/s]
+    v_object: float  # what the planner's FSM saw (see `LawOutput.v_object`)
+    v_d: float
+    V: float
+    F: float  # eq. (1) on this axis: [N] or [N·m]
+    fsm: FsmState | None
+    saturated: bool
+    events: tuple[FsmEvent, ...]
 
 
 class AdmittanceController:
@@ -94,6 +118,17 @@ class AdmittanceController:
         self._x_0_world = x
         self._sat_side = 0  # +1 at the reach box's far bound along the axis, -1 at its near one, 0 free
         self._bounds: tuple[float, float] | None = None  # the box along the axis at the last tick [m]
+        self.n_axis = np.array([-self.axis[1], self.axis[0], 0.0])  # across the axis on the ground
+        self.cross: Planner | None = None
+        self._last_cross = PlanOutput(x_d=float(self.n_axis @ x), v_d=0.0, a_d=0.0, X=float(self.n_axis @ x), V=0.0)
+
+    def set_cross_planner(self, planner: Planner | None) -> None:
+        """Plan the axis across `a` too (None: hold it, the 1-DoF law); the new planner starts from
+        the current cross x_d, v_d, a_d."""
+        if planner is not None:
+            c = self._last_cross
+            planner.reset(c.x_d, c.v_d, c.a_d)
+        self.cross = planner
 
     def set_planner(self, planner: Planner) -> None:
         """Switch planners; the new one starts from the current x_d, v_d, a_d (Section III-C)."""
@@ -105,6 +140,8 @@ class AdmittanceController:
         self.cfg = cfg
         self.admittance.cfg = cfg.admittance
         self.planner.set_cfg(cfg)
+        if self.cross is not None:
+            self.cross.set_cfg(cfg)
 
     def _axis_bounds(self, lo_world, hi_world) -> tuple[float, float] | None:
         """The reach box's range along the axis, when the axis is a world axis (else None)."""
@@ -156,6 +193,7 @@ class AdmittanceController:
         saturated = False
         F_axis = float(a @ np.asarray(F_meas_world, dtype=float))
         bounds = None if reach is None else self._axis_bounds(*reach)
+        mask = np.zeros(3, dtype=bool)
         if reach is not None and not was_estimating:
             mask = adm.clamp(*reach)
             saturated = bool(np.any(mask & (np.abs(a) > _AXIS_EPS)))
@@ -185,6 +223,10 @@ class AdmittanceController:
             x_0_world = equilibrium_trajectory(
                 self._x_perp + plan.x_d * a, plan.v_d * a, plan.a_d * a, adm.m, adm.k, adm.b
             )
+        cross = None
+        if self.cross is not None:
+            x_0_world, cross = self._cross_step(F_meas_world, x, xdot, x_0_world, mask, reach, hold,
+                                                was_estimating, dt)
         self._x_0_world = x_0_world
         F = float(a @ impedance_force(x, xdot, x_0_world, adm.k, adm.b))
         return LawOutput(
@@ -206,4 +248,38 @@ class AdmittanceController:
             m=float("nan") if adm.m is None else adm.m,
             x_world=x,
             events=() if was_estimating else plan.events,
+            cross=cross,
         )
+
+    def _cross_step(self, F_meas_world, x, xdot, x_0_world, mask, reach, hold: bool, was_estimating: bool,
+                    dt: float) -> tuple[np.ndarray, AxisOutput]:
+        """The cross planner's tick: x_0 across from its plan by eq. (3) (or its override)."""
+        adm, n = self.admittance, self.n_axis
+        j = int(np.argmax(np.abs(n)))
+        k_n, b_n = float(adm.k[j]), float(adm.b[j])
+        s, v = float(n @ x), float(n @ xdot)
+        F_n = float(n @ np.asarray(F_meas_world, dtype=float))
+        saturated = bool(mask[j])
+        plan = self._last_cross
+        if not was_estimating:
+            v_free = (-F_n + k_n * float(n @ (self._x_0_world - x))) / b_n if saturated else None
+            plan = self.cross.step(PlannerObs(s, v, F_n, saturated, hold, v_free), dt)  # type: ignore[union-attr]
+            if reach is not None:
+                lo, hi = sorted((float(n @ np.asarray(reach[0])), float(n @ np.asarray(reach[1]))))
+                if not lo <= plan.x_d <= hi and isinstance(self.cross, ShiftablePlanner):
+                    plan = self.cross.shift_x_d(min(max(plan.x_d, lo), hi) - plan.x_d)
+            self._last_cross = plan
+        if plan.x_0 is not None:
+            x_0_n = plan.x_0
+        elif was_estimating:
+            x_0_n = float(n @ x_0_world)
+        else:
+            x_0_n = plan.x_d + (float(adm.m or 0.0) * plan.a_d + b_n * plan.v_d) / k_n  # eq. (3)
+        x_0_world = x_0_world + (x_0_n - float(n @ x_0_world)) * n
+        out = AxisOutput(
+            x=s, x_d=plan.x_d, x_0=x_0_n, X=plan.X, v=v,
+            v_object=v if plan.v_fsm is None or was_estimating else plan.v_fsm,
+            v_d=plan.v_d, V=plan.V, F=-b_n * v + k_n * (x_0_n - s), fsm=plan.fsm_state,
+            saturated=saturated, events=() if was_estimating else plan.events,
+        )
+        return x_0_world, out

@@ -245,6 +245,8 @@ class WalkingController:
         self.last_plan_error: str | None = None
         self.last_solve_ms = 0.0  # wall time of the last IK solve [ms], with a `timer` only
         self.n_plans = 0
+        # The planned trunk yaw of the last tick [rad] (the trajectory's, or the standing target's)
+        self.yaw_planned = float(placo.frame_yaw(np.array(self.tasks.trunk_orientation_task.R_world_frame)))
 
     # ----------------------------------------------------------------------------------- setup
 
@@ -366,6 +368,12 @@ class WalkingController:
         T_r = self.robot.get_T_world_frame("right_hand")
         return 0.5 * (T_l[:3, 3] + T_r[:3, 3])
 
+    def p_world_wrist_sensors(self) -> tuple[np.ndarray, np.ndarray]:
+        """The left and right wrist force-torque sensors (the wrenches' torque reference points)
+        of the IK's posture [m]."""
+        return (self.robot.get_T_world_frame("wrist_left_ft_link")[:3, 3].copy(),
+                self.robot.get_T_world_frame("wrist_right_ft_link")[:3, 3].copy())
+
     @property
     def p_world_hands_target(self) -> np.ndarray:
         """The hands' midpoint target of the last tick [m]."""
@@ -412,9 +420,13 @@ class WalkingController:
         p_world_hands: np.ndarray | None = None,
         measured: RobotState | None = None,
         ticks: int = 1,
+        hands_yaw: float | None = None,
     ) -> np.ndarray:
         """Advance `ticks` ticks: follow `cmd`, put the hands' midpoint at `p_world_hands` (world,
         [m]; None keeps the last target); return joint position targets in `joint_names` order.
+
+        `hands_yaw` [rad] turns the hands' grasp about the vertical through their midpoint to
+        that world yaw (the planar law's ψ); None turns it with the planned trunk.
 
         With the `measured` state (its base pose; its q is not read), the hands hold their world
         target while the measured body sways about the IK's (see `_sway`).
@@ -444,7 +456,8 @@ class WalkingController:
                 self._stopping = False
         else:
             yaw = float(placo.frame_yaw(np.array(self.tasks.trunk_orientation_task.R_world_frame)))
-        R_dyaw = _R_z(yaw)
+        self.yaw_planned = yaw
+        R_dyaw = _R_z(yaw if hands_yaw is None else hands_yaw)
         R_hold = _rotation(-self._w_world_sway)
         for side, task in self._hand_tasks.items():
             T = np.eye(4)
