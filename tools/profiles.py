@@ -2,9 +2,10 @@
 
 A profile gives the offset [m] of the leader's hand target from where the hand starts (sim/model
 `leader_handle_pos`), at time t [s] since the profile started, along the transport axis +x unless
-said otherwise. Before t = 0 a profile is at its first offset, after `duration` at its last.
+said otherwise (world frame: +x is the robot's initial heading, +y its left, +z up). Before t = 0 a
+profile is at its first offset, after `duration` at its last.
 
-Built-in profiles (`build_profile`):
+Built-in profiles along the transport axis (`BUILTIN`; `build_profile` makes these and `PLANAR`):
 
 - `paper`: the paper's task (Section II-A): hold, the beam forward `distance`, straight back to the
   start, hold. The velocity is the four-CVP trapezoid of Section II-D (zero, forwards, backwards,
@@ -14,7 +15,21 @@ Built-in profiles (`build_profile`):
 - `minjerk`: a minimum-jerk point-to-point move forward, hold, and the same back.
 - `hit`: the hand still, then a brief push (Section III-A's "third person punctually hits the
   hand"): a smooth forward-and-back displacement pulse, then still again.
-- `csv:FILE`: rows of `t, x, y, z` offsets, linearly interpolated.
+
+Planar profiles (`PLANAR`) move the hand on the ground plane at constant height along a path whose
+tangent is continuous, at a speed along the path that starts and ends at rest with minimum-jerk
+blends (as `paper`'s), so the hand's velocity is continuous everywhere:
+
+- `sideways`: a sideways step of `distance` (default 0.5 m) along +y, the robot's left.
+- `corner`: an L: `distance` (default 1.5 m, the paper's transport) forward along +x to the corner,
+  a 90° turn to the left rounded on `radius` (default 0.5 m), then `distance` along +y.
+- `circle`: a full circle of `radius` (default 2 m) at `speed` (default 0.15 m/s), counter-clockwise
+  seen from above, back to the start. A partner who walks a circle while leading walks forward, away
+  from the robot, and curves off to one side: the hand starts on the circle heading +x, with the
+  centre `radius` to its left (+y), the side `corner` turns to.
+
+- `csv:FILE`: rows of `t, x, y, z` (or `t, x, y` at the start height) offsets, linearly
+  interpolated.
 """
 
 from __future__ import annotations
@@ -31,7 +46,8 @@ from cfg import check, flag, num
 
 V_HUMAN = 0.6  # [m/s] a human dyad's transport velocity (Section IV-B: "about 0.6 m/s")
 MIN_JERK_PEAK = 1.875  # peak velocity of a minimum-jerk move of distance D in time T is 1.875 D / T
-BUILTIN = ("paper", "trapezoid", "minjerk", "hit")
+BUILTIN = ("paper", "trapezoid", "minjerk", "hit")  # along the transport axis +x
+PLANAR = ("sideways", "corner", "circle")  # on the ground plane
 
 
 @dataclass(frozen=True)
@@ -180,7 +196,73 @@ class Table:
         return float(x), float(y), float(z)
 
 
-Profile = VelocityKnots | MinJerk | Hit | Table
+@dataclass(frozen=True)
+class PlanarPath:
+    """The hand along a planar path of line and arc segments at height 0, with speed profile `s(t)`.
+
+    The path starts at the origin heading `heading` [rad] (from +x towards +y); each segment is
+    (length [m], curvature [1/m], + turning left). The tangent is continuous across segments, so a
+    continuous speed along the path gives a continuous velocity.
+    """
+
+    name: str
+    heading: float  # [rad] initial direction of travel
+    segments: tuple[tuple[float, float], ...]  # (length [m], curvature [1/m])
+    s: VelocityKnots  # distance along the path [m] against time, from rest to rest
+
+    @property
+    def duration(self) -> float:
+        return self.s.duration
+
+    @property
+    def length(self) -> float:
+        """The path's length [m]."""
+        return sum(L for L, _ in self.segments)
+
+    def _starts(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Each segment's start: distance along the path [m], position (x, y) [m], heading [rad]."""
+        s0, p, th = [0.0], [np.zeros(2)], [self.heading]
+        for L, k in self.segments:
+            p.append(p[-1] + _advance(th[-1], k, np.array([L]))[0])
+            th.append(th[-1] + k * L)
+            s0.append(s0[-1] + L)
+        return np.array(s0), np.array(p), np.array(th)
+
+    def xy(self, s: np.ndarray) -> np.ndarray:
+        """The position (x, y) [m] at distance s [m] along the path, shape (len(s), 2)."""
+        s = np.clip(np.atleast_1d(np.asarray(s, dtype=float)), 0.0, self.length)
+        s0, p0, th0 = self._starts()
+        i = np.clip(np.searchsorted(s0, s, side="right") - 1, 0, len(self.segments) - 1)
+        k = np.array([c for _, c in self.segments])[i]
+        return p0[i] + _advance(th0[i], k, s - s0[i])
+
+    def offsets(self, t: np.ndarray) -> np.ndarray:
+        """The (x, y, z) offsets [m] at times t [s], shape (len(t), 3); z stays 0."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        out = np.zeros((t.size, 3))
+        out[:, :2] = self.xy(self.s.x(t))
+        return out
+
+    def offset(self, t: float) -> tuple[float, float, float]:
+        x, y, z = self.offsets(np.array([t]))[0]
+        return float(x), float(y), float(z)
+
+
+def _advance(th: np.ndarray | float, k: np.ndarray | float, u: np.ndarray) -> np.ndarray:
+    """The displacement (x, y) [m] after u [m] along a curve of curvature k from heading th.
+
+    A line (k = 0) advances u along th; an arc by (sin(th + k u) - sin th, cos th - cos(th + k u)) / k.
+    """
+    th, k, u = np.broadcast_arrays(np.asarray(th, float), np.asarray(k, float), np.asarray(u, float))
+    straight = np.abs(k) < 1e-12
+    k_safe = np.where(straight, 1.0, k)
+    th1 = th + k * u
+    dx = np.where(straight, u * np.cos(th), (np.sin(th1) - np.sin(th)) / k_safe)
+    dy = np.where(straight, u * np.sin(th), (np.cos(th) - np.cos(th1)) / k_safe)
+    return np.stack([dx, dy], axis=-1)
+
+
+Profile = VelocityKnots | MinJerk | Hit | Table | PlanarPath
 
 
 @dataclass(frozen=True)
@@ -189,6 +271,7 @@ class ProfileOpts:
 
     distance: float | None = num(None, gt=0.0, le=100.0, unit="m")  # how far forward (the push's height for `hit`)
     speed: float | None = num(None, gt=0.0, le=2.0, unit="m/s")  # cruise speed (peak speed for `minjerk`)
+    radius: float | None = num(None, gt=0.0, le=100.0, unit="m")  # `corner`: the corner's, `circle`: the circle's
     speed_scale: float = num(1 / 3, gt=0.0, le=3.0, unit="-")  # `trapezoid`: V = 0.6 m/s x speed_scale
     ramp: float = num(1.0, gt=0.0, le=60.0, unit="s")  # time to reach the cruise speed from rest
     hold_start: float | None = num(None, ge=0.0, le=3600.0, unit="s")  # still before moving
@@ -272,6 +355,53 @@ def hit(opts: ProfileOpts = ProfileOpts()) -> Hit:
     )
 
 
+def _along_path(name: str, heading: float, segments: list[tuple[float, float]], V: float,
+                opts: ProfileOpts) -> PlanarPath:
+    """A planar path walked from rest: hold, minimum-jerk ramp to V, cruise, ramp to rest, hold."""
+    L = sum(length for length, _ in segments)
+    r = opts.ramp
+    cruise = L / V - r  # each ramp from or to rest covers V r / 2
+    if cruise < 0:
+        raise ValueError(f"{name}: a path of {L:.3g} m is too short for --speed {V} m/s and --ramp {r} s: "
+                         f"it must be at least {V * r:.3g} m")
+    h0 = _pick(opts.hold_start, 2.0)
+    h1 = _pick(opts.hold_end, 3.0)
+    s = _from_steps(name, [(0, 0), (h0, 0), (r, V), (cruise, V), (r, 0), (h1, 0)], smooth=True)
+    return PlanarPath(name, heading, tuple((float(length), float(k)) for length, k in segments), s)
+
+
+def sideways(opts: ProfileOpts = ProfileOpts()) -> PlanarPath:
+    """A sideways step of `distance` (default 0.5 m) along +y at `speed` (default 0.1 m/s).
+
+    The default speed is below the forward profiles' 0.15 m/s: a humanoid's side steps are shorter
+    than its forward ones (its feet must not collide), so it side-steps more slowly.
+    """
+    D = _pick(opts.distance, 0.5)
+    return _along_path("sideways", math.pi / 2, [(D, 0.0)], _pick(opts.speed, 0.1), opts)
+
+
+def corner(opts: ProfileOpts = ProfileOpts()) -> PlanarPath:
+    """An L: `distance` forward (+x) to the corner, a left turn on `radius`, `distance` along +y.
+
+    The legs are measured to the corner's vertex at (distance, 0); the end is (distance, distance).
+    The default radius 0.5 m, about a walking person's turn while carrying, makes the hand's heading
+    turn at V / radius = 0.3 rad/s at the default 0.15 m/s.
+    """
+    D = _pick(opts.distance, 1.0 if opts.short else 1.5)
+    R = _pick(opts.radius, 0.5)
+    if R > D:
+        raise ValueError(f"corner: --radius {R} m must be at most --distance {D} m (the corner's legs)")
+    V = _pick(opts.speed, 0.15)
+    return _along_path("corner", 0.0, [(D - R, 0.0), (math.pi / 2 * R, 1 / R), (D - R, 0.0)], V, opts)
+
+
+def circle(opts: ProfileOpts = ProfileOpts()) -> PlanarPath:
+    """A full circle of `radius` (default 2 m, 1 m short) at `speed` (default 0.15 m/s), from rest to
+    rest: heading +x from the start, the centre at (0, radius), counter-clockwise, back to the start."""
+    R = _pick(opts.radius, 1.0 if opts.short else 2.0)
+    return _along_path("circle", 0.0, [(2 * math.pi * R, 1 / R)], _pick(opts.speed, 0.15), opts)
+
+
 def _from_steps(name: str, steps: list[tuple[float, float]], smooth: bool) -> VelocityKnots:
     """Knots from (duration since the previous knot, velocity reached) steps."""
     times, t = [], 0.0
@@ -282,26 +412,32 @@ def _from_steps(name: str, steps: list[tuple[float, float]], smooth: bool) -> Ve
 
 
 def parse_csv(text: str, source: str = "<csv>") -> Table:
-    """A `Table` from `t, x, y, z` rows (relative offsets [s, m, m, m]).
+    """A `Table` from `t, x, y, z` rows, or `t, x, y` rows at the start height (offsets [s, m, m, m]).
 
-    An optional first row `t,x,y,z` is a header; blank lines and lines starting with '#'
-    are skipped. Raises ValueError naming the line and column of the first bad value: times must
-    be finite, >= 0 and strictly increasing, offsets finite and within 10 m.
+    An optional first row `t,x,y,z` (or `t,x,y`) is a header; blank lines and lines starting with '#'
+    are skipped. Every row has as many columns as the first. Raises ValueError naming the line and
+    column of the first bad value: times must be finite, >= 0 and strictly increasing, offsets
+    finite and within 10 m.
     """
-    columns = ("t", "x", "y", "z")
+    names = ("t", "x", "y", "z")
     t_rows: list[float] = []
     xyz: list[tuple[float, float, float]] = []
-    seen_row = False
+    width = 0  # columns of the first row: 3 (t, x, y) or 4 (t, x, y, z)
     for lineno, row in enumerate(csv.reader(text.splitlines()), start=1):
         cells = [c.strip() for c in row]
         if not cells or all(c == "" for c in cells) or cells[0].startswith("#"):
             continue
-        if not seen_row:
-            seen_row = True
-            if [c.lower() for c in cells] == list(columns):
+        if not width:
+            if len(cells) not in (3, 4):
+                raise ValueError(f"{source}: line {lineno}: expected 4 columns (t, x, y, z) or 3 (t, x, y), "
+                                 f"got {len(cells)}")
+            width = len(cells)
+            if [c.lower() for c in cells] == list(names[:width]):
                 continue
-        if len(cells) != 4:
-            raise ValueError(f"{source}: line {lineno}: expected 4 columns (t, x, y, z), got {len(cells)}")
+        columns = names[:width]
+        if len(cells) != width:
+            raise ValueError(f"{source}: line {lineno}: expected {width} columns ({', '.join(columns)}) as in "
+                             f"the first row, got {len(cells)}")
         values = []
         for col, (name, cell) in enumerate(zip(columns, cells, strict=True), start=1):
             try:
@@ -319,9 +455,9 @@ def parse_csv(text: str, source: str = "<csv>") -> Table:
             raise ValueError(f"{source}: line {lineno}, column 1 (t): time {values[0]} s does not increase "
                              f"(previous row {t_rows[-1]} s)")
         t_rows.append(values[0])
-        xyz.append((values[1], values[2], values[3]))
+        xyz.append((values[1], values[2], values[3] if width == 4 else 0.0))
     if not t_rows:
-        raise ValueError(f"{source}: no data rows (expected t, x, y, z)")
+        raise ValueError(f"{source}: no data rows (expected t, x, y, z or t, x, y)")
     return Table(f"csv:{source}", tuple(t_rows), tuple(xyz))
 
 
@@ -335,11 +471,12 @@ def load_csv(path: str | Path) -> Table:
 
 
 def build_profile(spec: str, opts: ProfileOpts = ProfileOpts()) -> Profile:
-    """The profile named `spec` (one of BUILTIN, or `csv:FILE`)."""
+    """The profile named `spec` (one of BUILTIN or PLANAR, or `csv:FILE`)."""
     if spec.startswith("csv:"):
         return load_csv(spec[4:])
     makers: dict[str, Callable[[ProfileOpts], Profile]] = {
-        "paper": paper, "trapezoid": trapezoid, "minjerk": minjerk, "hit": hit}
+        "paper": paper, "trapezoid": trapezoid, "minjerk": minjerk, "hit": hit,
+        "sideways": sideways, "corner": corner, "circle": circle}
     if spec not in makers:
-        raise ValueError(f"unknown profile {spec!r}: choose one of {', '.join(BUILTIN)} or csv:FILE")
+        raise ValueError(f"unknown profile {spec!r}: choose one of {', '.join(BUILTIN + PLANAR)} or csv:FILE")
     return makers[spec](opts)

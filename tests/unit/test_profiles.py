@@ -1,7 +1,15 @@
 """Scripted leader profiles: each produces the motion it names (distance, peak velocity, stops,
-smoothness), and CSV profiles are validated with errors that name the line and column."""
+smoothness), and CSV profiles are validated with errors that name the line and column.
+
+The planar paths are checked against their geometry in closed form (length, end point, radius,
+the corner's closest approach to its vertex). Their velocity must be continuous: between 1 ms
+samples it may change by at most a_max x 1 ms, a_max being the speed blend's peak 1.875 V / ramp
+plus the centripetal V² / R on an arc, so a jump of 1 mm/s (many times that) would fail.
+"""
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import pytest
@@ -12,13 +20,17 @@ from tools.profiles import (
     ARM_PRESETS,
     BUILTIN,
     MIN_JERK_PEAK,
+    PLANAR,
     V_HUMAN,
     ProfileOpts,
     build_profile,
+    circle,
+    corner,
     hit,
     minjerk,
     paper,
     parse_csv,
+    sideways,
     trapezoid,
 )
 
@@ -131,7 +143,7 @@ def test_invalid_options_are_refused_naming_the_option():
         paper(ProfileOpts(speed=0.0))
     with pytest.raises(ValueError, match=r"^hold_start=-1\.0: out of range, must be >= 0"):
         minjerk(ProfileOpts(hold_start=-1.0))
-    with pytest.raises(ValueError, match="unknown profile 'walk'"):
+    with pytest.raises(ValueError, match="unknown profile 'walk': choose one of paper, .*, circle or csv:FILE"):
         build_profile("walk")
 
 
@@ -150,7 +162,10 @@ def test_csv_profile_interpolates_rows_and_holds_beyond_them(tmp_path):
     ("text", "match"),
     [
         ("0,0,0,0\n1,abc,0,0\n", r"line 2, column 2 \(x\): 'abc' is not a number"),
-        ("0,0,0,0\n1,0,0\n", r"line 2: expected 4 columns"),
+        ("0,0,0,0\n1,0,0\n", r"line 2: expected 4 columns \(t, x, y, z\) as in the first row, got 3"),
+        ("0,0,0\n1,0,0,0\n", r"line 2: expected 3 columns \(t, x, y\) as in the first row, got 4"),
+        ("0,0\n", r"line 1: expected 4 columns \(t, x, y, z\) or 3 \(t, x, y\), got 2"),
+        ("t,x,y\n0,0,0,0\n", r"line 2: expected 3 columns"),
         ("0,0,0,0\n0,0.1,0,0\n", r"line 2, column 1 \(t\): time 0.0 s does not increase"),
         ("-1,0,0,0\n", r"line 1, column 1 \(t\): time -1.0 s is negative"),
         ("0,0,0,nan\n", r"line 1, column 4 \(z\): 'nan' is not finite"),
@@ -187,6 +202,118 @@ def test_arm_presets_are_ordered_and_normal_is_the_simulator_default():
     assert k == sorted(k)
     assert ARM_PRESETS["normal"].stiffness == LeaderArmCfg().stiffness[0]
     assert ARM_PRESETS["normal"].damping == LeaderArmCfg().damping[0]
+
+
+def sample_plane(profile, margin: float = 1.0):
+    """Times, (x, y) offsets, planar velocity and speed of a profile sampled every DT."""
+    t = np.arange(-margin, profile.duration + margin, DT)
+    xyz = profile.offsets(t)
+    v = np.gradient(xyz[:, :2], t, axis=0)
+    return t, xyz, v, np.linalg.norm(v, axis=1)
+
+
+def path_length(xy) -> float:
+    return float(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum())
+
+
+def assert_velocity_continuous(v, V, ramp, R=math.inf):
+    a_max = MIN_JERK_PEAK * V / ramp + V**2 / R
+    assert np.linalg.norm(np.diff(v, axis=0), axis=1).max() <= 1.05 * a_max * DT
+
+
+@pytest.mark.parametrize("name", PLANAR)
+@pytest.mark.parametrize("short", [False, True])
+def test_every_planar_builtin_starts_and_ends_at_rest_at_constant_height(name, short):
+    p = build_profile(name, ProfileOpts(short=short))
+    assert not set(PLANAR) & set(BUILTIN)  # BUILTIN stays the profiles along the transport axis
+    t, xyz, v, speed = sample_plane(p)
+    assert np.allclose(p.offset(0.0), (0.0, 0.0, 0.0))
+    assert np.all(xyz[:, 2] == 0.0)  # the height is the start's throughout
+    assert still(t, speed, -1.0, 1.0) and still(t, speed, p.duration - 1.0, p.duration + 1.0)
+    assert path_length(xyz[:, :2]) == pytest.approx(p.length, rel=1e-6)
+    assert np.all(np.isfinite(xyz))
+
+
+def test_sideways_steps_the_distance_to_the_left_with_a_smooth_velocity():
+    D, V, r = 0.5, 0.1, 1.0
+    p = sideways(ProfileOpts(distance=D, speed=V, ramp=r))
+    assert p.name == "sideways" and sideways().offset(1e9) == pytest.approx((0.0, 0.5, 0.0))  # 0.5 m default
+    t, xyz, v, speed = sample_plane(p)
+    assert np.all(np.abs(xyz[:, 0]) < 1e-12)  # no motion forward or back
+    assert xyz[-1, 1] == pytest.approx(D, abs=1e-9)
+    assert np.all(np.diff(xyz[:, 1]) >= -1e-12)  # one way, to +y
+    assert v[:, 1].max() == pytest.approx(V, abs=1e-6)
+    cruise = np.abs(v[:, 1] - V) < 1e-9
+    assert cruise.sum() * DT == pytest.approx(D / V - r, abs=0.01)
+    assert_velocity_continuous(v, V, r)
+
+
+def test_corner_goes_forward_turns_left_on_its_radius_and_goes_left():
+    D, R, V, r = 1.5, 0.5, 0.15, 1.0
+    p = corner(ProfileOpts(distance=D, radius=R, speed=V, ramp=r))
+    t, xyz, v, speed = sample_plane(p)
+    xy = xyz[:, :2]
+    assert p.length == pytest.approx(2 * (D - R) + math.pi / 2 * R)
+    assert path_length(xy) == pytest.approx(p.length, rel=1e-6)
+    assert xy[-1] == pytest.approx((D, D), abs=1e-9)
+    # first along +x (y = 0 until x reaches D - R), last along +y (x = D once y passes R)
+    assert np.all(np.abs(xy[xy[:, 0] <= D - R - 1e-9, 1]) < 1e-9)
+    assert np.all(np.abs(xy[xy[:, 1] >= R + 1e-9, 0] - D) < 1e-9)
+    # the rounded corner: on the arc of radius R about (D - R, R), and passing the L's vertex (D, 0)
+    # at R (sqrt 2 - 1)
+    arc = (xy[:, 0] > D - R + 1e-6) & (xy[:, 1] < R - 1e-6)
+    assert np.allclose(np.linalg.norm(xy[arc] - (D - R, R), axis=1), R, atol=1e-9)
+    assert np.linalg.norm(xy - (D, 0.0), axis=1).min() == pytest.approx(R * (math.sqrt(2) - 1), abs=1e-4)
+    # the direction of travel turns from +x to +y through 90° and never back
+    moving = speed > 1e-3
+    heading = np.unwrap(np.arctan2(v[moving, 1], v[moving, 0]))
+    assert heading[0] == pytest.approx(0.0, abs=1e-6) and heading[-1] == pytest.approx(math.pi / 2, abs=1e-6)
+    assert np.all(np.diff(heading) >= -1e-9)
+    assert speed.max() == pytest.approx(V, abs=1e-6)
+    assert_velocity_continuous(v, V, r, R)
+
+
+def test_corner_radius_must_fit_in_its_legs():
+    with pytest.raises(ValueError, match=r"corner: --radius 2.0 m must be at most --distance 1.5 m"):
+        corner(ProfileOpts(radius=2.0))
+
+
+def test_circle_is_a_full_turn_of_its_radius_counter_clockwise_from_the_start():
+    R, V, r = 2.0, 0.15, 1.0
+    p = circle(ProfileOpts(radius=R, speed=V, ramp=r))
+    assert circle().length == pytest.approx(2 * math.pi * 2.0)  # defaults: 2 m
+    t, xyz, v, speed = sample_plane(p)
+    xy = xyz[:, :2]
+    assert np.allclose(np.linalg.norm(xy - (0.0, R), axis=1), R, atol=1e-9)
+    assert path_length(xy) == pytest.approx(2 * math.pi * R, rel=1e-6)
+    assert xy[-1] == pytest.approx((0.0, 0.0), abs=1e-9)  # back at the start
+    assert np.all(xy[:, 1] >= -1e-9)  # the centre is to the left: never behind the start line
+    moving = speed > 1e-3
+    heading = np.unwrap(np.arctan2(v[moving, 1], v[moving, 0]))
+    # the first motion is forward, along +x, and makes one full turn counter-clockwise (above 1 mm/s
+    # the hand has gone less than 1 mm, so it has turned by less than 1 mm / R)
+    assert heading[0] == pytest.approx(0.0, abs=1e-3 / R)
+    assert heading[-1] == pytest.approx(2 * math.pi, abs=1e-3 / R)
+    assert np.all(np.diff(heading) >= -1e-9)
+    cruise = np.abs(speed - V) < 1e-9
+    assert cruise.sum() * DT == pytest.approx(2 * math.pi * R / V - r, abs=0.01)
+    assert_velocity_continuous(v, V, r, R)
+
+
+def test_planar_paths_too_short_for_the_speed_are_refused():
+    with pytest.raises(ValueError, match=r"sideways: a path of 0.05 m is too short for --speed 0.1 m/s"):
+        sideways(ProfileOpts(distance=0.05))
+    with pytest.raises(ValueError, match=r"^radius=0.0: out of range, must be > 0"):
+        ProfileOpts(radius=0.0)
+
+
+def test_csv_profile_with_x_and_y_columns_keeps_the_start_height(tmp_path):
+    f = tmp_path / "xy.csv"
+    f.write_text("t,x,y\n0,0,0\n2.0,0.4,0.0\n4.0,0.4,0.6\n")
+    p = build_profile(f"csv:{f}")
+    assert p.offset(1.0) == pytest.approx((0.2, 0.0, 0.0))
+    assert p.offset(3.0) == pytest.approx((0.4, 0.3, 0.0))
+    assert parse_csv("0,0,0\n1,0.1,0.2\n").offset(1.0) == pytest.approx((0.1, 0.2, 0.0))  # without a header
 
 
 def test_leader_script_is_keyed_to_simulation_time_from_the_handle():
