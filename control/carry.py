@@ -484,14 +484,21 @@ class CarryController:
         closing = bool(wc.is_walking and self._fsm is FsmState.ZERO and (
             not np.any(self._v_h) and self._wz == 0.0 if self.planar else self._vx == 0.0))
         law = self._law_step(F_meas, n, box, closing)
-        yaw_out = self._yaw_step(obs, n, closing, law.estimating, law.m) if self.planar else None
+        yaw_out = None
+        if self.planar:
+            # A partner who steps sideways from a robot that stands is side-stepped under, not
+            # turned to: the yaw FSM starts only while the body walks forward, or once the grasp
+            # has turned half its reach (a partner walking round a standing robot).
+            still = abs(self._v_h[0]) < cfg.carry.v_walk_min and abs(self.yaw.psi - self._theta) < 0.5 * cfg.carry.yaw_reach
+            yaw_hold = closing or (still and self.yaw.planner_state() is FsmState.ZERO)
+            yaw_out = self._yaw_step(obs, n, yaw_hold, law.estimating, law.m)
         fsm = FsmState.ZERO if law.fsm is None else law.fsm  # "0" outside the follower mode
         if not wc.is_walking:
             self._s_walk = s_body
             self._p_walk = wc.p_world_com_target[:2].copy()
             self._theta_walk = self._theta
         if self.planar:
-            vx, vy, wz = self._planar_walk(law, yaw_out, stop.engaged, dt_n)
+            vx, vy, wz = self._planar_walk(law, yaw_out, self._measured_twist(obs), stop.engaged, dt_n)
         elif law.estimating:
             vx, vy, wz = 0.0, 0.0, 0.0
         else:
@@ -600,7 +607,15 @@ class CarryController:
             events += out.events
         return dataclasses.replace(out, events=tuple(events)) if n > 1 else out
 
-    def _planar_walk(self, law: LawOutput, yaw: AxisOutput | None, stopped: bool, dt: float
+    def _measured_twist(self, obs: ObsLike) -> float:
+        """How far the measured base is turned about the vertical from the IK's [rad]: soles that
+        slip in yaw under the beam's moment turn the real body where the plan did not."""
+        w, x, y, z = (float(v) for v in obs.base_quat)
+        yaw_meas = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+        R = self.walker.robot.get_T_world_fbase()[:3, :3]
+        return wrap_angle(yaw_meas - math.atan2(R[1, 0], R[0, 0]))
+
+    def _planar_walk(self, law: LawOutput, yaw: AxisOutput | None, twist: float, stopped: bool, dt: float
                      ) -> tuple[float, float, float]:
         """The walk command (vx, vy [m/s] in the planned heading frame, ωz [rad/s]) in the plane.
 
@@ -630,7 +645,9 @@ class CarryController:
         target[1] = float(np.clip(target[1], -w.vy_max, w.vy_max))
         reach_fwd = float((R.T @ (hands - self.walker.p_world_com_target[:2]))[0])
         target[0] = self._reach_push(float(target[0]), reach_fwd)
-        e_psi = yaw.x - self._theta_walk
+        # The measured twist counts as a turn the plan has still to make: the plan turns the
+        # footsteps to where the real body faces, so that the IK's world stays the real one.
+        e_psi = yaw.x - self._theta_walk + twist
         dz_psi = math.copysign(max(abs(e_psi) - c.yaw_deadband, 0.0), e_psi)
         wz_target = min(max(self._V_walk(yaw.fsm, yaw.V, yaw.v_object, arm) + w.k_c * dz_psi, -w.wz_max), w.wz_max)
         v_min, wz_min = c.v_walk_min, c.v_walk_min / arm

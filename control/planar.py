@@ -44,6 +44,7 @@ from control.admittance import discretize, equilibrium_trajectory
 from control.config import AdmittanceCfg, FollowerCfg
 from control.law import AxisOutput
 from control.planners import Planner, PlannerObs, PlanOutput, ShiftablePlanner
+from protocol.vocabulary import FsmState
 
 FloatVec = Sequence[float] | np.ndarray
 
@@ -123,6 +124,10 @@ class YawLaw:
         """Switch planners; the new one starts from the current ψ_d, its rate and acceleration."""
         planner.reset(self._last.x_d, self._last.v_d, self._last.a_d)
         self.planner = planner
+
+    def planner_state(self) -> FsmState | None:
+        """The yaw planner's FSM state after the last step (None for a planner without one)."""
+        return self._last.fsm_state
 
     def inertia(self, m: float) -> float:
         """I = m·yaw_arm² [kg·m²]: the robot's share m [kg] of the object at the partner's arm."""

@@ -1,0 +1,157 @@
+"""Following in the plane, in one process: Simulator + CarryController in lockstep (issue 14).
+
+Scripted leaders of `tools.profiles`: a 90° corner (1.5 m legs, 0.5 m radius, 0.15 m/s), a 0.5 m
+sideways step (0.1 m/s) and a full circle of 2 m radius at 0.15 m/s. Checks, each from the issue
+or the physics:
+
+- no fall;
+- the beam's height held: the robot's hands move at most `vertical_reach` (0.08 m) in height and
+  the leader's hand keeps its own, so the beam's centre moves less than that;
+- the beam in front of the robot: the beam's yaw within 15° of the body's (the issue's figure);
+- the planned footprints turn with the body: the yaw of the support the robot stands on within
+  15° of the body's, and the footprints turned as far as the body did, less that;
+- the distance from the robot to the leader's hand within 0.3 m of its start (the issue's figure:
+  about the arms' reach, 0.19 m forward and 0.25 m back, through which the admittance gives);
+- the peak leader force below the 60 N goal of the issue (the force protective stop's 140 N
+  would stop the robot long before a person is hurt; 60 N is a firm pull on a carried table).
+
+The circle's 2 m radius is shorter than the 2.15 m from the robot's trunk to the leader's hand:
+a rigid beam that long cannot follow a circle that tight from behind, and the robot, pulled
+round, turns about a point near the circle's centre while the leader walks round it (a trailer
+longer than the radius of its tractor's path converges on its centre); the checks above still
+hold along it. Measured figures are printed (`pytest -s`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from control.carry import CarryCfg, CarryController
+from sim import Simulator
+from tools.profiles import circle, corner, sideways
+
+BEAM_HEADING_MAX = 15.0  # [deg] the issue's bound on the beam's yaw off the body's
+DISTANCE_TOL = 0.3  # [m] the issue's bound on the robot-leader distance off its start
+F_GOAL = 60.0  # [N] the issue's goal for the peak leader force
+SETTLE = 4.0  # [s] after the profile's end, for the robot to come to rest
+
+
+def yaw_of(q) -> float:
+    w, x, y, z = q
+    return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+def off(a: float, b: float) -> float:
+    """|a - b| wrapped, in degrees."""
+    return abs(math.degrees((a - b + math.pi) % (2 * math.pi) - math.pi))
+
+
+def lead(sim: Simulator, profile) -> dict:
+    sim.reset()
+    info = sim.model_info()
+    state = sim.state()
+    cc = CarryController(CarryCfg(), info, state, sim.description.urdf_path)
+    p0 = np.array(info.leader_handle_pos)
+    z0 = float(state.beam_pos[2])
+    d0 = float(np.linalg.norm(p0[:2] - np.array(state.base_pos[:2])))
+    rows = []
+    for _ in range(round((profile.duration + SETTLE) / info.dt_control)):
+        sim.set_leader_target(p0 + np.array(profile.offset(state.t)))
+        out = cc.step(state)
+        sim.apply_command(out.q_target)
+        cc.do_pending_work()
+        sim.step_control()
+        state = sim.state()
+        tel = out.telemetry
+        body = yaw_of(state.base_quat)
+        support = [s.yaw for s in tel.supports[:2]]  # the current support: one or two feet
+        rows.append(dict(
+            t=state.t,
+            fallen=state.fallen,
+            dz=abs(float(state.beam_pos[2]) - z0),
+            beam_off=off(yaw_of(state.beam_quat), body),
+            support_off=max(off(y, body) for y in support),
+            d=float(np.linalg.norm(np.array(state.leader_target[:2]) - np.array(state.base_pos[:2]))) - d0,
+            F=float(np.linalg.norm(state.leader_force[:2])),
+            body=body,
+            base=np.array(state.base_pos[:2]),
+            planar=tel.planar,
+            fsm=tel.plane_fsm,
+            vy=tel.walk_vy,
+            wz=tel.walk_wz,
+        ))
+        if state.fallen:
+            break
+    return dict(rows=rows, cfg=cc.cfg, duration=profile.duration + SETTLE, dt=info.dt_control)
+
+
+@pytest.fixture(scope="module")
+def sim() -> Simulator:
+    return Simulator()
+
+
+PROFILES = {"corner": corner, "sideways": sideways, "circle": circle}
+
+
+@pytest.fixture(scope="module")
+def runs(sim):
+    return {}
+
+
+def run_of(runs, sim, name):
+    if name not in runs:
+        runs[name] = lead(sim, PROFILES[name]())
+    return runs[name]
+
+
+def figures(name: str, r: dict) -> dict:
+    rows = r["rows"]
+    f = dict(
+        fallen=rows[-1]["fallen"],
+        dz=max(x["dz"] for x in rows),
+        beam_off=max(x["beam_off"] for x in rows),
+        support_off=max(x["support_off"] for x in rows),
+        d=max(abs(x["d"]) for x in rows),
+        F=max(x["F"] for x in rows),
+        turned=math.degrees(rows[-1]["body"] - rows[0]["body"]),
+    )
+    print(f"\n{name}: fell {f['fallen']}, beam height off {f['dz']:.3f} m, beam off the heading {f['beam_off']:.1f} deg, "
+          f"support off the body {f['support_off']:.1f} deg, distance off its start {f['d']:.3f} m, "
+          f"peak leader force {f['F']:.1f} N, body turned {f['turned']:.1f} deg, base moved "
+          f"{np.round(rows[-1]['base'] - rows[0]['base'], 2)} m")
+    return f
+
+
+@pytest.mark.parametrize("name", list(PROFILES))
+def test_planar_leader_is_followed(runs, sim, name):
+    r = run_of(runs, sim, name)
+    f = figures(name, r)
+    rows = r["rows"]
+    assert not f["fallen"]
+    assert rows[-1]["t"] == pytest.approx(r["duration"], abs=2 * r["dt"])
+    assert all(x["planar"] for x in rows)
+    assert f["dz"] < r["cfg"].carry.vertical_reach
+    assert f["beam_off"] < BEAM_HEADING_MAX
+    assert f["support_off"] < BEAM_HEADING_MAX
+    assert f["d"] < DISTANCE_TOL
+    assert f["F"] < F_GOAL
+
+
+def test_the_corner_is_turned_by_stepping(runs, sim):
+    rows = run_of(runs, sim, "corner")["rows"]
+    # The leader's hand ends 1.5 m ahead and 1.5 m to the left of where it started, 2.15 m ahead
+    # of the robot: the beam then points atan(1.5 / (2.15 + 1.5 - 2.15·cos ...)) ≈ 45° left at
+    # least; the body faces it (within the beam bound), and it got there turning its footsteps.
+    turned = math.degrees(rows[-1]["body"] - rows[0]["body"])
+    assert turned > 45.0 - BEAM_HEADING_MAX
+    assert max(x["wz"] for x in rows) > 0.0  # a left turn commanded
+    assert any(s == "TV" for x in rows for s in x["fsm"][2:])  # the yaw FSM started a turn
+
+
+def test_the_sideways_step_is_followed_to_the_left(runs, sim):
+    rows = run_of(runs, sim, "sideways")["rows"]
+    assert max(x["vy"] for x in rows) > 0.0  # side-stepping to the left was commanded
+    assert rows[-1]["base"][1] - rows[0]["base"][1] > 0.0
