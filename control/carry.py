@@ -39,6 +39,21 @@ at the release the mode's planner starts again from where the hands are.
 
 The transport axis is the robot's initial heading, which must be a world axis (the reach box of
 `AdmittanceController.step` is per world axis); the simulator's robot faces +x.
+
+In the plane (`CouplingCfg.planar`, the default; issue 14, `control.planar`) the same law runs on
+x, y and the grasp's yaw ψ, each with its planner (the mode's along the transport axis, the
+follower's FSMs on y and ψ in the follower mode, dampers in the passive one, held in the
+standalone and leader modes, `StopPlanner` while stopped): the reach box is the arms' reach
+about the planned CoM in the planned heading frame (its world bounding box, as the law clamps
+per world axis), ψ stays within `yaw_reach` of the planned heading, and step 4 runs on each
+heading-frame axis (`_planar_walk`): the walker is commanded (vx, vy, ωz) in the planned
+heading frame, ωz turning the body (by stepping: placo turns the footsteps) toward the grasp, so
+that the beam stays in front. The yaw FSM starts only while the body walks forward, or once the
+grasp has turned half its reach: a partner who steps sideways from a standing robot is
+side-stepped under, one who turns while walking is turned with. The body's measured yaw off the
+IK's (soles slip in yaw under the beam's moment) counts as a turn still to make, so that the
+plan's world stays the real one. On a straight leader along x, y and ψ see no force beyond the
+dead bands and x is the 1-DoF law.
 """
 
 from __future__ import annotations
@@ -489,7 +504,8 @@ class CarryController:
             # A partner who steps sideways from a robot that stands is side-stepped under, not
             # turned to: the yaw FSM starts only while the body walks forward, or once the grasp
             # has turned half its reach (a partner walking round a standing robot).
-            still = abs(self._v_h[0]) < cfg.carry.v_walk_min and abs(self.yaw.psi - self._theta) < 0.5 * cfg.carry.yaw_reach
+            still = (abs(self._v_h[0]) < cfg.carry.v_walk_min
+                     and abs(self.yaw.psi - self._theta) < 0.5 * cfg.carry.yaw_reach)
             yaw_hold = closing or (still and self.yaw.planner_state() is FsmState.ZERO)
             yaw_out = self._yaw_step(obs, n, yaw_hold, law.estimating, law.m)
         fsm = FsmState.ZERO if law.fsm is None else law.fsm  # "0" outside the follower mode
