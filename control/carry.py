@@ -125,6 +125,9 @@ class CouplingCfg:
     # The grasp's yaw off the walk's heading by less than this turns the body no faster than the
     # yaw plan: 3°, the yaw answer (M = k_ψ·ψ) to a 7 N·m residual, a 4 N pull at the handle.
     yaw_deadband: float = num(0.05, ge=0.0, le=0.5, unit="rad", live=True)
+    # The grasp's yaw within this of the planned heading is held at the heading (`_grasp_yaw`):
+    # 1°, twice what the step's sway makes of ψ on a straight leader, 3 cm at the partner's hand.
+    grasp_yaw_deadband: float = num(0.0175, ge=0.0, le=0.2, unit="rad", live=True)
 
     def __post_init__(self) -> None:
         check(self)
@@ -539,7 +542,7 @@ class CarryController:
         # The command is in the heading frame: forward = the transport axis (1-DoF), the planned
         # trunk's heading (planar: placo's footsteps turn with it).
         q = wc.step(WalkCommand(vx, vy, wz), law.x_world, _robot_state(obs), ticks=n,
-                    hands_yaw=None if yaw_out is None else yaw_out.x)
+                    hands_yaw=None if yaw_out is None else self._grasp_yaw(yaw_out.x))
         self._supports_wanted = self._footprints_key()
         self._fsm = fsm
         telemetry = ControllerTelemetry(
@@ -622,6 +625,17 @@ class CarryController:
             out = self.yaw.step(M_meas, mass, (n - _MAX_LAW_TICKS) * self.dt, reach, hold)
             events += out.events
         return dataclasses.replace(out, events=tuple(events)) if n > 1 else out
+
+    def _grasp_yaw(self, psi: float) -> float:
+        """The grasp's yaw commanded to the IK [rad]: ψ; while the yaw FSM is in state 0, ψ less
+        `grasp_yaw_deadband` toward the planned heading. Walking straight, the step's sway turns
+        the hands against the beam (up to 12 N·m about the vertical in the paper task) and moves
+        ψ by up to half a degree: held at the heading within the band, the hands carry on a
+        straight leader as the 1-DoF law does. Once a turn is detected the grasp is ψ (the band
+        goes at the start, a step of at most the band, 1°, that the IK's velocity limits take)."""
+        e = psi - self._theta
+        band = self.cfg.carry.grasp_yaw_deadband if self.yaw.planner_state() in (FsmState.ZERO, None) else 0.0
+        return self._theta + math.copysign(max(abs(e) - band, 0.0), e)
 
     def _measured_twist(self, obs: ObsLike) -> float:
         """How far the measured base is turned about the vertical from the IK's [rad]: soles that
