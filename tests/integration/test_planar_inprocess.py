@@ -78,6 +78,7 @@ def lead(sim: Simulator, profile) -> dict:
             F=float(np.linalg.norm(state.leader_force[:2])),
             body=body,
             base=np.array(state.base_pos[:2]),
+            leader=np.array(state.leader_target[:2]),
             planar=tel.planar,
             fsm=tel.plane_fsm,
             vy=tel.walk_vy,
@@ -156,11 +157,14 @@ def test_the_beam_stays_in_front_and_the_footprints_turn_with_the_body(runs, sim
 
 def test_the_corner_is_turned_by_stepping(runs, sim):
     rows = run_of(runs, sim, "corner")["rows"]
-    # The leader's hand ends 1.5 m ahead and 1.5 m to the left of where it started, 2.15 m ahead
-    # of the robot: the beam then points atan(1.5 / (2.15 + 1.5 - 2.15·cos ...)) ≈ 45° left at
-    # least; the body faces it (within the beam bound), and it got there turning its footsteps.
-    turned = math.degrees(rows[-1]["body"] - rows[0]["body"])
-    assert turned > 45.0 - BEAM_HEADING_MAX
+    # At the end the leader's hand is round the corner: seen from the robot's base it lies well
+    # to the left (the leg after the corner is 1 m long at 2.15 m of beam and reach: over 25°),
+    # and the body faces it within the beam's bound, having turned by stepping.
+    end = rows[-1]
+    to_leader = end["leader"] - end["base"]
+    bearing = math.atan2(to_leader[1], to_leader[0])
+    assert math.degrees(bearing) > 25.0
+    assert off(end["body"], bearing) < BEAM_HEADING_MAX
     assert max(x["wz"] for x in rows) > 0.0  # a left turn commanded
     assert any(s == "TV" for x in rows for s in x["fsm"][2:])  # the yaw FSM started a turn
 

@@ -185,3 +185,17 @@ def test_protocol_sim_state_drives_it_like_the_simulator_state(sim):
             state = sim.state()
         qs.append(out.q_target)
     np.testing.assert_array_equal(qs[0], qs[1])
+
+
+def test_planar_telemetry_names_its_axes_and_a_1dof_controller_leaves_it_empty(sim):
+    cc = make(sim)
+    outs = run(sim, cc, 0.5)
+    tel = outs[-1].telemetry
+    assert tel.planar and tel.plane_fsm_axes == ("x", "y", "yaw") and len(tel.plane_fsm) == 3
+    # the planar x, y are the hands' midpoint, ψ the grasp's yaw: the robot faces +x at the start
+    np.testing.assert_allclose(tel.plane_x[:2], tel.hands_pos[:2], atol=1e-9)
+    assert abs(tel.plane_x[2]) < 0.01  # [rad] standing still: the grasp holds the heading
+    assert (tel.plane_x[0], tel.plane_F[0]) == (tel.x, tel.F)  # the 1-DoF fields are its x axis
+    flat = make(sim, apply_updates(CarryCfg(), {"carry.planar": "false"}, startup=True))
+    tel_1 = run(sim, flat, 0.5)[-1].telemetry
+    assert not tel_1.planar and tel_1.plane_fsm == () and tel_1.walk_vy == 0.0 and tel_1.walk_wz == 0.0
