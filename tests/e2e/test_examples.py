@@ -50,7 +50,7 @@ def reset(endpoint: str, rig: str) -> None:
 
 
 def test_every_example_opens_with_a_docstring_and_takes_the_common_flags():
-    assert {p.name for p in EXAMPLES} >= {"push_and_hold.py", "switch_modes.py", "record_states.py"}
+    assert {p.name for p in EXAMPLES} >= {"push_and_hold.py", "switch_modes.py", "record_states.py", "side_step.py"}
     for p in EXAMPLES:
         text = p.read_text()
         assert text.startswith('"""'), f"{p.name} must open with a docstring saying what it shows"
@@ -66,6 +66,19 @@ def test_push_and_hold_moves_the_beam_forward(rig):
     # the robot follows a push: the beam moves forward, by a good part of the hand's 15 cm
     assert 0.03 < moved < 0.3, out
     assert "fallen False" in out
+
+
+def test_side_step_is_followed_by_side_stepping(rig):
+    endpoint, name = rig
+    reset(endpoint, name)
+    out = run_example(REPO / "examples/side_step.py", endpoint, name, "--duration", "10", "--distance", "0.3")
+    beam = float(out.split("beam moved y ")[1].split(" m")[0])
+    base = float(out.split("base moved y ")[1].split(" m")[0])
+    # the beam's leader end is carried most of the hand's 0.3 m (the robot does not hold it back),
+    # and the body steps to the left: more than the 2-3 cm a walking sway moves it
+    assert beam > 0.5 * 0.3, out
+    assert base > 0.05, out
+    assert "planar True" in out and "fallen False" in out
 
 
 def test_switch_modes_is_confirmed_by_the_reply_and_the_telemetry(rig):
