@@ -31,6 +31,7 @@ import pytest
 
 from control.carry import CarryCfg, CarryController
 from sim import Simulator
+from tools.inprocess import closed_loop
 from tools.profiles import circle, corner, sideways
 
 BEAM_HEADING_MAX = 15.0  # [deg] the issue's bound on the beam's yaw off the body's
@@ -58,13 +59,9 @@ def lead(sim: Simulator, profile) -> dict:
     z0 = float(state.beam_pos[2])
     d0 = float(np.linalg.norm(p0[:2] - np.array(state.base_pos[:2])))
     rows = []
-    for _ in range(round((profile.duration + SETTLE) / info.dt_control)):
-        sim.set_leader_target(p0 + np.array(profile.offset(state.t)))
-        out = cc.step(state)
-        sim.apply_command(out.q_target)
-        cc.do_pending_work()
-        sim.step_control()
-        state = sim.state()
+
+    def row(state, out, *_timing) -> None:
+        """The figures of a state and of the controller's answer to it."""
         tel = out.telemetry
         body = yaw_of(state.base_quat)
         support = [s.yaw for s in tel.supports[:2]]  # the current support: one or two feet
@@ -84,8 +81,10 @@ def lead(sim: Simulator, profile) -> dict:
             vy=tel.walk_vy,
             wz=tel.walk_wz,
         ))
-        if state.fallen:
-            break
+
+    last = closed_loop(sim, cc, profile, round((profile.duration + SETTLE) / info.dt_control), row, stop_on_fall=True)
+    if last.fallen:  # the state it fell in, answered by no tick
+        row(last, cc.step(last))
     return dict(rows=rows, cfg=cc.cfg, duration=profile.duration + SETTLE, dt=info.dt_control)
 
 
