@@ -176,7 +176,9 @@ def apply_updates(cfg: CarryCfg, updates: Mapping[str, object], *, startup: bool
     raises ValueError whose message starts with the dotted name and says why. Settings that are
     not live (the walking settings placo reads only at construction) are refused unless `startup`.
     """
-    return apply(cfg, read(cfg, updates, ALIASES), startup=startup)
+    new = apply(cfg, read(cfg, updates, ALIASES), startup=startup)
+    _yaw_controller_cfg(new)  # the settings the yaw planner derives must be valid too
+    return new
 
 
 def params(cfg: CarryCfg) -> dict[str, float]:
@@ -260,6 +262,18 @@ def _robot_state(obs: ObsLike) -> RobotState:
 
 def _default_plan(cfg: ControllerCfg) -> CvpSequence:
     return CvpSequence((Primitive(PrimitiveKind.STAY, 0.0, cfg.primitive.T),))
+
+
+def _yaw_controller_cfg(cfg: CarryCfg) -> ControllerCfg:
+    """The control core's settings as the yaw planner sees them: the follower's speeds at the
+    partner's hand (`planar.yaw_follower_cfg`); ValueError naming `yaw_arm` when one of them
+    leaves its range (a short arm makes the rates large)."""
+    c = cfg.controller
+    try:
+        return dataclasses.replace(c, follower=yaw_follower_cfg(c.follower, c.admittance.yaw_arm))
+    except ValueError as exc:
+        raise ValueError(f"yaw_arm {c.admittance.yaw_arm:g} m: the follower's speeds at the partner's hand "
+                         f"would leave their range ({exc})") from None
 
 
 class CarryController:
@@ -355,6 +369,7 @@ class CarryController:
         """Use new settings from the next tick on; settings that are not live (see
         `apply_updates`) must be unchanged (ValueError naming the first that differs)."""
         check_live(self.cfg, cfg)
+        yaw_controller = _yaw_controller_cfg(cfg)  # refused before anything has changed
         self.cfg = cfg
         self.admittance.set_cfg(cfg.controller)
         self.walker.cfg = self._walk_cfg()
@@ -363,13 +378,10 @@ class CarryController:
         self.yaw.cfg = cfg.controller.admittance
         if self.admittance.cross is not None:
             self.admittance.cross.set_cfg(cfg.controller)
-        self.yaw.planner.set_cfg(self._yaw_controller_cfg())
+        self.yaw.planner.set_cfg(yaw_controller)
 
     def _yaw_controller_cfg(self) -> ControllerCfg:
-        """The control core's settings as the yaw planner sees them: the follower's speeds at the
-        partner's hand (`planar.yaw_follower_cfg`)."""
-        c = self.cfg.controller
-        return dataclasses.replace(c, follower=yaw_follower_cfg(c.follower, c.admittance.yaw_arm))
+        return _yaw_controller_cfg(self.cfg)
 
     def _planner_for(self, mode: Mode) -> Planner:
         c = self.cfg.controller

@@ -246,9 +246,9 @@ class ControllerService:
         updates = {k: v for k, v in query.parameters if not k.startswith("_")}  # type: ignore[attr-defined]
         if updates:
             cfg = apply_updates(self.cfg, updates)  # raises ValueError naming the parameter
-            self.cfg = cfg
             if self.core is not None:
-                self.core.set_cfg(cfg)
+                self.core.set_cfg(cfg)  # before the service keeps it: a refusal changes nothing
+            self.cfg = cfg
             self.log.info("config: %s", ", ".join(f"{k}={v}" for k, v in updates.items()))
         reply(query, ConfigReply(t=t, params=params(self.cfg)))
 

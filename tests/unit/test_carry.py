@@ -199,3 +199,14 @@ def test_planar_telemetry_names_its_axes_and_a_1dof_controller_leaves_it_empty(s
     flat = make(sim, apply_updates(CarryCfg(), {"carry.planar": "false"}, startup=True))
     tel_1 = run(sim, flat, 0.5)[-1].telemetry
     assert not tel_1.planar and tel_1.plane_fsm == () and tel_1.walk_vy == 0.0 and tel_1.walk_wz == 0.0
+
+
+def test_a_yaw_arm_whose_derived_rates_leave_their_range_is_refused_naming_it_and_changes_nothing():
+    from control.carry import apply_updates
+
+    # the yaw FSM's thresholds are the follower's speeds over the arm: v_reverse 1 m/s at 0.5 m is
+    # 2 rad/s, beyond the follower's range (what the fuzz test found: refused, but half applied)
+    cfg = apply_updates(CarryCfg(), {"follower.v_reverse": "1.0"})
+    with pytest.raises(ValueError, match="yaw_arm 0.5 m.*v_reverse"):
+        apply_updates(cfg, {"yaw_arm": "0.5"})
+    assert cfg.controller.admittance.yaw_arm == CarryCfg().controller.admittance.yaw_arm
