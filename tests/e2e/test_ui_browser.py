@@ -21,6 +21,7 @@ from pathlib import Path
 
 import msgpack
 import pytest
+from playwright.sync_api import Error as PlaywrightError
 
 from benchmarks.browser import CHROMIUM, drag_handle, open_page, project, wait_for_scene
 from protocol.client import RigClient
@@ -193,7 +194,12 @@ def test_the_plots_show_the_axis_chosen_in_the_panel(rig: Rig) -> None:
     page.get_by_role("option", name="x", exact=True).click(force=True)
     _wait(lambda: "Velocities (Fig. 6), x [m/s]" in page.inner_text("body"), 20.0,
           "the velocity plot titled for x", poll=0.5)
-    page.get_by_text("Velocities (Fig. 6), x [m/s]").scroll_into_view_if_needed()
+    for _ in range(5):  # for the screenshot only: viser re-renders the panel, detaching the title now and then
+        try:
+            page.get_by_text("Velocities (Fig. 6), x [m/s]").scroll_into_view_if_needed(timeout=5000)
+            break
+        except PlaywrightError:
+            time.sleep(0.5)
     page.screenshot(path=str(rig.artifacts / "ui-plots.png"))
 
 
