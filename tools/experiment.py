@@ -5,7 +5,10 @@ the planar ones (`sideways`, `corner`, `circle`) too; the profile flags (`--dist
 `--speed`, ...) shape those, never the paper's task, whose figures stay the paper's.
 
 Starts the services in lockstep (`cocarry up --headless --lockstep` on a free port and a unique rig)
-unless `--connect` names running ones. Each run: pause the simulation, start recording (`cocarry
+unless `--connect` or `--zenoh-config` names running ones (`--zenoh-config DIR/leader.json5`
+joins a rig that `cocarry up --secure DIR` runs, as its `leader` role: the role may put the
+leader's hand, query `sim/*` and `controller/*` and read everything, which is all an experiment
+does; its recorder joins with the same file). Each run: pause the simulation, start recording (`cocarry
 record`, or `cocarry record --foxglove` with `--foxglove`: the form Foxglove opens, which the
 report reads as well), set the mode, reset the scene, lead the profile to its end, stop the
 recorder, write the run's report up to the profile's end. The leader answers every state in
@@ -39,7 +42,7 @@ from typing import Any
 from cfg import Flag, add_flags, check, from_flags, num
 from protocol.client import RigClient
 from protocol.keys import CONTROLLER_TELEMETRY, SIM_STATE, check_name
-from protocol.session import ZenohCfg
+from protocol.session import ZenohCfg, resolve_zenoh_cfg
 from services.processes import cocarry_argv, free_port, interrupt, spawn, wait_port
 from services.runtime import setup_logging
 from tools import report as rp
@@ -76,7 +79,11 @@ def add_args(parser: argparse.ArgumentParser) -> None:
                              f"({', '.join(p for p in BUILTIN + PLANAR if p != 'paper')}, or all)")
     parser.add_argument("--connect", default=None, metavar="ENDPOINT",
                         help="use services already running behind this router instead of starting them")
-    parser.add_argument("--rig", default=None, help="rig of the running services (with --connect)")
+    parser.add_argument("--zenoh-config", type=Path, default=None, metavar="FILE.json5",
+                        help="use services already running, joining them with this zenoh client "
+                             "configuration (e.g. DIR/leader.json5 of `cocarry up --secure DIR`: its "
+                             "endpoint, CA and credentials; --connect overrides its endpoint)")
+    parser.add_argument("--rig", default=None, help="rig of the running services (with --connect or --zenoh-config)")
     parser.add_argument("--stiffness", choices=tuple(ARM_PRESETS), default=None,
                         help="human-arm impedance preset given to the simulator it starts (default: the "
                              "simulator's own, which is `normal`)")
@@ -106,14 +113,15 @@ class Recorder:
 
     FLUSH_S = 0.1  # [s] how often it completes a chunk (what `wait_recorded` can read)
 
-    def __init__(self, out: Path, rig: str, endpoint: str, foxglove: bool = False) -> None:
-        """`foxglove`: record the form Foxglove opens (`cocarry record --foxglove`), which
+    def __init__(self, out: Path, rig: str, zenoh_args: list[str], foxglove: bool = False) -> None:
+        """`zenoh_args`: how it joins the rig (`--connect ENDPOINT`, `--zenoh-config FILE`);
+        `foxglove`: record the form Foxglove opens (`cocarry record --foxglove`), which
         `read_messages`, and so the report, read as well."""
         self.out = out
         self.lines: queue.Queue[str] = queue.Queue()
         self.log: list[str] = []
         form = ("--foxglove",) if foxglove else ()
-        self.proc = spawn(cocarry_argv("record", str(out), "--rig", rig, "--connect", endpoint,
+        self.proc = spawn(cocarry_argv("record", str(out), "--rig", rig, *zenoh_args,
                                        "--flush-interval", str(self.FLUSH_S), *form), stderr=subprocess.PIPE)
         threading.Thread(target=self._pump, daemon=True).start()
 
@@ -193,7 +201,7 @@ def run_name(profile: str, mode: str) -> str:
     return mode if profile == "paper" else f"{profile}-{mode}"
 
 
-def run_one(client: RigClient, endpoint: str, profile: Profile, mode: str, out: Path, log,
+def run_one(client: RigClient, zenoh_args: list[str], profile: Profile, mode: str, out: Path, log,
             foxglove: bool = False) -> RunResult:
     """Record one run of `profile` under the follower `mode` from tick 0 (in the Foxglove form
     with `foxglove`); returns it with its report.
@@ -204,7 +212,7 @@ def run_one(client: RigClient, endpoint: str, profile: Profile, mode: str, out: 
     name = run_name(profile.name, mode)
     mcap = out / f"{name}.mcap"
     client.pause(True)
-    rec = Recorder(mcap, client.keys.rig, endpoint, foxglove=foxglove)
+    rec = Recorder(mcap, client.keys.rig, zenoh_args, foxglove=foxglove)
     try:
         rec.wait_for("first message received", timeout=30.0)
         got = client.set_mode(mode)
@@ -356,15 +364,20 @@ def run(args: argparse.Namespace) -> int:
     out = args.out or Path(f"experiment-{time.strftime('%Y%m%d-%H%M%S')}")
     out.mkdir(parents=True, exist_ok=True)
     up = None
-    if args.connect:
+    if args.connect or args.zenoh_config:
+        joined = "--connect" if args.connect else "--zenoh-config"
         if args.stiffness:
-            raise ValueError("--stiffness applies to the simulator the experiment starts, not with --connect")
+            raise ValueError(f"--stiffness applies to the simulator the experiment starts, not with {joined}")
         if not args.rig:
-            raise ValueError("--connect needs --rig (the rig of the running services)")
-        endpoint, rig = args.connect, check_name("rig", args.rig)
+            raise ValueError(f"{joined} needs --rig (the rig of the running services)")
+        rig = check_name("rig", args.rig)
+        zcfg = resolve_zenoh_cfg(config_file=args.zenoh_config, connect=[args.connect] if args.connect else None)
+        zenoh_args = [*(["--zenoh-config", str(args.zenoh_config)] if args.zenoh_config else []),
+                      *(["--connect", args.connect] if args.connect else [])]
     else:
         port = free_port()
         endpoint, rig = f"tcp/127.0.0.1:{port}", f"experiment-{os.getpid()}"
+        zcfg, zenoh_args = ZenohCfg(connect=(endpoint,)), ["--connect", endpoint]
         services_log = open(out / "services.log", "wb")  # noqa: SIM115 - closed in finally
         arm = []
         if args.stiffness:
@@ -380,12 +393,12 @@ def run(args: argparse.Namespace) -> int:
                 wait_port(port, 30.0, alive=lambda: up.poll() is None)
             except (TimeoutError, RuntimeError) as exc:
                 raise RuntimeError(f"`cocarry up`: {exc}") from None
-        with RigClient(rig, ZenohCfg(connect=(endpoint,))) as client:
+        with RigClient(rig, zcfg) as client:
             client.wait_alive(["sim", "controller"], timeout=cfg.ready_timeout)
             if not client.model().lockstep:
                 raise RuntimeError("the simulator runs in real time: the experiment needs `--lockstep` "
                                    "(its runs would not be reproducible)")
-            results = [run_one(client, endpoint, p, mode, out, log, foxglove=args.foxglove)
+            results = [run_one(client, zenoh_args, p, mode, out, log, foxglove=args.foxglove)
                        for p in profiles for mode in FOLLOWERS]
         comparison = compare(results)
         comparison["leader_arm"] = args.stiffness or "the simulator's default"

@@ -8,6 +8,7 @@ DIR is reused as it is: every file unchanged."""
 
 from __future__ import annotations
 
+import json
 import subprocess
 import threading
 import time
@@ -18,6 +19,7 @@ import pytest
 from protocol.client import RigClient
 from protocol.session import resolve_zenoh_cfg
 from services import security
+from services.processes import cocarry_argv
 from tests.conftest import cocarry, free_port, stop
 
 pytestmark = pytest.mark.e2e
@@ -58,6 +60,18 @@ def test_a_secured_rig_runs_and_is_led_with_the_leader_role(tmp_path: Path) -> N
                 leader.send_leader((x, y, z), t=stamp)
                 observer.wait_state(timeout=60.0, predicate=lambda s: s.leader_stamp == stamp)
         assert "listening on tls/127.0.0.1" in "".join(up.lines)
+        # The paper's experiment, joined with the `leader` role's file as it is: it pauses, resets
+        # and sets modes through the router's access control, and its recorder reads the rig.
+        out = tmp_path / "experiment"
+        run = subprocess.run(cocarry_argv("experiment", "paper", "--short", "--rig", RIG, "--out", str(out),
+                                          "--zenoh-config", str(d.role_config("leader"))),
+                             capture_output=True, text=True, timeout=600)
+        assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
+        comparison = json.loads((out / "comparison.json").read_text())
+        runs = {r["follower"]: r for r in comparison["runs"] if r["profile"] == "paper"}
+        assert set(runs) == {"proactive", "passive"}
+        assert not any(r["fell"] for r in runs.values())
+        assert runs["proactive"]["leader_rms_N"] < runs["passive"]["leader_rms_N"]
     finally:
         assert stop(up.proc, timeout=30.0) == 0
     before = {p.name: p.read_bytes() for p in secure_dir.iterdir()}
