@@ -273,7 +273,7 @@ def test_the_experiments_recorder_writes_the_foxglove_form_and_reads_it_back(rou
     block = zenoh.CongestionControl.BLOCK
     pub_state = session.declare_publisher(keys.sim_state, congestion_control=block)
     pub_tel = session.declare_publisher(keys.controller_telemetry, congestion_control=block)
-    rec = Recorder(out, rig, router, foxglove=True)
+    rec = Recorder(out, rig, ["--connect", router], foxglove=True)
     primed = threading.Event()
 
     def poke() -> None:  # a throw-away tick until the recorder has its first message
