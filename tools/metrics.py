@@ -100,6 +100,27 @@ def fsm_detections(switches: list[Switch]) -> Events:
     return Events(first.t, back.t if back else None, stop.t if stop else None)
 
 
+MOVING = ("TV", "V")  # the FSM states of a motion under way
+PLANE_AXES = ("x", "y")  # the translational axes of the planar follower's FSMs
+
+
+def plane_detections(t: np.ndarray, plane_fsm: list[dict[str, str]]) -> Events:
+    """When the planar follower detected the start and the stop of its partner's motion on the
+    ground plane, from each tick's FSM state per axis (`plane_fsm[i]["x"]`, `["y"]`): the start
+    is the first tick on which an axis's FSM is in motion (TV or V), the stop the last tick on
+    which the last axis in motion left it (its brake, → T0). A planar leader starts and stops
+    (its speed on the plane is never negative), so there is no move-back; a leader who turns a
+    corner hands the motion from one axis to the other, which is no stop. The grasp's yaw FSM
+    is left out: a turn of the grasp alone is not a motion of the object."""
+    t = np.asarray(t, dtype=float)
+    moving = np.array([any(f.get(a) in MOVING for a in PLANE_AXES) for f in plane_fsm], dtype=bool)
+    if not moving.any():
+        return Events()
+    start = int(np.argmax(moving))
+    drops = np.flatnonzero(moving[:-1] & ~moving[1:]) + 1
+    return Events(float(t[start]), None, float(t[drops[-1]]) if drops.size else None)
+
+
 def delays(onsets: Events, detections: Events) -> dict[str, float | None]:
     """Detection delay [s] of each event: FSM detection minus the leader's onset."""
     out: dict[str, float | None] = {}

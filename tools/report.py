@@ -10,12 +10,14 @@ Writes into `--out DIR` (default: RUN_report/ beside the recording):
 - metrics.json, also printed as a table.
 
 A run whose leader moved off the transport axis (a planar profile, a hand dragged sideways) is
-planar: its leader's onsets come from the hand's speed on the ground plane and its leader force in
-motion is |F| on the plane (`leader_force_plane`, written for every run; a 1-DoF run's figures
-along x are unchanged). FSM switch times are vertical dotted lines. When a recording spans a simulator reset (simulation
-time going back), only the part after the last reset is analysed; `--until T` ends the analysis
-at simulation time T (`cocarry experiment` ends it where the leader's profile ended, and compares
-two runs over their common span).
+planar: its leader's onsets come from the hand's speed on the ground plane, the follower's
+detections from its FSMs on x and y together (`metrics.plane_detections`: the first in motion, the
+last brake; none of a move-back), and its leader force in motion is |F| on the plane
+(`leader_force_plane`, written for every run; a 1-DoF run's figures along x are unchanged). FSM
+switch times are vertical dotted lines. When a recording spans a simulator reset (simulation time
+going back), only the part after the last reset is analysed; `--until T` ends the analysis at
+simulation time T (`cocarry experiment` ends it where the leader's profile ended, and compares two
+runs over their common span).
 """
 
 from __future__ import annotations
@@ -73,6 +75,8 @@ class Run:
     hands_pos: np.ndarray  # (M, 3)
     supports: list[tuple[Support, ...]]  # (M) current supports first, then the planned ones
     counts: dict[str, int]  # messages per key suffix in the whole recording
+    # (M) each tick's follower FSM state per planar axis ("x", "y", "yaw"); None when not recorded
+    plane_fsm: list[dict[str, str]] | None = None
 
 
 def _after_last_reset(msgs: list[Any]) -> list[Any]:
@@ -129,6 +133,7 @@ def load_run(path: str | Path) -> Run:
         x=col(tels, "x"), x_d=col(tels, "x_d"), x_0=col(tels, "x_0"), X=col(tels, "X"), xdot=col(tels, "xdot"),
         v_d=col(tels, "v_d"), V=col(tels, "V"), F=col(tels, "F"), F_passive=col(tels, "F_passive"),
         hands_pos=col(tels, "hands_pos"), supports=[m.supports for m in tels], counts=dict(counts),
+        plane_fsm=[{a: str(f) for a, f in zip(m.plane_fsm_axes, m.plane_fsm, strict=False)} for m in tels],
     )
 
 
@@ -148,6 +153,8 @@ def until(run: Run, t_end: float | None) -> Run:
         raise ValueError(f"{run.path}: nothing recorded up to t = {t_end} s")
     cut = {name: getattr(run, name)[:s_n] for name in _STATE_FIELDS}
     cut.update({name: getattr(run, name)[:c_n] for name in _TELEMETRY_FIELDS})
+    if run.plane_fsm is not None:
+        cut["plane_fsm"] = run.plane_fsm[:c_n]
     return dataclasses.replace(run, **cut)
 
 
@@ -256,7 +263,9 @@ def analyse(run: Run, v_thr: float = mt.V_ONSET) -> dict[str, Any]:
     v_lead, source = leader_velocity(run)
     onsets = mt.leader_onsets(run.s_t, v_lead, v_thr)
     switches = mt.fsm_switches(run.c_t, run.fsm, run.V)
-    detections = mt.fsm_detections(switches)
+    planar_fsms = is_planar(run) and run.plane_fsm is not None and any(run.plane_fsm)
+    detections = (mt.plane_detections(run.c_t, run.plane_fsm) if planar_fsms and run.plane_fsm is not None
+                  else mt.fsm_detections(switches))
     delays = mt.delays(onsets, detections)
 
     # after a fall the beam's and the hands' motion says nothing of the task: fits and the

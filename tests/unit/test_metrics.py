@@ -22,6 +22,7 @@ from tools.metrics import (
     leader_onsets,
     level,
     missing_ticks,
+    plane_detections,
     spread,
     velocity,
 )
@@ -129,6 +130,35 @@ def test_fsm_detections_without_a_reversal():
     det = fsm_detections(sw)
     assert (det.start, det.move_back, det.stop) == (2.0, None, 8.0)
     assert fsm_detections([]) == Events()
+
+
+def _axis_states(t: np.ndarray, seq: list[tuple[float, str]]) -> list[str]:
+    idx = np.searchsorted([s[0] for s in seq], t, side="right") - 1
+    return [seq[i][1] for i in idx]
+
+
+def test_plane_detections_of_a_corner_hand_the_motion_from_x_to_y_and_time_the_last_brake():
+    # A 90° corner: x starts at 3.5 s and brakes at the corner (10.0 s); y starts at 9.8 s, before
+    # x has braked, and brakes at 18.4 s; the yaw FSM turning on its own (2.0-4.0 s, 19-21 s) is
+    # no motion of the object.
+    t = np.arange(0.0, 22.0, DT)
+    x = _axis_states(t, [(0.0, "0"), (3.5, "TV"), (4.5, "V"), (10.0, "T0"), (11.0, "0")])
+    y = _axis_states(t, [(0.0, "0"), (9.8, "TV"), (10.8, "V"), (18.4, "T0"), (19.4, "0")])
+    yaw = _axis_states(t, [(0.0, "0"), (2.0, "TV"), (3.0, "V"), (4.0, "T0"), (5.0, "0"), (19.0, "TV"),
+                           (21.0, "T0")])
+    det = plane_detections(t, [{"x": a, "y": b, "yaw": c} for a, b, c in zip(x, y, yaw, strict=True)])
+    assert (det.start, det.move_back, det.stop) == pytest.approx((3.5, None, 18.4), abs=DT)
+
+
+def test_plane_detections_of_a_pause_between_the_axes_time_the_final_stop():
+    # x stops at 8.0 s, the object rests, then y moves and brakes at 15.0 s: the stop is y's brake
+    t = np.arange(0.0, 20.0, DT)
+    x = _axis_states(t, [(0.0, "0"), (2.0, "TV"), (3.0, "V"), (8.0, "T0"), (9.0, "0")])
+    y = _axis_states(t, [(0.0, "0"), (10.0, "TV"), (11.0, "V"), (15.0, "T0"), (16.0, "0")])
+    det = plane_detections(t, [{"x": a, "y": b} for a, b in zip(x, y, strict=True)])
+    assert (det.start, det.move_back, det.stop) == pytest.approx((2.0, None, 15.0), abs=DT)
+    assert plane_detections(t, [{"x": "0", "y": "0"}] * t.size) == Events()
+    assert plane_detections(t, [{}] * t.size) == Events()
 
 
 def test_known_forces_give_known_rms_peak_and_work():

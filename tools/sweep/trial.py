@@ -55,6 +55,7 @@ class _Collected:
         self.mode: list[str] = []
         self.fsm: list[str] = []
         self.supports: list[tuple[Support, ...]] = []
+        self.plane_fsm: list[dict[str, str]] = []
 
     def add_state(self, s: SimulatorState) -> None:
         k = self.n_states
@@ -77,6 +78,7 @@ class _Collected:
         self.mode.append(tel.mode)
         self.fsm.append(tel.fsm)
         self.supports.append(tel.supports)
+        self.plane_fsm.append({a: str(f) for a, f in zip(tel.plane_fsm_axes, tel.plane_fsm, strict=False)})
         self.n_tels = k + 1
 
     def run(self, name: str) -> rp.Run:
@@ -90,7 +92,8 @@ class _Collected:
                       fallen=self.flags["fallen"][:ns], peak_torque_ratio=self.s["peak_torque_ratio"][:ns],
                       p99_torque_ratio=self.s["p99_torque_ratio"][:ns], c_t=self.c["t"][:nc],
                       c_tick=self.c["tick"][:nc].astype(np.int64), mode=self.mode, fsm=self.fsm,
-                      hands_pos=self.hands_pos[:nc], supports=self.supports, counts={}, **s3, **c)
+                      hands_pos=self.hands_pos[:nc], supports=self.supports, counts={},
+                      plane_fsm=self.plane_fsm, **s3, **c)
 
 
 class _Recording(_Collected):
