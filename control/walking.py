@@ -28,6 +28,7 @@ model.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -239,6 +240,7 @@ class WalkingController:
         self._traj: Any = None  # the placo WPGTrajectory being followed, None when standing
         self._stopping = False
         self._t_last_replan = 0.0
+        self._t_plan_refused = -math.inf  # when placo last refused a first plan [s]
         self._zero_since: float | None = None
         self._request: _Request | None = None
         self.n_failed_plans = 0  # (re)plans placo refused (the walk went on on the last trajectory)
@@ -549,6 +551,8 @@ class WalkingController:
             self.do_pending_work()  # not computed in the idle time: compute it now, same result
         if req.error is not None:
             self._t_last_replan = req.k_apply * self.cfg.dt
+            if req.kind == "plan":
+                self._t_plan_refused = self._t_last_replan
             self._request = None
             return
         self._traj = req.result
@@ -643,7 +647,9 @@ class WalkingController:
         k_apply = self.k + cfg.replan_delay_ticks
         t_apply = k_apply * cfg.dt
         if self._traj is None:
-            if moving:
+            # a refused first plan is asked again a replan period later, not on every tick
+            refused_lately = t_apply - self._t_plan_refused < cfg.replan_period - 1e-9
+            if moving and not refused_lately:
                 self._request = _Request(
                     k_apply,
                     "plan",

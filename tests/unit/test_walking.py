@@ -186,6 +186,40 @@ def test_a_plan_requested_at_tick_k_is_applied_at_tick_k_plus_d(description, sta
     assert wc.is_walking and wc.n_plans == 1 and wc.k == k_request + d
 
 
+class _RefusingPlans:
+    """placo's walk pattern generator, refusing every first plan (`plan`) as placo refuses some."""
+
+    def __init__(self, walk) -> None:
+        self._walk = walk
+        self.asked = 0
+
+    def plan(self, *args):
+        self.asked += 1
+        raise RuntimeError("Trying to add a point in a cubic spline before a previous one")
+
+    def __getattr__(self, name):
+        return getattr(self._walk, name)
+
+
+def test_a_refused_first_plan_is_asked_again_a_replan_period_later_not_every_tick(description, standing):
+    cfg = WalkCfg()
+    wc = make(description, standing, cfg)
+    wc.walk = refusing = _RefusingPlans(wc.walk)
+    n_ticks = round(1.0 / cfg.dt)  # 1 s of a walk command placo keeps refusing
+    for _ in range(n_ticks):
+        wc.step(WalkCommand(V_WALK))
+        wc.do_pending_work()
+    assert not wc.is_walking
+    # one ask per replan period (plus the first), not one per tick
+    assert refusing.asked == wc.n_failed_plans
+    assert 1.0 / cfg.replan_period - 1 <= refusing.asked <= 1.0 / cfg.replan_period + 1 < n_ticks
+    wc.walk = refusing._walk  # placo plans again: the walk starts
+    for _ in range(round(2 * cfg.replan_period / cfg.dt)):
+        wc.step(WalkCommand(V_WALK))
+        wc.do_pending_work()
+    assert wc.is_walking
+
+
 def test_joint_order_is_the_callers(description, standing):
     names = [j.name for j in urdf_joints(description.urdf_path)]
     order = list(reversed(names))
