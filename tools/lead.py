@@ -3,16 +3,18 @@
 profile's end.
 
 target(t) = leader_handle_pos (sim/model) + profile(t_sim - t_start), t_start being the simulation
-time of the first sim/state received. The target is recomputed whenever simulation time has
-advanced by 1/rate since the last one (so however fast the simulation runs, the hand is commanded
-at `rate` in simulation time), and sent at least every 1/rate of wall time (a paused simulation
-keeps a fresh target).
+time of the first sim/state received.
 
-Real time: a target is sent when it is recomputed, stamped with the wall clock. Lockstep: the
-leader answers every state, stamped with that state's simulation time, so the simulator applies
-it before stepping that very tick and waits for it as it waits for the controller (see
-services/simulator.py); the run is then the same, tick for tick, however loaded the machine. At
-the end, one last target stamped with the wall clock tells the simulator to stop waiting.
+Real time: the target is recomputed whenever simulation time has advanced by 1/rate since the last
+one (so however fast the simulation runs, the hand is commanded at `rate` in simulation time), and
+sent when it is recomputed, stamped with the wall clock, and at least every 1/rate of wall time (a
+paused simulation keeps a fresh target). Lockstep: the leader answers every state with target(t)
+at that state's time t, stamped with t, so the simulator applies it before stepping that very
+tick and waits for it as it waits for the controller (see services/simulator.py); the run is then
+the same, tick for tick, however loaded the machine, and the same as the in-process loop
+(`tools.inprocess.closed_loop`, which `cocarry sweep` runs), which sets the profile's target at
+every state too (a target held for 1/rate would lag the profile by half of that). At the end, one
+last target stamped with the wall clock tells the simulator to stop waiting.
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ from services.runtime import LatestSlot, setup_logging
 from tools.profiles import ARM_PRESETS, BUILTIN, PLANAR, Profile, ProfileOpts, build_profile
 
 MIN_RATE = 50.0  # [Hz]
+_TIME_EPS = 1e-9  # [s] the rounding of a simulation time summed from ticks
 
 
 @dataclass(frozen=True)
@@ -52,7 +55,8 @@ class LeaderScript:
         return self.origin[0] + dx, self.origin[1] + dy, self.origin[2] + dz
 
     def done(self, t_sim: float) -> bool:
-        return self.elapsed(t_sim) >= self.profile.duration
+        # simulation time sums the ticks' dt: 14.625 s of profile end at t = 14.62499999999733
+        return self.elapsed(t_sim) >= self.profile.duration - _TIME_EPS
 
 
 @dataclass(frozen=True)
@@ -132,9 +136,9 @@ def lead(client: RigClient, profile: Profile, rate: float = 100.0, wait: float =
         finished = script.done(state.t)
         due_sim = finished or state.t - last_sim >= period - 1e-9
         due = due_sim or now - last_wall >= period
-        # in lockstep only simulation time decides when the target changes: a wall-clock resend
-        # repeats the answer, it does not move the hand
-        if (due_sim if lockstep else due) and state.t != last_sim:
+        # in lockstep every state is answered with the target at its own time, and only a new
+        # state moves the hand: a wall-clock resend repeats the answer
+        if (lockstep or due) and state.t != last_sim:
             target = script.target(state.t)
             last_sim = state.t
         if due or (lockstep and state.t != answered):
@@ -167,7 +171,7 @@ def format_progress(name: str, p: Progress) -> str:
 class LeadCfg:
     """`cocarry lead`'s own numbers (the profile's are `ProfileOpts`)."""
 
-    rate: float = num(100.0, ge=MIN_RATE, le=1000.0, unit="Hz")  # targets per second
+    rate: float = num(100.0, ge=MIN_RATE, le=1000.0, unit="Hz")  # targets per second (real time)
     wait: float = num(30.0, gt=0.0, le=3600.0, unit="s")  # wait this long for the simulator
 
     def __post_init__(self) -> None:
@@ -175,7 +179,7 @@ class LeadCfg:
 
 
 FLAGS = (
-    Flag("--rate", "rate", "targets per second"),
+    Flag("--rate", "rate", "targets per second in real time (in lockstep every state is answered)"),
     Flag("--wait", "wait", "wait this long for the simulator"),
 )
 PROFILE_FLAGS = (

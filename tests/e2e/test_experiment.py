@@ -105,3 +105,25 @@ def test_a_run_exported_to_the_foxglove_form_gives_the_same_report(first, tmp_pa
     for m in (a, b):
         del m["recording"]
     assert a == b
+
+
+@pytest.mark.parametrize("mode", ["follower", "passive"])
+def test_the_sweeps_in_process_trial_gives_the_experiments_lockstep_figures(first, mode):
+    # The experiment's services in lockstep and a sweep's trial in one process (`cocarry sweep`,
+    # tools.inprocess.closed_loop) step the same cores with the same inputs on the same ticks: the
+    # leader's target at each state's time, the controller's answer to that state, the same
+    # seed. Their figures are the same run's; only the wire's rounding of nothing (msgpack
+    # carries float64) could part them.
+    from tools.sweep.spec import Trial
+    from tools.sweep.trial import row
+
+    out, _ = first
+    lockstep = json.loads((out / mode / "metrics.json").read_text())
+    trial = row(Trial(0, 0, (("carry.mode", mode), ("task.profile", "paper"), ("task.lead.short", True))))
+    assert trial["status"] == "ok", trial["reason"]
+    motion = lockstep["leader_force_x"]["motion"]
+    assert trial["leader_rms_N"] == pytest.approx(motion["rms"], rel=1e-9)
+    assert trial["leader_peak_N"] == pytest.approx(motion["peak"], rel=1e-9)
+    assert trial["cvp_fit_r"] == pytest.approx(lockstep["cvp_fit_beam"]["r"], rel=1e-9)
+    for name in ("start", "move_back", "stop"):
+        assert trial[f"delay_{name}_s"] == pytest.approx(lockstep["detection_delays_s"][name], abs=1e-9), name
