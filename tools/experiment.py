@@ -253,7 +253,7 @@ def _rel(t: float | None, t0: float) -> float | None:
 def figures(m: dict[str, Any], own: dict[str, Any]) -> dict[str, Any]:
     """A run's figures in the comparison: from `m`, its metrics over the common span, and, for
     the fall, from `own`, its metrics over the whole profile."""
-    motion = m["leader_force_plane" if m["planar"] else "leader_force_x"]["motion"] or {}
+    motion = rp.leader_effort(m)["motion"] or {}
     fit = m["cvp_fit_beam"] or {}
     return {
         "planar": m["planar"],

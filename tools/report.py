@@ -258,6 +258,13 @@ def _p99_torque_ratio(run: Run) -> float | None:
     return None if p99 == 0.0 and run.peak_torque_ratio.max() > 0.0 else p99
 
 
+def leader_effort(m: dict[str, Any]) -> dict[str, Any]:
+    """The leader's effort of a run's metrics (`analyse`): |F| on the ground plane for a planar
+    run (`leader_force_plane`), the force along x otherwise (`leader_force_x`); its `motion` and
+    `whole` statistics."""
+    return m["leader_force_plane" if m["planar"] else "leader_force_x"]
+
+
 def analyse(run: Run, v_thr: float = mt.V_ONSET) -> dict[str, Any]:
     """Every metric of the run, as a JSON-ready dict (see the module docstring of tools.metrics)."""
     v_lead, source = leader_velocity(run)

@@ -131,3 +131,19 @@ def test_a_bad_spec_is_refused_by_the_command_naming_the_key(tmp_path: Path, cap
     assert run_command(["sweep", str(bad), "--out", str(tmp_path / "out")]) == 2
     assert "params.k_xy: low (80) must be below high (20)" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
+
+
+def test_a_planar_trials_effort_is_the_leaders_force_on_the_ground_plane():
+    # A short sideways step (0.1 m to the left): the leader pulls along y, so its effort along x
+    # alone would read near zero; the row gives |F| on the plane, as `cocarry experiment` does.
+    from tools.sweep.spec import Trial
+    from tools.sweep.trial import row, simulate
+
+    trial = Trial(0, 0, (("task.profile", "sideways"), ("task.lead.distance", 0.1),
+                         ("task.lead.hold_start", 0.5), ("task.lead.hold_end", 0.5)))
+    got = row(trial)
+    assert got["status"] == "ok", got["reason"]
+    m = rp.analyse(simulate(trial)[0])
+    assert m["planar"]
+    assert got["leader_rms_N"] == m["leader_force_plane"]["motion"]["rms"]
+    assert got["leader_rms_N"] > m["leader_force_x"]["motion"]["rms"]

@@ -131,13 +131,15 @@ class _Recording(_Collected):
 
 
 def metrics_of(m: dict[str, Any]) -> dict[str, Any]:
-    """The row's metrics from the report's (`rp.analyse`)."""
-    motion = m["leader_force_x"]["motion"] or {}
+    """The row's metrics from the report's (`rp.analyse`); a planar run's leader effort is |F| on the
+    ground plane (`leader_force_plane`), as in `cocarry experiment`, a 1-DoF run's along x."""
+    effort = rp.leader_effort(m)
+    motion = effort["motion"] or {}
     fit = m["cvp_fit_beam"] or {}
     d = m["detection_delays_s"]
     return {
         "leader_rms_N": motion.get("rms"), "leader_peak_N": motion.get("peak"), "leader_work_J": motion.get("work"),
-        "leader_rms_whole_N": m["leader_force_x"]["whole"]["rms"],
+        "leader_rms_whole_N": effort["whole"]["rms"],
         "delay_start_s": d["start"], "delay_move_back_s": d["move_back"], "delay_stop_s": d["stop"],
         "n_fsm_switches": m["n_fsm_switches"], "cvp_fit_r": fit.get("r"), "cvp_fit_rmse_mps": fit.get("rmse"),
         "torque_p99": m["p99_torque_ratio"], "torque_peak": m["peak_torque_ratio"],
