@@ -39,7 +39,7 @@ import placo
 
 from control.walk_config import WalkCfg
 from protocol.vocabulary import FootSide
-from robot.description import urdf_joints
+from robot.description import kinematics_urdf_text, urdf_joints
 
 __all__ = [
     "Footprint",
@@ -204,7 +204,9 @@ class WalkingController:
         self._timer = timer
         self.joint_names = (list(joint_names) if joint_names is not None
                             else [j.name for j in urdf_joints(urdf_path)])
-        self.robot = placo.HumanoidRobot(str(urdf_path), placo.Flags.ignore_collisions)
+        # without the meshes, which placo would load and the walker never uses
+        self.robot = placo.HumanoidRobot(str(Path(urdf_path).parent), placo.Flags.ignore_collisions,
+                                         kinematics_urdf_text(urdf_path))
         self._q_index = np.array([self.robot.get_joint_offset(n) for n in self.joint_names])
         self._set_state(state)
 

@@ -84,6 +84,17 @@ def urdf_joints(urdf_path: str | Path) -> tuple[UrdfJoint, ...]:
     return tuple(joints)
 
 
+def kinematics_urdf_text(urdf_path: str | Path) -> str:
+    """The URDF without its `<visual>` and `<collision>` elements: the kinematic tree, the
+    inertias and the frames, all that a kinematic model needs. placo's `HumanoidRobot` reads
+    every mesh a URDF names into memory, collisions ignored or not (about 100 MB for Talos)."""
+    root = ET.parse(urdf_path).getroot()
+    for link in root.findall("link"):
+        for geometry in [*link.findall("visual"), *link.findall("collision")]:
+            link.remove(geometry)
+    return ET.tostring(root, encoding="unicode")
+
+
 def share_dir() -> Path:
     """The cmeel share folder installed by the `example-robot-data` wheel."""
     for entry in sys.path:

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from robot.description import RobotDescription, urdf_joints
+from robot.description import RobotDescription, kinematics_urdf_text, urdf_joints
 from sim.config import PostureCfg
 
 _CACHE_VERSION = 1
@@ -72,10 +72,11 @@ def hand_targets(cfg: PostureCfg) -> tuple[np.ndarray, np.ndarray]:
 
 
 def solve_standing_posture(description: RobotDescription, cfg: PostureCfg) -> StandingPosture:
-    """Run placo's KinematicsSolver for the standing posture (no cache; ~1 s, mostly model loading)."""
+    """Run placo's KinematicsSolver for the standing posture (no cache)."""
     import placo  # deferred: loading placo costs time that the cached path avoids
 
-    robot = placo.HumanoidRobot(str(description.urdf_path))
+    robot = placo.HumanoidRobot(str(description.urdf_path.parent), placo.Flags.ignore_collisions,
+                                kinematics_urdf_text(description.urdf_path))  # no meshes: not solved for
     solver = placo.KinematicsSolver(robot)
     solver.mask_fbase(False)
     solver.enable_joint_limits(True)

@@ -19,7 +19,7 @@ from control.walking import (
     clamp_reach,
     walk_velocity,
 )
-from robot.description import load_description, urdf_joints
+from robot.description import kinematics_urdf_text, load_description, urdf_joints
 from sim.config import PostureCfg
 from sim.posture import standing_posture
 
@@ -203,6 +203,30 @@ def test_joint_order_is_the_callers(description, standing):
             RobotState(standing.q[:5], standing.p_world_base, standing.quat_world_base),
             description.urdf_path,
         )
+
+
+def test_the_walkers_robot_is_the_urdfs_kinematics_without_its_meshes(description, standing):
+    """The same tree, masses and frames as placo's robot of the whole URDF (meshes and all):
+    the IK and the walk pattern see the same robot."""
+    import xml.etree.ElementTree as ET
+
+    import placo
+
+    text = kinematics_urdf_text(description.urdf_path)
+    assert "<mesh" not in text and "<visual" not in text and "<collision" not in text
+    assert [j.name for j in urdf_joints(description.urdf_path)] == [
+        j.get("name") for j in ET.fromstring(text).findall("joint") if j.get("type") != "fixed"]
+    full = placo.HumanoidRobot(str(description.urdf_path), placo.Flags.ignore_collisions)
+    wc = make(description, standing)
+    for name in wc.joint_names:
+        full.set_joint(name, wc.robot.get_joint(name))
+    full.set_T_world_fbase(wc.robot.get_T_world_fbase())
+    full.update_kinematics()
+    assert list(wc.robot.joint_names()) == list(full.joint_names())
+    assert wc.robot.total_mass() == pytest.approx(full.total_mass(), abs=1e-12)
+    np.testing.assert_allclose(wc.robot.com_world(), full.com_world(), atol=1e-12)
+    for frame in ("trunk", "left_foot", "right_foot", "left_hand", "right_hand", "left_wrist_ft"):
+        np.testing.assert_allclose(wc.robot.get_T_world_frame(frame), full.get_T_world_frame(frame), atol=1e-12)
 
 
 def test_planned_footprints_lead_when_walking_forward(description, standing):
