@@ -140,9 +140,10 @@ def run(args: argparse.Namespace) -> int:
     failed = [r for r in outcome.rows if r["status"] == "error"]
     for r in failed[:5]:
         print(f"trial {r['trial']} failed: {r['reason']}")
-    if top:
-        print(f"best by {spec.objective} ({'highest' if spec.maximize else 'lowest'}), standing:")
-        print(results.best_table(spec, top))
+    for task, task_rows in top:
+        print(f"best by {spec.objective} ({'highest' if spec.maximize else 'lowest'}), standing, "
+              f"{task.label}:")
+        print(results.best_table(spec, task_rows))
     print(f"wrote {', '.join(str(f) for f in files)}")
     if outcome.interrupted:
         print(f"interrupted: {len(outcome.rows)} of {outcome.total} trials done; the same command resumes",
