@@ -2,7 +2,9 @@
 and a 6 cm push, 1.8 s each): it writes its table, an interrupted sweep resumes without running
 its finished trials again, a trial that raises is a row with its reason, the process pool and
 `--ray local` give the inline run's table (the trials are deterministic), and `--replay` records
-a trial whose recording's report gives its row.
+a trial whose recording's report gives its row. An optuna search of 4 such trials asks inside its
+params, gives the same table for the same seed, resumed or not, and on the pool's batches (its
+first trials are TPE's random start, which does not depend on the batches).
 
 The bound on the leader's force: the leader's hand pulls the handle through its arm, F = K dx +
 D dv (`LeaderArmCfg`); a push of height A in a sin² pulse of duration T_p moves the hand at most
@@ -131,3 +133,71 @@ def test_a_bad_spec_is_refused_by_the_command_naming_the_key(tmp_path: Path, cap
     assert run_command(["sweep", str(bad), "--out", str(tmp_path / "out")]) == 2
     assert "params.k_xy: low (80) must be below high (20)" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
+
+
+OPTUNA = parse_spec({
+    "name": "tpe", "search": "optuna", "trials": 4, "seed": 9,
+    "fixed": {"profile": "hit", "lead.hold_start": HOLD_START, "lead.push_time": PUSH_T, "lead.hold_end": HOLD_END,
+              "lead.distance": PUSHES[1]},
+    "params": {"k_xy": {"low": 20.0, "high": 120.0, "log": True}, "mode": ["follower", "passive"]},
+})
+
+
+@pytest.fixture(scope="module")
+def optuna(tmp_path_factory) -> dict:
+    """The optuna search in this process: once through, and once interrupted (Ctrl-C) as its third
+    trial starts, then resumed."""
+    whole = run_sweep(OPTUNA, tmp_path_factory.mktemp("optuna-whole"), workers=1, progress=False)
+    out = tmp_path_factory.mktemp("optuna")
+    calls = []
+    real_row = runner.row
+
+    def interrupted_at_the_third(trial, record=None):
+        calls.append(trial.id)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return real_row(trial, record)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(runner, "row", interrupted_at_the_third)
+        first = run_sweep(OPTUNA, out, workers=1, progress=False)
+    before = dict(Ledger(out / LEDGER).rows)
+    resumed = run_sweep(OPTUNA, out, workers=1, progress=False)
+    results.write_all(OPTUNA, resumed.rows, out)
+    return {"out": out, "whole": whole, "first": first, "before": before, "resumed": resumed}
+
+
+def test_an_optuna_search_asks_inside_its_params_and_writes_its_table(optuna):
+    table = results.read_table(optuna["out"] / results.RESULTS)
+    assert [r["trial"] for r in table] == [0, 1, 2, 3]
+    assert [r["seed"] for r in table] == [9, 10, 11, 12]
+    assert all(r["status"] == "ok" and 20.0 <= r["k_xy"] <= 120.0 and r["mode"] in ("follower", "passive")
+               for r in table)
+    assert len({r["k_xy"] for r in table}) == 4
+    assert all(r["profile"] == "hit" and r["sim_s"] == pytest.approx(DURATION, abs=DT) for r in table)
+    assert (optuna["out"] / results.BEST).stat().st_size > 0
+
+
+def test_an_optuna_search_is_reproducible_and_resumes_without_running_its_finished_trials(optuna):
+    first, before, resumed = optuna["first"], optuna["before"], optuna["resumed"]
+    assert first.interrupted and first.ran == 2 and len(before) == 2
+    assert (resumed.ran, resumed.skipped, resumed.total, resumed.interrupted) == (2, 2, 4, False)
+    after = Ledger(optuna["out"] / LEDGER).rows
+    for key, row in before.items():
+        assert after[key] == row  # told to the study again, not run again
+    assert deterministic(resumed.rows) == deterministic(optuna["whole"].rows)
+
+
+def test_an_optuna_search_on_the_pool_asks_the_same_first_trials_and_resumes_with_nothing_to_do(optuna, tmp_path):
+    pool = run_sweep(OPTUNA, tmp_path, workers=2, progress=False)
+    assert deterministic(pool.rows) == deterministic(optuna["whole"].rows)
+    again = run_sweep(OPTUNA, tmp_path, workers=2, progress=False)
+    assert (again.ran, again.skipped) == (0, 4)
+    assert deterministic(again.rows) == deterministic(pool.rows)
+
+
+def test_replay_records_a_trial_the_study_asked_for(optuna, capsys):
+    assert run_command(["sweep", "--replay", "2", "--out", str(optuna["out"])]) == 0
+    assert "gives trial 2's row" in capsys.readouterr().out
+    assert run_command(["sweep", "--replay", "7", "--out", str(optuna["out"])]) == 2
+    assert "the sweep has trials 0 to 3" in capsys.readouterr().err

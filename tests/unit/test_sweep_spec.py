@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 from tools.profiles import ARM_PRESETS
 from tools.sweep.runner import Ledger
-from tools.sweep.spec import SpecError, load_spec, parse_spec, trial_cfg
+from tools.sweep.spec import SpecError, Trial, load_spec, parse_spec, trial_cfg
 
 
 def refused(data: dict) -> SpecError:
@@ -40,13 +40,24 @@ def refused(data: dict) -> SpecError:
     ({"fixed": {"k_xy": 40}, "params": {"k_xy": [30]}}, "params.k_xy", "same field"),
     ({"fixed": {"profile": 3}, "params": {"k_xy": [30]}}, "fixed.profile", "not text"),
     ({"params": {"k_xy": [40]}, "bogus": 1}, "bogus", "unknown key"),
-    ({"params": {"k_xy": [40]}, "search": "bayes"}, "search", "grid or random"),
+    ({"params": {"k_xy": [40]}, "search": "bayes"}, "search", "grid, random or optuna"),
     ({"params": {"k_xy": [40]}, "seed": -1}, "seed", "integer >= 0"),
-    ({"params": {"k_xy": [40]}, "trials": 5}, "trials", "random search"),
+    ({"params": {"k_xy": [40]}, "trials": 5}, "trials", "random or optuna search"),
     ({"search": "random", "params": {"k_xy": [40]}}, "trials", "integer >= 1"),
     ({"search": "random", "trials": 3, "params": {"k_xy": {"low": 20, "high": 80, "num": 3}}},
      "params.k_xy.num", "only a grid"),
     ({"params": {"k_xy": [40]}, "objective": "speed"}, "objective", "unknown metric"),
+    ({"search": "optuna", "params": {"k_xy": [40]}}, "trials", "integer >= 1"),
+    ({"search": "optuna", "trials": 3, "repeats": 2, "params": {"k_xy": [40]}}, "repeats", "optuna search"),
+    ({"search": "optuna", "trials": 3, "params": {"k_xy": {"low": 20, "high": 80, "num": 3}}},
+     "params.k_xy.num", "optuna search draws"),
+    ({"search": "optuna", "trials": 3, "fixed": {"k_xy": 40}}, "params", "needs params"),
+    ({"search": "optuna", "trials": 3, "params": {"leader.stiffness": [[300, 300, 300]]}},
+     "params.leader.stiffness[0]", "not a list"),
+    ({"search": "optuna", "trials": 3, "params": {"k_xy": [30, 60], "beam.mass": {"low": 2, "high": 6}},
+      "baseline": {"mode": "passive"}}, "params.beam.mass", "a list of values"),
+    ({"search": "optuna", "trials": 3, "params": {"k_xy": [30, 60]}, "objective": "effort_ratio_to_passive"},
+     "objective", "baseline: {mode: passive}"),
     ({}, "params", "nothing to sweep"),
 ])
 def test_a_bad_spec_is_refused_naming_the_key_and_why(data, key, words):
@@ -154,4 +165,37 @@ def test_the_example_spec_tunes_the_follower_against_the_passive_one():
     assert {t.settings["arm"] for t in trials} == set(ARM_PRESETS)
     assert {t.settings["profile"] for t in trials} == {"paper", "trapezoid", "minjerk", "hit"}
     assert len(passive) == 4 * len(ARM_PRESETS)
+    assert spec.objective == "effort_ratio_to_passive"
+
+
+def test_an_optuna_search_runs_its_baseline_for_every_task_before_the_trials_it_asks_for():
+    spec = parse_spec({"search": "optuna", "trials": 20, "seed": 2, "fixed": {"mode": "follower"},
+                       "params": {"k_xy": {"low": 20, "high": 80}, "profile": ["paper", "hit"],
+                                  "arm": ["relaxed", "stiff"]},
+                       "baseline": {"mode": "passive"}, "objective": "effort_ratio_to_passive"})
+    trials = spec.trials()
+    assert [t.id for t in trials] == [0, 1, 2, 3] and spec.n_total == 24
+    assert all(t.settings["mode"] == "passive" and "k_xy" not in t.settings for t in trials)
+    assert {(t.settings["profile"], t.settings["arm"]) for t in trials} == {
+        (p, a) for p in ("paper", "hit") for a in ("relaxed", "stiff")}
+
+
+def test_a_ledger_row_is_of_an_optuna_trial_when_the_study_could_have_asked_for_it():
+    spec = parse_spec({"search": "optuna", "trials": 5, "seed": 3, "fixed": {"profile": "hit"},
+                       "params": {"k_xy": {"low": 20, "high": 80, "log": True}, "T": [0.5, 1.0]}})
+    trial = Trial(2, 5, (("profile", "hit"), ("k_xy", 33.3), ("T", 1.0)))
+    r = {"trial": 2, "seed": 5, "key": trial.key(), "status": "ok", "profile": "hit", "k_xy": 33.3, "T": 1.0}
+    assert spec.asked_trial(r) == trial
+    assert spec.asked_trial(json.loads(json.dumps(r))) == trial  # as the ledger gives it back
+    for change in ({"k_xy": 90.0}, {"T": 2.0}, {"seed": 6}, {"key": "0" * 16}, {"T": 1}):
+        assert spec.asked_trial({**r, **change}) is None
+    assert parse_spec({"params": {"k_xy": [33.3]}, "fixed": {"profile": "hit"}}).asked_trial(r) is None
+
+
+def test_the_optuna_example_tunes_the_followers_gains_against_one_passive_trial():
+    spec = load_spec(Path(__file__).resolve().parents[2] / "examples" / "sweep_optuna.yaml")
+    (baseline,) = spec.trials()
+    assert baseline.settings["mode"] == "passive"
+    assert spec.search == "optuna" and spec.n_total == 1 + spec.n_trials
+    assert [n for n, _ in spec.params] == ["k_xy", "b_xy", "T"]
     assert spec.objective == "effort_ratio_to_passive"

@@ -74,9 +74,11 @@ def replay(spec: SweepSpec, out: Path, n: int) -> int:
     from tools.sweep.runner import LEDGER, Ledger
     from tools.sweep.trial import metrics_of, row
 
-    trials = spec.trials()
-    if not 0 <= n < len(trials):
-        raise ValueError(f"--replay {n}: the sweep has trials 0 to {len(trials) - 1}")
+    ledger = Ledger(out / LEDGER)
+    trials = {t.id: t for t in spec.trials()}  # an optuna search's others are those its ledger holds
+    trials.update((t.id, t) for r in ledger.rows.values() if (t := spec.asked_trial(r)) is not None)
+    if n not in trials:
+        raise ValueError(f"--replay {n}: the sweep has trials {', '.join(map(str, _spans(sorted(trials))))}")
     trial = trials[n]
     mcap = out / "replay" / f"trial-{n}.mcap"
     print(f"replaying trial {n} ({', '.join(f'{k}={v}' for k, v in trial.params)}, seed {trial.seed}) "
@@ -88,13 +90,24 @@ def replay(spec: SweepSpec, out: Path, n: int) -> int:
     metrics, files = rp.write_report(rp.load_run(mcap), out / "replay" / f"trial-{n}_report")
     print(rp.table(metrics))
     # the recording's own report against the sweep's row (or, for a trial not yet run, the replay's)
-    before = Ledger(out / LEDGER).rows.get(trial.key()) or again
+    before = ledger.rows.get(trial.key()) or again
     recorded = metrics_of(metrics)
     changed = [k for k, v in recorded.items() if before.get(k) != v]
     print(f"the recording's report gives trial {n}'s row" if not changed else
           f"the recording's report differs from trial {n}'s row in {', '.join(changed)}")
     print(f"wrote {mcap} and {', '.join(str(f) for f in files)}")
     return 0
+
+
+def _spans(ids: list[int]) -> list[str]:
+    """Sorted ids as runs: [0, 1, 2, 5] -> ["0 to 2", "5"]."""
+    runs: list[list[int]] = []
+    for i in ids:
+        if runs and runs[-1][1] == i - 1:
+            runs[-1][1] = i
+        else:
+            runs.append([i, i])
+    return [str(a) if a == b else f"{a} to {b}" for a, b in runs]
 
 
 def summary(outcome: Outcome) -> str:

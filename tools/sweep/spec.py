@@ -10,18 +10,27 @@ no other field ends with (``k_xy``, ``follower.T``, ``walk.k_c``, ``leader.stiff
 The SPEC (YAML)::
 
     name: effort            # what the sweep is called (the output directory's default name)
-    search: grid            # grid: every combination; random: `trials` draws
+    search: grid            # grid: every combination; random: `trials` draws; optuna: a TPE study
     seed: 0                 # trial i's seed is seed + i: the simulator's sensor noise
     repeats: 1              # grid: each combination this many times, each with its own seed
-    trials: 20              # random: how many draws
+    trials: 20              # random: how many draws; optuna: how many trials the study asks for
     fixed: {lead.short: true}          # the same in every trial
     params:                             # what varies
-      mode: [follower, passive]         # a list: these values
+      mode: [follower, passive]         # a list: these values (optuna: a categorical choice)
       k_xy: {low: 20, high: 80, num: 3} # grid: num values from low to high (log: true for a log grid)
-      b_xy: {low: 50, high: 150}        # random: uniform between low and high (log: true: log-uniform)
+      b_xy: {low: 50, high: 150}        # random: uniform between low and high (log: true: log-uniform);
+                                        # optuna: a float (an integer for an integer setting) there
     baseline: {mode: passive}           # first, one trial per task and simulator combination of
                                         # params, with these controller settings instead
-    objective: leader_rms_N # the metric the best trials minimise (`maximize: true` to maximise)
+    objective: leader_rms_N # the metric the best trials minimise (`maximize: true` to maximise),
+                            # the one an optuna study minimises (maximises)
+
+`search: optuna` (`tools.sweep.study`) asks optuna's TPE sampler, seeded from `seed`, for
+`trials` settings of `params` in batches of the worker count, each trial told its row's
+`objective`; a trial that fell or failed counts as the worst. Its list values are numbers, text
+or true/false; with a `baseline`, the task and simulator settings are lists (the baseline runs
+every combination of them before the study asks for its first trial), and the objective
+`effort_ratio_to_passive` needs `baseline: {mode: passive}`.
 
 Every value is checked against its field's type and range when the SPEC is read; a combination
 that a constraint between fields refuses (dt_control not a multiple of dt_physics, a profile too
@@ -80,6 +89,7 @@ class TrialCfg:
 ALIASES = dict(CARRY_ALIASES)  # T: the follower's
 SEED_PATH = "sim.noise.seed"  # set from the trial's seed, never a parameter
 _ARM_PATHS = ("sim.leader.stiffness", "sim.leader.damping")
+SEARCHES = ("grid", "random", "optuna")
 _TOP_KEYS = {"name", "search", "seed", "repeats", "trials", "fixed", "params", "baseline", "objective", "maximize"}
 OBJECTIVE_DEFAULT = "leader_rms_N"
 # Derived from the whole table (`tools.sweep.results`): the trial's leader RMS force over the
@@ -109,14 +119,15 @@ class SpecError(ValueError):
 
 @dataclass(frozen=True)
 class Grid:
-    """A parameter's values, tried in turn (a grid) or drawn uniformly (random search)."""
+    """A parameter's values, tried in turn (a grid), drawn uniformly (random search) or chosen
+    among (optuna)."""
 
     values: tuple[Any, ...]
 
 
 @dataclass(frozen=True)
 class Range:
-    """A parameter drawn between low and high (random search), log-uniform with `log`."""
+    """A parameter drawn between low and high (random or optuna search), log-uniform with `log`."""
 
     low: float
     high: float
@@ -167,22 +178,61 @@ class SweepSpec:
         return [n for n, _ in self.fixed] + [n for n, _ in self.params]
 
     def trials(self) -> list[Trial]:
-        """Every trial of the sweep, in order; the same SPEC gives the same list."""
+        """Every trial of the sweep known before it runs, in order; the same SPEC gives the same
+        list. A grid's and a random search's are all of them; an optuna search's are its baseline's
+        (the study asks for the others as it goes, `Trial`s with the ids after them)."""
+        names = [n for n, _ in self.params]
         if self.search == "grid":
             axes = [d.values for _, d in self.params if isinstance(d, Grid)]
             combos = [c for c in itertools.product(*axes) for _ in range(self.repeats)]
-        else:
+        elif self.search == "random":
             rng = np.random.default_rng(self.seed)
             combos = [tuple(_draw(d, rng) for _, d in self.params) for _ in range(self.n_trials)]
-        names = [n for n, _ in self.params]
+        else:
+            combos = []
         settings = [self.fixed + tuple(zip(names, combo, strict=True)) for combo in combos]
         if self.baseline:  # first: every other trial is compared with them
             tasks: dict[str, tuple[tuple[str, Any], ...]] = {}
+            if self.search == "optuna":  # every combination of the task's lists (`parse_spec` checks)
+                dims = dict(self.params)
+                values = [d.values for n in self.task_params if isinstance(d := dims[n], Grid)]
+                for combo in itertools.product(*values):
+                    task = tuple(zip(self.task_params, combo, strict=True))
+                    tasks.setdefault(json.dumps(task, default=str), task)
             for params in settings:
                 task = tuple((n, dict(params)[n]) for n in self.task_params)
                 tasks.setdefault(json.dumps(task, default=str), task)
             settings = [self.baseline_fixed + task + self.baseline for task in tasks.values()] + settings
         return [Trial(i, self.seed + i, params) for i, params in enumerate(settings)]
+
+    @property
+    def n_total(self) -> int:
+        """How many trials the sweep runs in all."""
+        return len(self.trials()) + (self.n_trials if self.search == "optuna" else 0)
+
+    def asked_trial(self, r: Mapping[str, Any]) -> Trial | None:
+        """The optuna trial that a ledger row is of, when this SPEC's study could have asked for it
+        (an id after the baseline's, its seed, every param inside its range or list, and the key of
+        these settings); None otherwise (a row of another SPEC, or of the baseline)."""
+        if self.search != "optuna":
+            return None
+        n_baseline = len(self.trials())
+        trial_id, seed = r.get("trial"), r.get("seed")
+        if not isinstance(trial_id, int) or trial_id < n_baseline or seed != self.seed + trial_id:
+            return None
+        if any(n not in r or not _inside(d, r[n]) for n, d in self.params):
+            return None
+        trial = Trial(trial_id, seed, self.fixed + tuple((n, r[n]) for n, _ in self.params))
+        return trial if trial.key() == r.get("key") else None
+
+
+def _inside(d: Grid | Range, value: Any) -> bool:
+    """Whether `value` is one that the parameter could take."""
+    if isinstance(d, Grid):
+        return any(type(value) is type(v) and value == v for v in d.values)
+    if isinstance(value, bool) or not isinstance(value, int if d.integer else (int, float)):
+        return False
+    return d.low <= value <= d.high
 
 
 def _draw(d: Grid | Range, rng: np.random.Generator) -> Any:
@@ -260,7 +310,7 @@ def _dimension(key: str, name: str, raw: Any, search: str) -> Grid | Range:
         values = [round(float(x)) if spec.kind == "int" else float(x) for x in xs]
         return Grid(tuple(check_value(key, name, v) for v in dict.fromkeys(values)))
     if "num" in raw:
-        raise SpecError(f"{key}.num", "only a grid takes `num`; a random search draws `trials` values")
+        raise SpecError(f"{key}.num", f"only a grid takes `num`; a {search} search draws `trials` values")
     return Range(float(low), float(high), log, spec.kind == "int")
 
 
@@ -282,17 +332,17 @@ def parse_spec(data: Any, source: str = "SPEC") -> SweepSpec:
     if not isinstance(name, str) or not name or "/" in name:
         raise SpecError("name", "expected a non-empty name without '/'")
     search = data.get("search", "grid")
-    if search not in ("grid", "random"):
-        raise SpecError("search", f"expected grid or random, got {search!r}")
+    if search not in SEARCHES:
+        raise SpecError("search", f"expected grid, random or optuna, got {search!r}")
     seed = _count("seed", data.get("seed"), 0, 0)
     repeats = _count("repeats", data.get("repeats"), 1, 1)
-    if search == "random":
+    if search in ("random", "optuna"):
         if "repeats" in data:
-            raise SpecError("repeats", "only a grid repeats its combinations; a random search draws `trials`")
+            raise SpecError("repeats", f"only a grid repeats its combinations; a {search} search runs `trials`")
         n_trials = _count("trials", data.get("trials"), 0, 1)
     else:
         if "trials" in data:
-            raise SpecError("trials", "a grid runs every combination; `trials` is for a random search")
+            raise SpecError("trials", "a grid runs every combination; `trials` is for a random or optuna search")
         n_trials = 0
 
     raw_fixed = data.get("fixed") or {}
@@ -330,6 +380,8 @@ def parse_spec(data: Any, source: str = "SPEC") -> SweepSpec:
     baseline_fixed = tuple((n, v) for n, v in fixed if where[f"fixed.{n}"] not in replaced)
     if search == "grid" and not params and repeats == 1 and not fixed:
         raise SpecError("params", "nothing to sweep: give params (or fixed settings and repeats)")
+    if search == "optuna":
+        _check_optuna(params, task_params, bool(baseline))
 
     objective = data.get("objective", OBJECTIVE_DEFAULT)
     if objective not in METRICS + DERIVED:
@@ -337,11 +389,32 @@ def parse_spec(data: Any, source: str = "SPEC") -> SweepSpec:
     maximize = data.get("maximize", False)
     if not isinstance(maximize, bool):
         raise SpecError("maximize", "not true or false")
+    if search == "optuna" and objective in DERIVED and not any(
+            resolve(n)[0] == "control.carry.mode" and v == "passive" for n, v in baseline):
+        raise SpecError("objective", f"{objective} in an optuna search needs `baseline: {{mode: passive}}` (the "
+                                     "trials each one is measured against, run before the study asks for any)")
     spec = SweepSpec(name, search, seed, repeats, n_trials, tuple(fixed), tuple(params), objective, maximize,
                      yaml.safe_dump(dict(data), sort_keys=False), tuple(baseline), baseline_fixed, task_params)
-    for trial in spec.trials()[:1]:  # the names and values compose (each was checked alone)
-        read(TrialCfg(), {n: v for n, v in trial.params}, ALIASES)
+    first = spec.fixed + tuple((n, d.values[0] if isinstance(d, Grid) else round(d.low) if d.integer else d.low)
+                               for n, d in spec.params)
+    for settings in [t.params for t in spec.trials()[:1]] + [first]:  # the names and values compose
+        read(TrialCfg(), dict(settings), ALIASES)                       # (each was checked alone)
     return spec
+
+
+def _check_optuna(params: list[tuple[str, Grid | Range]], task_params: tuple[str, ...], baseline: bool) -> None:
+    """What an optuna study asks for: SpecError naming the param it cannot."""
+    if not params:
+        raise SpecError("params", "an optuna search needs params to ask for")
+    for pname, d in params:
+        if isinstance(d, Grid):
+            for i, v in enumerate(d.values):
+                if v is not None and not isinstance(v, (bool, int, float, str)):
+                    raise SpecError(f"params.{pname}[{i}]", "an optuna search chooses among numbers, text or "
+                                                            "true/false, not a list")
+        elif baseline and pname in task_params:
+            raise SpecError(f"params.{pname}", "an optuna search runs its baseline for every task before it asks "
+                                               "for a trial: a task or simulator setting needs a list of values")
 
 
 def load_spec(path: str | Path) -> SweepSpec:
