@@ -34,7 +34,7 @@ SPEC_COPY = "spec.yaml"  # the SPEC as the sweep in DIR last ran it (what --repl
 RAY_OBJECT_STORE_BYTES = 100 * 1024 * 1024
 log = logging.getLogger("cocarry.sweep")
 # A worker is replaced after this many trials: each trial's controller builds a placo
-# HumanoidRobot, and placo keeps about 2.5 MiB of each after it is gone; a fresh worker costs
+# HumanoidRobot, and placo keeps about 2 MiB of each after it is gone; a fresh worker costs
 # its imports (1-2 s) once per this many trials.
 RECYCLE_TRIALS = 8
 
