@@ -7,7 +7,8 @@ among its values. The study's direction is the SPEC's: it minimises the objectiv
 it with `maximize: true`.
 
 Trial i (the ids go on after the baseline's) is asked with the sampler seeded `seed + i`, as its
-simulator is: the same SPEC asked in the same batches gives the same trials. A batch's trials are
+simulator is: the same SPEC asked in the same batches gives the same trials, and its first 10
+(TPE's random start, which depends on no other trial) the same in any batches. A batch's trials are
 asked before any of them is told (the sampler holds the ones running as if they scored the worst
 so far, optuna's constant liar, so a batch spreads out), then told in id order. A sweep resumed
 from its ledger tells the study its finished trials again, in id order, and asks for the next
