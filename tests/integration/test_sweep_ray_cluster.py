@@ -10,6 +10,7 @@ environment (`RAY_AUTH_MODE=token`, `RAY_AUTH_TOKEN`), as any Ray client of such
 
 from __future__ import annotations
 
+import json
 import os
 import secrets
 import shutil
@@ -22,9 +23,10 @@ from pathlib import Path
 
 import pytest
 
-from services.processes import free_port, wait_port
+from services.processes import cocarry_argv, free_port, wait_port
 from tests.conftest import REPO
-from tests.integration.test_sweep import SPEC, deterministic
+from tests.integration.test_sweep import SPEC, SPEC_DATA, deterministic
+from tools.sweep import results
 from tools.sweep.runner import run_sweep
 
 RAY = Path(sys.executable).with_name("ray")
@@ -60,11 +62,34 @@ def cluster():
         shutil.rmtree(temp, ignore_errors=True)
 
 
-def test_a_sweep_on_an_existing_ray_cluster_gives_the_inline_table(cluster, tmp_path: Path, monkeypatch):
+def test_a_sweep_on_an_existing_ray_cluster_gives_the_inline_table(cluster, tmp_path: Path):
+    # `cocarry sweep --ray ADDRESS` in a process of its own, as a person runs it (Ray keeps the
+    # first token it loads for the whole process: a `--ray local` earlier in this one would stay)
     address, token = cluster
     inline = run_sweep(SPEC, tmp_path / "inline", workers=1, progress=False, pool=False)
-    monkeypatch.setenv("RAY_AUTH_MODE", "token")
-    monkeypatch.setenv("RAY_AUTH_TOKEN", token)
-    remote = run_sweep(SPEC, tmp_path / "cluster", workers=2, ray_address=address, progress=False)
-    assert [r["status"] for r in remote.rows] == ["ok"] * len(inline.rows)
-    assert deterministic(remote.rows) == deterministic(inline.rows)
+    results.write_all(SPEC, inline.rows, tmp_path / "inline")
+    spec = tmp_path / "grid.yaml"
+    spec.write_text(json.dumps(SPEC_DATA))  # JSON is YAML
+    env = {**os.environ, "RAY_AUTH_MODE": "token", "RAY_AUTH_TOKEN": token}
+    run = subprocess.run(cocarry_argv("sweep", str(spec), "--out", str(tmp_path / "cluster"), "--workers", "2",
+                                      "--ray", address, "--no-progress"),
+                         env=env, capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
+    remote = results.read_table(tmp_path / "cluster" / results.RESULTS)
+    expected = results.read_table(tmp_path / "inline" / results.RESULTS)
+    assert [r["status"] for r in remote] == ["ok"] * len(expected)
+    assert deterministic(remote) == deterministic(expected)
+
+
+def test_a_sweep_without_the_clusters_token_is_refused_saying_what_it_needs(cluster, tmp_path: Path):
+    address, _ = cluster
+    spec = tmp_path / "grid.yaml"
+    spec.write_text(json.dumps(SPEC_DATA))
+    env = {k: v for k, v in os.environ.items() if not k.startswith("RAY_AUTH")}
+    env["RAY_AUTH_TOKEN_PATH"] = str(tmp_path / "no-token-here")  # not the person's ~/.ray/auth_token
+    env["RAY_AUTH_MODE"] = "token"
+    (tmp_path / "no-token-here").write_text("0" * 32)  # a token, the wrong one
+    run = subprocess.run(cocarry_argv("sweep", str(spec), "--out", str(tmp_path / "out"), "--ray", address,
+                                      "--no-progress"), env=env, capture_output=True, text=True, timeout=300)
+    assert run.returncode == 2
+    assert f"--ray {address}" in run.stderr and "RAY_AUTH_TOKEN" in run.stderr
