@@ -56,11 +56,19 @@ class SoleCfg:
     `sole_torsional_friction`): torsional friction (condim 4), and MuJoCo's noslip pass, which makes
     friction hard inside its cone. Without the pass, soft contacts creep under any tangential load:
     a standing robot under a twist 80 % of what its soles can hold turns by degrees in seconds and
-    keeps turning (tests/integration/test_sole_contact.py). It is off by default: with it, the 1-DoF
-    walker's in-process tests do not all pass (the stop's detection delay, one FSM cycle per motion
-    at 0.1 m/s, no fall at 0.4 m/s: tests/integration/test_closed_loop_inprocess.py and
-    test_gait_inprocess.py), nor with torsion alone (the FSM cycles); the walker is to be checked
-    with it before it becomes the default.
+    keeps turning (tests/integration/test_sole_contact.py). With it the soles get their own,
+    overdamped contact (`solref`): on MuJoCo's own (0.02 s, 1) the 90° corner falls (a side step
+    begun while the body sways toward the foot it lifts: tests/integration/test_planar_inprocess.py)
+    and at 0.1 m/s the follower's FSM runs two cycles more (test_closed_loop_inprocess.py). With
+    both, the corner, the sideways step (side-stepped) and the circle are followed, and the 1-DoF
+    in-process tests pass (test_closed_loop_inprocess.py, test_gait_inprocess.py). It is still off
+    by default: a controller that answers every 2nd state, or 2 of 3, tilts past 6.7° or falls on
+    them (test_skipped_states.py), and the simulator's safe hold falls when the controller goes at
+    the start of a left stance at a brisk walk (test_safe_hold.py). The walker plans from its own
+    model with no feedback of the measured body, and on soles that no longer slip its sideways sway
+    is what decides these: which run falls changes with the contact's parameters (a contact four
+    times as stiff, (0.01 s, 1), drops the paper task), so a balance feedback in the walker, not a
+    contact tuned to the tests, is what would let it become the default.
     """
 
     size: tuple[float, float, float] = vec((0.20, 0.12, 0.02), gt=0.0, le=1.0, unit="m")  # length, width, thickness
@@ -69,6 +77,11 @@ class SoleCfg:
     # MuJoCo noslip iterations with `holds_yaw` (opt.noslip_iterations, for every contact: the
     # soles', and a dropped beam's): 3 already stops the creep, 10 leaves a margin
     noslip_iterations: int = integer(10, ge=1, le=1000, unit="-")
+    # The soles' contact with `holds_yaw` (MuJoCo solref: time constant, damping ratio; MuJoCo's
+    # own (0.02, 1) without it): its stiffness, k ∝ 1/(τ ζ)², so the same 0.55 mm sink at the
+    # standing robot's sole corners, and twice its damping, b ∝ 1/τ: an overdamped contact, a
+    # rubber sole that lands without bouncing. Time constant at least 2 dt_physics.
+    solref: tuple[float, float] = vec((0.01, 2.0), gt=0.0, le=10.0, unit="s, -")
 
     def __post_init__(self) -> None:
         check(self)
@@ -193,6 +206,9 @@ class SimCfg:
         if self.n_substeps < 1 or abs(ratio - self.n_substeps) > 1e-9 * ratio:
             raise CfgError("dt_control", self.dt_control,
                            f"must be a whole multiple of dt_physics={self.dt_physics!r} (ratio {ratio:g})")
+        if self.sole.holds_yaw and not 2.0 * self.dt_physics <= self.sole.solref[0]:
+            raise CfgError("sole.solref", self.sole.solref,
+                           f"time constant must be >= 2 dt_physics = {2.0 * self.dt_physics!r}")
         if not 2.0 * self.dt_physics <= self.weld_solref[0]:
             raise CfgError("weld_solref", self.weld_solref,
                            f"time constant must be >= 2 dt_physics = {2.0 * self.dt_physics!r}")

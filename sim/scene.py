@@ -128,7 +128,7 @@ def _robot_spec(description: RobotDescription, cfg: SimCfg, joints: tuple[UrdfJo
         act.ctrlrange = np.array([j.lower, j.upper])
     sx, sy, sz = cfg.sole.size
     for side in SIDES:
-        spec.body(f"{side}_sole_link").add_geom(
+        geom = spec.body(f"{side}_sole_link").add_geom(
             name=f"{side}_sole",
             type=mujoco.mjtGeom.mjGEOM_BOX,
             size=[sx / 2, sy / 2, sz / 2],
@@ -141,6 +141,11 @@ def _robot_spec(description: RobotDescription, cfg: SimCfg, joints: tuple[UrdfJo
             conaffinity=_BODY_GROUP,
             group=3,
         )
+        if cfg.sole.holds_yaw:
+            # the sole's own contact parameters, not a mix with the floor's: a contact takes those
+            # of its geom of higher priority (its condim and friction too: the sole's are the larger)
+            geom.priority = 1
+            geom.solref = np.array(cfg.sole.solref)
         ft = spec.body(f"wrist_{side}_ft_link").add_site(name=f"{side}_wrist_ft")
         spec.add_sensor(
             name=f"{side}_wrist_force",

@@ -9,6 +9,7 @@ import struct
 import numpy as np
 import pytest
 
+from cfg import CfgError
 from robot.description import load_description
 from sim.config import SimCfg, SoleCfg
 from sim.scene import rect_mean_radius, sole_torsional_friction
@@ -69,9 +70,24 @@ def test_the_model_holds_yaw_only_when_asked():
 
     desc = load()
     for holds, condim, noslip in ((False, 3, 0), (True, 4, 7)):
-        cfg = SimCfg(sole=SoleCfg(holds_yaw=holds, noslip_iterations=7))
+        cfg = SimCfg(sole=SoleCfg(holds_yaw=holds, noslip_iterations=7, solref=(0.012, 1.7)))
         model, index, _ = build_scene(desc, cfg, standing_posture(desc, cfg.posture))
         g = index.sole_geoms[0]
+        floor = model.geom("floor").id
         assert model.geom_condim[g] == condim and model.opt.noslip_iterations == noslip
         if holds:
             assert model.geom_friction[g, 1] == pytest.approx(sole_torsional_friction(cfg.sole))
+            # the sole's own contact, not a mix with the floor's: it has the higher priority
+            assert model.geom_priority[g] > model.geom_priority[floor]
+            assert model.geom_solref[g] == pytest.approx([0.012, 1.7])
+        else:  # MuJoCo's own soft contact, as the floor's
+            assert model.geom_priority[g] == model.geom_priority[floor]
+            assert model.geom_solref[g] == pytest.approx(model.geom_solref[floor])
+
+
+def test_a_sole_contact_faster_than_two_physics_steps_is_refused():
+    fast = SoleCfg(holds_yaw=True, solref=(0.003, 2.0))  # [s] under 2 x 2 ms
+    with pytest.raises(CfgError, match="sole.solref"):
+        SimCfg(dt_physics=0.002, dt_control=0.004, sole=fast)
+    SimCfg(dt_physics=0.001, dt_control=0.004, sole=fast)
+    SimCfg(dt_physics=0.002, dt_control=0.004, sole=SoleCfg(holds_yaw=False, solref=(0.003, 2.0)))  # not used
