@@ -43,10 +43,9 @@ def deterministic(rows: list[dict]) -> list[dict]:
     return [{k: v for k, v in r.items() if k not in TIMING} for r in rows]
 
 
-@pytest.fixture(scope="module")
-def inline(tmp_path_factory) -> dict:
-    """The grid in this process, interrupted (Ctrl-C) as its third trial starts, then resumed."""
-    out = tmp_path_factory.mktemp("inline")
+def interrupted_then_resumed(spec, out: Path) -> dict:
+    """`spec` swept in this process into `out`, interrupted (Ctrl-C) as its third trial starts,
+    then resumed; the first outcome, the ledger's rows before the resume, the resumed outcome."""
     calls = []
     real_row = runner.row
 
@@ -58,11 +57,17 @@ def inline(tmp_path_factory) -> dict:
 
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(runner, "row", interrupted_at_the_third)
-        first = run_sweep(SPEC, out, workers=1, progress=False)
+        first = run_sweep(spec, out, workers=1, progress=False)
     before = dict(Ledger(out / LEDGER).rows)
-    resumed = run_sweep(SPEC, out, workers=1, progress=False)
-    results.write_all(SPEC, resumed.rows, out)
+    resumed = run_sweep(spec, out, workers=1, progress=False)
+    results.write_all(spec, resumed.rows, out)
     return {"out": out, "first": first, "before": before, "resumed": resumed}
+
+
+@pytest.fixture(scope="module")
+def inline(tmp_path_factory) -> dict:
+    """The grid in this process, interrupted (Ctrl-C) as its third trial starts, then resumed."""
+    return interrupted_then_resumed(SPEC, tmp_path_factory.mktemp("inline"))
 
 
 def test_the_grid_writes_its_table_with_every_parameter_and_metric(inline):
@@ -149,23 +154,7 @@ def optuna(tmp_path_factory) -> dict:
     """The optuna search in this process: once through, and once interrupted (Ctrl-C) as its third
     trial starts, then resumed."""
     whole = run_sweep(OPTUNA, tmp_path_factory.mktemp("optuna-whole"), workers=1, progress=False)
-    out = tmp_path_factory.mktemp("optuna")
-    calls = []
-    real_row = runner.row
-
-    def interrupted_at_the_third(trial, record=None):
-        calls.append(trial.id)
-        if len(calls) == 3:
-            raise KeyboardInterrupt
-        return real_row(trial, record)
-
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(runner, "row", interrupted_at_the_third)
-        first = run_sweep(OPTUNA, out, workers=1, progress=False)
-    before = dict(Ledger(out / LEDGER).rows)
-    resumed = run_sweep(OPTUNA, out, workers=1, progress=False)
-    results.write_all(OPTUNA, resumed.rows, out)
-    return {"out": out, "whole": whole, "first": first, "before": before, "resumed": resumed}
+    return {"whole": whole, **interrupted_then_resumed(OPTUNA, tmp_path_factory.mktemp("optuna"))}
 
 
 def test_an_optuna_search_asks_inside_its_params_and_writes_its_table(optuna):
