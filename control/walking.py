@@ -514,7 +514,12 @@ class WalkingController:
         off. The fast parts, `hold_hands_gain` times, are what the hand targets are moved against,
         so that the hands hold their world trajectory while the trunk sways; the displacement at
         most `hold_hands_max`, the sway's size: a body that lurches further off its plan (a fast
-        walk braking) keeps the beam with it, and the beam and the partner steady it. The hold
+        walk braking) keeps the beam with it, and the beam and the partner steady it. Only the
+        sway along the planned heading and in height, and the tilts (roll, pitch), are held:
+        across the heading the body shifts over each stance foot, and about the vertical it
+        twists with each step, and hands held against those turn the grasp against the body's
+        own turn (round a corner the body turned late and the beam swung 15° off its heading);
+        the planar law (`control.planar`) answers them through the wrists. The hold
         fades in over `hold_fade` as a walk starts and out as soon as the command is zero: a
         standing body does not sway (holding would only make the arms creep as it settles under
         the load), and a body braking to a stop is steadied through its arms by the beam."""
@@ -533,10 +538,15 @@ class WalkingController:
         self._hold = min(self._hold + step, 1.0) if holding else max(self._hold - step, 0.0)
         g = cfg.hold_hands_gain * self._hold
         d_fast = g * (d - self._d_world_body)
+        w_fast = g * (w - self._w_world_body)
+        # Along the heading and in height only, and no twist about the vertical
+        lateral = _R_z(float(np.arctan2(T_ik[1, 0], T_ik[0, 0])))[:, 1]
+        d_fast -= float(lateral @ d_fast) * lateral
+        w_fast[2] = 0.0
         n = float(np.linalg.norm(d_fast))
         if n > cfg.hold_hands_max:
             d_fast *= cfg.hold_hands_max / n
-        return d_fast, g * (w - self._w_world_body)
+        return d_fast, w_fast
 
     def _current_support(self):
         """The trajectory's support at the last tick (its last one once the tick is past its end)."""

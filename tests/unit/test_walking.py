@@ -216,11 +216,14 @@ def test_planned_footprints_lead_when_walking_forward(description, standing):
     assert max(f.x for s in feet.planned for f in s) > x_now
 
 
-def _ik_state(wc: WalkingController, dp=(0.0, 0.0, 0.0), pitch: float = 0.0) -> RobotState:
-    """The IK's own posture as a measured state, its base moved by dp [m] and pitched [rad]."""
+def _ik_state(wc: WalkingController, dp=(0.0, 0.0, 0.0), pitch: float = 0.0, yaw: float = 0.0) -> RobotState:
+    """The IK's own posture as a measured state, its base moved by dp [m], pitched and turned
+    about the vertical [rad] (in the world frame)."""
     T = wc.robot.get_T_world_fbase()
     c, s = np.cos(pitch), np.sin(pitch)
-    R = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]]) @ T[:3, :3]
+    cz, sz = np.cos(yaw), np.sin(yaw)
+    R_yaw = np.array([[cz, -sz, 0.0], [sz, cz, 0.0], [0.0, 0.0, 1.0]])
+    R = R_yaw @ np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]]) @ T[:3, :3]
     quat = np.empty(4)
     mujoco.mju_mat2Quat(quat, R.ravel())
     return RobotState(wc.q_targets(), T[:3, 3] + np.asarray(dp), quat)
@@ -258,6 +261,28 @@ def test_hands_hold_their_world_target_against_the_measured_body_sway(descriptio
     # without the hold the measured body would have taken them off by about the sway (~1 cm)
     p_unheld = R @ (target - T_ik[:3, 3]) + swayed.p_world_base
     assert np.linalg.norm(p_unheld - target) > 3 * tol
+
+
+def test_the_hold_leaves_the_sway_across_the_heading_and_the_twist_to_the_planar_law(description, standing):
+    # A measured base 1 cm to the side of the IK's and twisted 0.02 rad about the vertical (the
+    # body's shift over its stance foot, its twist with the step): the hold moves the hands
+    # against neither, so their targets stay those of a walker without the measured state. The
+    # twist moves the hands' midpoint, 0.4 m ahead, 0.4·0.02²/2 = 0.08 mm along the heading.
+    cfg = WalkCfg(hold_hands_gain=1.0, hold_fade=0.1)
+    held, free = make(description, standing, cfg), make(description, standing, cfg)
+    for wc in (held, free):
+        _walk_with_measured(wc, 1.0)
+    n = round(0.1 / cfg.dt)
+    for i in range(1, n + 1):
+        swayed = _ik_state(held, dp=(0.0, 0.01 * i / n, 0.0), yaw=0.02 * i / n)
+        held.step(WalkCommand(V_WALK), None, swayed)
+        free.step(WalkCommand(V_WALK), None, _ik_state(free))
+        held.do_pending_work()
+        free.do_pending_work()
+    for side, T in held.hand_targets().items():
+        T_free = free.hand_targets()[side]
+        assert np.linalg.norm(T[:3, 3] - T_free[:3, 3]) < 1e-3  # [m]
+        assert np.abs(T[:3, :3] - T_free[:3, :3]).max() < 1e-6
 
 
 def test_without_the_hold_the_measured_state_changes_nothing(description, standing):
