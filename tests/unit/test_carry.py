@@ -8,12 +8,13 @@ less than a milliradian (the walking core's own standing-hold bound).
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import msgspec
 import numpy as np
 import pytest
 
-from control.carry import CarryCfg, CarryController, TickOutput, apply_updates, params
+from control.carry import CarryCfg, CarryController, StepNotch, TickOutput, apply_updates, params
 from protocol.messages import SimState
 from sim import Simulator
 
@@ -210,3 +211,32 @@ def test_a_yaw_arm_whose_derived_rates_leave_their_range_is_refused_naming_it_an
     with pytest.raises(ValueError, match="yaw_arm 0.5 m.*v_reverse"):
         apply_updates(cfg, {"yaw_arm": "0.5"})
     assert cfg.controller.admittance.yaw_arm == CarryCfg().controller.admittance.yaw_arm
+
+
+def test_the_step_notch_removes_the_step_frequency_and_passes_the_partners_pace():
+    # H(s) = (s² + ω0²) / (s² + (ω0/Q) s + ω0²): a zero at the step's ω0 (exact in the digital
+    # biquad, whose zeros lie on the unit circle at ω0·dt), unit gain at zero frequency, and a
+    # ramp's lag of 1/(Q ω0), the first-order term of the denominator over ω0² (the bilinear
+    # transform warps it by about (ω·dt)² / 12, 1e-4 here).
+    f0, dt, Q = 2.0, 0.005, 0.7  # [Hz], [s], [-]
+    w0 = 2 * math.pi * f0
+    k = np.arange(4000)  # 20 s
+
+    notch = StepNotch(f0, dt, Q)
+    out = np.array([notch.step(0.05 * math.sin(w0 * i * dt)) for i in k])
+    assert np.abs(out[-400:]).max() < 1e-9  # the step's ripple, gone once the start has died out
+
+    notch = StepNotch(f0, dt, Q)
+    out = np.array([notch.step(0.15) for _ in k])
+    assert out[-1] == pytest.approx(0.15, abs=1e-9)  # a partner's steady pace passes
+
+    notch = StepNotch(f0, dt, Q)
+    a = 0.1  # [m/s²] a partner speeding up
+    out = np.array([notch.step(a * i * dt) for i in k])
+    assert (a * k[-1] * dt - out[-1]) / a == pytest.approx(1.0 / (Q * w0), rel=1e-3)
+
+    held, stepped = StepNotch(f0, dt, Q), StepNotch(f0, dt, Q)
+    for u in (0.1, -0.2, 0.3):  # skipped ticks: the input held over them
+        assert held.step(u, ticks=3) == [stepped.step(u) for _ in range(3)][-1]
+    off = StepNotch(f0, dt, 0.0)
+    assert [off.step(u) for u in (0.1, -0.2)] == [0.1, -0.2]
