@@ -24,8 +24,8 @@ One tick:
    through a notch at the walker's step frequency (`StepNotch`): the steps shake the object at
    that frequency, and the walker fixes each step's length from the command at one phase of the
    gait, so a ripple at that frequency would lengthen or shorten every step alike and take the
-   planned body away from s_walk, unseen by the correction (the turn of step 4 in the plane
-   takes the grasp's yaw rate as it is). s_walk
+   planned body away from s_walk, unseen by the correction (in the plane, across the axis and
+   in yaw the object's velocity enters as it is: `_planar_walk`). s_walk
    is the integral of the walk command since the walker last stood, where the body will be: the
    body trails it by about a step (`control.walking`), and feeding back the body itself would put
    that lag in the loop, which then oscillates; walk_lead·V lets the command run ahead of the
@@ -118,8 +118,8 @@ class CouplingCfg:
     # edge, up to v_max at the edge: there the arms can give no more, so the object (and the
     # partner pulling it) would otherwise drag the standing or lagging body over; 0 turns it off.
     reach_push_band: float = num(0.04, ge=0.0, le=0.2, unit="m", live=True)
-    # Quality factor of the notch at the step frequency through which the object's velocity
-    # enters the walk command (`StepNotch`; 0 turns it off): 0.7 delays the partner's own
+    # Quality factor of the notch at the step frequency through which the object's velocity along
+    # the axis enters the walk command (`StepNotch`; 0 turns it off): 0.7 delays the partner's own
     # changes by about 0.1 s; a mean over the step period, which removes the ripple too, delays
     # them by 0.25 s, and a body that late to a 0.4 m/s partner's brake overshoots it and topples.
     step_notch_q: float = num(0.7, ge=0.0, le=10.0, unit="-", live=True)
@@ -372,10 +372,9 @@ class CarryController:
         self._p_walk = self.walker.p_world_com_target[:2].copy()  # planar s_walk [m]
         self._theta_walk = self._theta  # [rad]
         self._v_h = np.zeros(2)  # [m/s] the last planar walk command (forward, lateral), heading frame
-        # The object's velocity the walk follows, without the steps' ripple: along the axis and
-        # across it [m/s] (see the module docstring, step 4)
-        f_step = 1.0 / self.walker.step_period  # [Hz]
-        self._v_step = {axis: StepNotch(f_step, self.dt, cfg.carry.step_notch_q) for axis in ("along", "across")}
+        # The object's velocity along the axis that the walk follows, without the steps' ripple
+        # [m/s] (see the module docstring, step 4)
+        self._v_along = StepNotch(1.0 / self.walker.step_period, self.dt, cfg.carry.step_notch_q)
         self._wz = 0.0  # [rad/s]
         self._plan = _default_plan(cfg.controller)
         self.safety = SafetyLatch(cfg.safety)
@@ -425,8 +424,7 @@ class CarryController:
         self.admittance.set_cfg(cfg.controller)
         self.walker.cfg = self._walk_cfg()
         self._set_reach(cfg.walk)
-        for notch in self._v_step.values():
-            notch.set_Q(cfg.carry.step_notch_q)
+        self._v_along.set_Q(cfg.carry.step_notch_q)
         self.safety.cfg = cfg.safety
         self.yaw.cfg = cfg.controller.admittance
         if self.admittance.cross is not None:
@@ -577,20 +575,19 @@ class CarryController:
             yaw_hold = closing or (still and self.yaw.planner_state() is FsmState.ZERO)
             yaw_out = self._yaw_step(obs, n, yaw_hold, law.estimating, law.m)
         fsm = FsmState.ZERO if law.fsm is None else law.fsm  # "0" outside the follower mode
-        v_step = (self._v_step["along"].step(law.v_object, n),
-                  self._v_step["across"].step(0.0 if law.cross is None else law.cross.v_object, n))
+        v_along = self._v_along.step(law.v_object, n)
         if not wc.is_walking:
             self._s_walk = s_body
             self._p_walk = wc.p_world_com_target[:2].copy()
             self._theta_walk = self._theta
         if self.planar:
-            vx, vy, wz = self._planar_walk(law, yaw_out, v_step, self._measured_twist(obs), stop.engaged, dt_n)
+            vx, vy, wz = self._planar_walk(law, yaw_out, v_along, self._measured_twist(obs), stop.engaged, dt_n)
         elif law.estimating:
             vx, vy, wz = 0.0, 0.0, 0.0
         else:
             vy, wz = 0.0, 0.0
             c = cfg.carry
-            V_walk = self._V_walk(law.fsm, law.V, v_step[0])
+            V_walk = self._V_walk(law.fsm, law.V, v_along)
             err = law.x - self._s_walk - (self.reach.nominal - c.walk_lead * V_walk)
             dz = math.copysign(max(abs(err) - c.reach_deadband, 0.0), err)
             vx = walk_velocity(V_walk, self.reach.nominal + dz, 0.0, self.reach, cfg.walk.k_c, cfg.walk.v_max)
@@ -660,8 +657,8 @@ class CarryController:
 
     def _V_walk(self, fsm: FsmState | None, V: float, v_object: float, scale: float = 1.0) -> float:
         """The velocity the body walks at on one axis, from its planner's FSM state, V and the
-        object's velocity the FSM saw (along and across the axis, without the steps' ripple:
-        `StepNotch`); `scale` divides the follower's v_start (yaw: the arm)."""
+        object's velocity the FSM saw (along the axis without the steps' ripple: `StepNotch`);
+        `scale` divides the follower's v_start (yaw: the arm)."""
         if self._mode is Mode.PASSIVE and not self._stopped:
             return v_object  # the damper's V is the object's velocity itself, step by step
         # In T0 the plan brakes to V = 0 whatever the object does next; the body must keep
@@ -715,7 +712,7 @@ class CarryController:
         R = self.walker.robot.get_T_world_fbase()[:3, :3]
         return wrap_angle(yaw_meas - math.atan2(R[1, 0], R[0, 0]))
 
-    def _planar_walk(self, law: LawOutput, yaw: AxisOutput | None, v_step: tuple[float, float],
+    def _planar_walk(self, law: LawOutput, yaw: AxisOutput | None, v_along: float,
                      twist: float, stopped: bool, dt: float) -> tuple[float, float, float]:
         """The walk command (vx, vy [m/s] in the planned heading frame, ωz [rad/s]) in the plane.
 
@@ -726,19 +723,21 @@ class CarryController:
         forward capped at v_max with the reach push, sideways at vy_max. It turns at the yaw
         plan's rate plus k_c times the dead-banded yaw of the grasp off the walk's heading
         (`_theta_walk`), capped at wz_max: the body turns by stepping until the beam is in front.
-        Each changes by at most a_max per second (yaw: a_max / yaw_arm). `v_step` is the
-        object's velocity along the axis and across it [m/s] without the steps' ripple; the
-        turn follows the grasp's yaw rate as it is (through the notch, the body turned late
-        round a corner and fell)."""
+        Each changes by at most a_max per second (yaw: a_max / yaw_arm). `v_along` is the
+        object's velocity along the axis without the steps' ripple (`StepNotch`); across it and
+        in yaw the walk follows the object as it is: there the body sways with the stride, at
+        half the step frequency, where the notch's lag (43° at 1 Hz) turned the lateral walk
+        into a weave (the passive follower fell braking out of its backward walk) and the
+        body's turn round a corner late (it fell)."""
         cfg, c, w = self.cfg, self.cfg.carry, self.cfg.walk
         if law.estimating or yaw is None:
             self._v_h, self._wz = np.zeros(2), 0.0
             return 0.0, 0.0, 0.0
         arm = cfg.controller.admittance.yaw_arm
         a, n_ax = self.axis[:2], self.admittance.n_axis[:2]
-        V_world = self._V_walk(law.fsm, law.V, v_step[0]) * a
+        V_world = self._V_walk(law.fsm, law.V, v_along) * a
         if law.cross is not None:
-            V_world = V_world + self._V_walk(law.cross.fsm, law.cross.V, v_step[1]) * n_ax
+            V_world = V_world + self._V_walk(law.cross.fsm, law.cross.V, law.cross.v_object) * n_ax
         R = R_z2(self._theta)
         hands = law.x_world[:2]
         err_h = R.T @ (hands - self._p_walk + c.walk_lead * V_world) - self._reach_h0
