@@ -522,7 +522,10 @@ class WalkingController:
         the planar law (`control.planar`) answers them through the wrists. The hold
         fades in over `hold_fade` as a walk starts and out as soon as the command is zero: a
         standing body does not sway (holding would only make the arms creep as it settles under
-        the load), and a body braking to a stop is steadied through its arms by the beam."""
+        the load), and a body braking to a stop is steadied through its arms by the beam. It
+        fades out too while the caller skips states (a loaded real-time rig): the hold answers
+        the sway of the state it is given, which is then a tick or more old, and the body
+        held so late fell braking out of a walk back where one that rode with the beam stood."""
         cfg = self.cfg
         T_ik = self.robot.get_T_world_fbase()
         T_meas = _T_world_base(measured)
@@ -534,7 +537,8 @@ class WalkingController:
         self._d_world_body += alpha * (d - self._d_world_body)
         self._w_world_body += alpha * (w - self._w_world_body)
         step = dt / cfg.hold_fade
-        holding = self.is_walking and self._zero_since is None
+        every_state = dt < 1.5 * cfg.dt  # no state skipped since the last one
+        holding = self.is_walking and self._zero_since is None and every_state
         self._hold = min(self._hold + step, 1.0) if holding else max(self._hold - step, 0.0)
         g = cfg.hold_hands_gain * self._hold
         d_fast = g * (d - self._d_world_body)

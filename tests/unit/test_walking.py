@@ -285,6 +285,22 @@ def test_the_hold_leaves_the_sway_across_the_heading_and_the_twist_to_the_planar
         assert np.abs(T[:3, :3] - T_free[:3, :3]).max() < 1e-6
 
 
+def test_the_hold_fades_out_while_states_are_skipped(description, standing):
+    # Given only every 2nd state (ticks=2), the measured sway is a tick old: the hold fades out
+    # over hold_fade, and the hands' targets become those of a walker without the measured state.
+    cfg = WalkCfg(hold_hands_gain=1.0, hold_fade=0.1)
+    held, free = make(description, standing, cfg), make(description, standing, cfg)
+    for wc in (held, free):
+        _walk_with_measured(wc, 1.0)
+    for _ in range(round(0.2 / (2 * cfg.dt))):
+        held.step(WalkCommand(V_WALK), None, _ik_state(held, dp=(0.01, 0.0, 0.0), pitch=0.02), ticks=2)
+        free.step(WalkCommand(V_WALK), None, _ik_state(free), ticks=2)
+        held.do_pending_work()
+        free.do_pending_work()
+    for side, T in held.hand_targets().items():
+        np.testing.assert_allclose(T, free.hand_targets()[side], atol=1e-9)
+
+
 def test_without_the_hold_the_measured_state_changes_nothing(description, standing):
     cfg = WalkCfg(hold_hands_gain=0.0)
     a, b = make(description, standing, cfg), make(description, standing, cfg)
