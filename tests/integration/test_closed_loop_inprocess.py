@@ -11,7 +11,6 @@ law should beat (Fig. 7).
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
@@ -228,27 +227,21 @@ def test_direct_reversal_peak_force_stays_a_followers(reversal):
     assert reversal["F"].max() <= 30.0
 
 
-@pytest.fixture(scope="module")
-def reversal_held():
-    cfg = CarryCfg()
-    cfg = dataclasses.replace(cfg, walk=dataclasses.replace(cfg.walk, hold_hands_gain=1.0))
-    return closed_loop(Simulator(), "follower", PAPER, cfg)
-
-
-def test_hands_held_in_the_world_move_the_beam_in_four_cvps(reversal, reversal_held):
-    # Section II-D: the dyads' object velocity fits four CVPs with r = 0.997. The walking body
-    # sways with each step (2 Hz); hands that ride with it shake the beam at ~0.05 m/s RMS about
-    # the fit (r ~ 0.92 at the profile's 0.15 m/s); held in the world (walk.hold_hands_gain, off
-    # by default: see WalkCfg), the step-frequency part of that shake (about 90 % of it) goes,
-    # and what remains is the admittance's own answer to the body's acceleration in the wrist
-    # force. Issue 12 asks r >= 0.98: measured 0.977 with the fast brakes (0.981 before them),
-    # so the test holds the mechanism (at least 40 % of the shake gone), not the goal.
-    fits = {name: fit_trapezoid(r["t"], r["v_beam"]) for name, r in (("riding", reversal), ("held", reversal_held))}
-    print("\n" + ", ".join(f"{n}: r = {f.r:.4f}, rmse {f.rmse:.4f} m/s" for n, f in fits.items()))
-    assert not reversal_held["fallen"]
-    assert fits["held"].V1 > 0 > fits["held"].V2  # forward, then back
-    assert fits["held"].r > fits["riding"].r
-    assert fits["held"].rmse <= 0.6 * fits["riding"].rmse
+def test_the_beam_moves_in_four_cvps(reversal):
+    # Section II-D: the dyads' object velocity fits four CVPs with r = 0.997; issue 12 asks r >=
+    # 0.98 of the default configuration. The leader's own velocity fits them with r = 0.9999 (its
+    # minimum-jerk blends), so r measures the beam's shake about the fit: the profile's velocity
+    # has a standard deviation of 0.124 m/s, and r >= 0.98 leaves sqrt(1 - 0.98²)·0.124 = 0.025
+    # m/s RMS about it. At the step frequency (2 Hz) that is 2 mm RMS of the beam's centre, while
+    # the trunk sways 1-3 cm with the steps: hands that rode with it shook the beam at about 0.05
+    # m/s (r ~ 0.92). The hands must hold their world trajectory (walk.hold_hands_gain), and the
+    # walk must follow the object without the shake (carry.step_notch_q).
+    r = reversal
+    fit = fit_trapezoid(r["t"], r["v_beam"])
+    print(f"\n4-CVP fit of the beam's velocity: r = {fit.r:.4f}, rmse {fit.rmse:.4f} m/s")
+    assert not r["fallen"]
+    assert fit.V1 > 0 > fit.V2  # forward, then back
+    assert fit.r >= 0.98
 
 
 def _motion_rms(r: dict) -> float:

@@ -18,7 +18,7 @@ import pytest
 
 from sim import Simulator
 from tests.integration.test_closed_loop_inprocess import closed_loop
-from tools.profiles import ProfileOpts, build_profile, minjerk
+from tools.profiles import ProfileOpts, build_profile, minjerk, paper
 
 MODES = ("follower", "passive")
 TILT_MAX = math.degrees(math.atan(0.10 / 0.85))  # [deg]
@@ -34,13 +34,30 @@ def sim() -> Simulator:
     return Simulator()
 
 
-@pytest.mark.parametrize("name", ["paper", "trapezoid", "hit"])
+@pytest.mark.parametrize("name", ["paper", "trapezoid", "minjerk", "hit"])
 @pytest.mark.parametrize("mode", MODES)
 def test_both_followers_complete_each_scripted_leader_upright(sim, mode, name):
     profile = build_profile(name, ProfileOpts())
     r = closed_loop(sim, mode, profile)
     assert not r["fallen"], f"{mode} fell at {r['t'][-1]:.2f} s under {name}"
     assert r["t"][-1] == pytest.approx(profile.duration, abs=0.01)
+    assert r["tilt"].max() < TILT_MAX
+    assert r["F"].max() < F_PEAK
+
+
+# Whether a walk stays up can hang on the phase of the gait at the partner's changes, which the
+# leader's start time moves: with the hands held in the world the passive follower once fell
+# braking out of its backward walk at a start of 3.05 s and at none of its neighbours. The paper
+# task from four more starts about its default 3 s, a tenth of a step period (0.05 s) apart.
+PAPER_STARTS = (2.9, 2.95, 3.05, 3.1)  # [s]
+
+
+@pytest.mark.parametrize("hold_start", PAPER_STARTS)
+@pytest.mark.parametrize("mode", MODES)
+def test_both_followers_complete_the_paper_task_whenever_the_leader_starts(sim, mode, hold_start):
+    profile = paper(ProfileOpts(hold_start=hold_start))
+    r = closed_loop(sim, mode, profile)
+    assert not r["fallen"], f"{mode} fell at {r['t'][-1]:.2f} s, leader starting at {hold_start} s"
     assert r["tilt"].max() < TILT_MAX
     assert r["F"].max() < F_PEAK
 

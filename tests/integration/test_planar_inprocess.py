@@ -128,12 +128,13 @@ def figures(name: str, r: dict) -> dict:
 # On the current soles the body slips in yaw while it walks (about 0.5°/s to the left walking
 # straight, and 30-40° off its footprints round the circle, measured): the simulator's contact
 # model has no torsional friction worth the name yet (issue 14's contact part, branch planarsim).
-# The planned footprints then cannot turn with a body that turns without them, and round the
-# circle the robot, its plan 30° behind its real heading, falls after about 28 s.
+# The planned footprints then cannot turn with a body that turns without them: round the
+# circle its plan runs up to 30° off its real heading (with the hands riding on the trunk's
+# sway, the robot fell after about 28 s; held against it, it stays up, turned off its footprints).
 SLIP = pytest.mark.xfail(strict=True, reason="soles slip in yaw: the body turns off its footprints (contact model)")
 
 
-@pytest.mark.parametrize("name", ["corner", "sideways", pytest.param("circle", marks=SLIP)])
+@pytest.mark.parametrize("name", ["corner", "sideways", "circle"])
 def test_planar_leader_is_followed_without_falling_at_its_distance(runs, sim, name):
     r = run_of(runs, sim, name)
     f = figures(name, r)
