@@ -88,22 +88,22 @@ class WalkCfg:
     # Joints task on the initial posture (arms, torso, head): it only picks among redundant
     # solutions, so it is weak enough not to pull the hands off their targets.
     posture_weight: float = num(1e-5, ge=0.0, le=1e6, unit="-")
-    # The hands hold their world target while the measured body sways about the IK's planned one
-    # with each step (`WalkingController._sway`): this fraction of the sway along the heading and
-    # in height, and of the trunk's tilts, is taken off the hand targets (across the heading and
-    # about the vertical the planar law answers it), so that the beam moves with the partner
-    # and not with the trunk (hands that ride
-    # with it shake the beam by about 0.05 m/s at the step frequency, and its velocity no longer
-    # fits the paper's four CVPs). The body's drift slower than `body_drift_tau` is left alone (a
-    # body a step behind its plan drifts by ~0.1 m as it speeds up or brakes, and holding that
-    # would spend the arms' reach), and the hands are moved against at most `hold_hands_max`
-    # (the step's sway is 1-3 cm; held all the way, a 0.4 m/s leader's brake tips the follower
-    # over). The hold fades in over `hold_fade` as a walk starts and out as soon as the walk
-    # command is zero (a standing body does not sway; a braking one is steadied by the beam
-    # through its arms). Held hands leave a ripple of the object's velocity at the step frequency
-    # in a phase that would lengthen or shorten every step alike: the walk command takes the
-    # object's velocity through a notch there (`CouplingCfg.step_notch_q`), without which the
-    # passive follower's planned body fell behind its command braking out of a backward walk.
+    # The hands hold their world target while the measured body sways about the IK's planned one with
+    # each step (`WalkingController._sway`): this fraction of the sway along the heading and in
+    # height, and of the trunk's tilts, is taken off the hand targets (across the heading and about
+    # the vertical the planar law answers it), so that the beam moves with the partner and not with
+    # the trunk (hands that ride with it shake the beam by about 0.05 m/s at the step frequency, and
+    # its velocity no longer fits the paper's four CVPs). The body's drift slower than
+    # `body_drift_tau` is left alone (a body a step behind its plan drifts by ~0.1 m as it speeds up
+    # or brakes, and holding that would spend the arms' reach), and the hands are moved against at
+    # most `hold_hands_max` (the step's sway is 1-3 cm; a body that lurches further off its plan keeps
+    # the beam with it, and the partner steadies it through the beam). The hold fades in over
+    # `hold_fade` as a walk starts and out as soon as the walk command is zero (a standing body does
+    # not sway; a braking one is steadied by the beam through its arms) or the controller skips states
+    # (the sway it answers is then old). Held hands leave a ripple of the object's velocity at the
+    # step frequency in a phase that would lengthen or shorten every step alike: the walk command
+    # takes the object's velocity through a notch there (`CouplingCfg.step_notch_q`), without which
+    # the passive follower's planned body fell behind its command braking out of a backward walk.
     hold_hands_gain: float = num(1.0, ge=0.0, le=1.0, unit="-", live=True)
     body_drift_tau: float = num(1.5, gt=0.0, le=100.0, unit="s", live=True)
     hold_hands_max: float = num(0.03, ge=0.0, le=0.2, unit="m", live=True)
