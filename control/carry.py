@@ -17,7 +17,10 @@ One tick:
 3. the planner (follower FSM, plan, or passive) gives x_d, V and, by eq. (3), x_0;
 4. the walker is commanded v_walk = V + k_c·dz(x - s_walk - (reach_nominal - walk_lead·V)),
    capped at v_max, zero below v_walk_min, where V is the planner's velocity or the object's
-   when the object moves the same way faster (a partner faster than the plan); within
+   when the object moves the same way faster (a partner faster than the plan), and for the
+   follower in TV and V that blended toward the hands' velocity as the plan's pace nears
+   V_max (`_V_walk`: a walker a step behind a brisk plan would otherwise turn and stop some
+   0.2 m past its partner); within
    `reach_push_band` of the reach box's edge the command rises to v_max toward that edge, so
    that hands at their reach make the body step instead of letting the partner drag it; the
    command changes by at most `WalkCfg.a_max` per second. s_walk
@@ -535,7 +538,7 @@ class CarryController:
         else:
             vy, wz = 0.0, 0.0
             c = cfg.carry
-            V_walk = self._V_walk(law.fsm, law.V, law.v_object)
+            V_walk = self._V_walk(law.fsm, law.V, law.v_object, self._v_hands(law))
             err = law.x - self._s_walk - (self.reach.nominal - c.walk_lead * V_walk)
             dz = math.copysign(max(abs(err) - c.reach_deadband, 0.0), err)
             vx = walk_velocity(V_walk, self.reach.nominal + dz, 0.0, self.reach, cfg.walk.k_c, cfg.walk.v_max)
@@ -603,9 +606,22 @@ class CarryController:
 
     # ------------------------------------------------------------------------------ internals
 
-    def _V_walk(self, fsm: FsmState | None, V: float, v_object: float, scale: float = 1.0) -> float:
+    def _V_walk(self, fsm: FsmState | None, V: float, v_object: float, v_hands: float | None = None,
+                scale: float = 1.0) -> float:
         """The velocity the body walks at on one axis, from its planner's FSM state, V and the
-        object's velocity the FSM saw; `scale` divides the follower's v_start (yaw: the arm)."""
+        object's velocity the FSM saw; `scale` divides the follower's v_start (yaw: the arm).
+
+        `v_hands` [m/s] is the hands' velocity along a translation axis (`_v_hands`), None on
+        yaw: in TV and V the follower's body walks at V (or the object's when it moves the same
+        way faster) blended toward the hands' velocity with the plan's pace, weight w from 0 at
+        |V| = V_default to 1 at V_max. At the pace of a start the walker keeps up with its plan
+        within the reach's dead band, and a body walking at V is the steadier: one that walks
+        with the object its own steps shake feeds that shake back, which with the hands held in
+        the world (`WalkCfg.hold_hands_gain`) tips the slow body over. Near V_max the walker, a
+        step behind its command, would walk on at V through a partner's brake or turn until the
+        FSM sees it, some 0.2 m past them, beyond the arms' reach; walking with the hands, as the
+        passive follower's body does, it turns and stops with the partner. The body's turn
+        keeps the yaw plan's rate: the grasp's yaw rate is mostly the step's sway."""
         # In T0 the plan brakes to V = 0 whatever the object does next; the body must keep
         # the hands in reach all the same, so it follows the object's velocity (a partner
         # who reverses already moves it the other way, and the walker lags it).
@@ -614,11 +630,21 @@ class CarryController:
         if fsm is FsmState.ZERO:  # the follower's state 0; other planners walk at their V
             v_start = self.cfg.controller.follower.v_start / scale
             return math.copysign(max(abs(v_object) - v_start, 0.0), v_object)
-        if V * v_object > 0.0 and abs(v_object) > abs(V):
-            # A partner faster than the plan takes the object ahead of it: the body keeps up
-            # with the object, or the hands run into their reach and the partner drags it.
-            return v_object
-        return V
+        # A partner faster than the plan takes the object ahead of it: the body keeps up with
+        # the object, or the hands run into their reach and the partner drags it.
+        V_plan = v_object if V * v_object > 0.0 and abs(v_object) > abs(V) else V
+        if fsm is None or v_hands is None:
+            return V_plan
+        f = self.cfg.controller.follower
+        span = f.V_max - f.V_default
+        w = min(max((abs(V) - f.V_default) / span, 0.0), 1.0) if span > 0.0 else 0.0
+        return V_plan + w * (v_hands - V_plan)
+
+    @staticmethod
+    def _v_hands(out: LawOutput | AxisOutput) -> float:
+        """The hands' velocity along an axis [m/s]; at the reach limit, where they ride the
+        bound, the velocity the FSM saw instead (that of the free hands)."""
+        return out.v_object if out.saturated else out.v
 
     def _yaw_step(self, obs: ObsLike, n: int, hold: bool, estimating: bool, m: float) -> AxisOutput:
         """The yaw law over n ticks with the measured moment held, the grasp's yaw kept within
@@ -675,9 +701,10 @@ class CarryController:
             return 0.0, 0.0, 0.0
         arm = cfg.controller.admittance.yaw_arm
         a, n_ax = self.axis[:2], self.admittance.n_axis[:2]
-        V_world = self._V_walk(law.fsm, law.V, law.v_object) * a
+        V_world = self._V_walk(law.fsm, law.V, law.v_object, self._v_hands(law)) * a
         if law.cross is not None:
-            V_world = V_world + self._V_walk(law.cross.fsm, law.cross.V, law.cross.v_object) * n_ax
+            cr = law.cross
+            V_world = V_world + self._V_walk(cr.fsm, cr.V, cr.v_object, self._v_hands(cr)) * n_ax
         R = R_z2(self._theta)
         hands = law.x_world[:2]
         err_h = R.T @ (hands - self._p_walk + c.walk_lead * V_world) - self._reach_h0
@@ -691,7 +718,8 @@ class CarryController:
         # footsteps to where the real body faces, so that the IK's world stays the real one.
         e_psi = yaw.x - self._theta_walk + twist
         dz_psi = math.copysign(max(abs(e_psi) - c.yaw_deadband, 0.0), e_psi)
-        wz_target = min(max(self._V_walk(yaw.fsm, yaw.V, yaw.v_object, arm) + w.k_c * dz_psi, -w.wz_max), w.wz_max)
+        wz_plan = self._V_walk(yaw.fsm, yaw.V, yaw.v_object, scale=arm)
+        wz_target = min(max(wz_plan + w.k_c * dz_psi, -w.wz_max), w.wz_max)
         v_min, wz_min = c.v_walk_min, c.v_walk_min / arm
         target[np.abs(target) < v_min] = 0.0
         if abs(wz_target) < wz_min:
