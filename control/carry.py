@@ -140,15 +140,17 @@ def _default_controller() -> ControllerCfg:
     """The paper's gains; the FSM sees v low-passed over 0.1 s (each step shakes the object's
     velocity), and over 0.25 s to confirm a start (a push that comes back is none), a brake in
     TV and a reversal, and for a start in the 3 s after a stop (the body walking its last steps
-    shakes it more); it brakes below both 0.085 m/s and V/2 (V/2 rules from 0.17 m/s down, the
-    paper's pace: a start confirmed on the slow view comes about 0.1 s later, and the stop must
-    not be seen later for it), eases the braking plan's rest point onto the object over 0.25 s,
-    and plans at most 0.4 m/s, a person's brisk carrying pace: the hands ride on a body that
-    trails the plan by about a step, and it catches up only while the plan is slower than its cap
-    (`WalkCfg.v_max`); a faster V only winds x_d up against the reach box."""
+    shakes it more); it brakes below V/2 at every pace it plans (v_brake is half of V_max: a
+    brisk partner's stop or turn is seen once the object has slowed to half the plan, not only
+    once it has all but stopped, the plan dragging it on meanwhile), eases the braking plan's
+    rest point onto the object over 0.25 s, and plans at most 0.4 m/s, a person's brisk
+    carrying pace: the hands ride on a body that trails the plan by about a step, and it
+    catches up only while the plan is slower than its cap (`WalkCfg.v_max`); a faster V only
+    winds x_d up against the reach box."""
     c = ControllerCfg()
+    V_max = 0.4  # [m/s]
     follower = dataclasses.replace(c.follower, v_filter_tau=0.1, v_slow_tau=0.25, settle_time=3.0,
-                                   v_brake=0.085, brake_tau=0.25, V_max=0.4)
+                                   v_brake=c.follower.brake_fraction * V_max, brake_tau=0.25, V_max=V_max)
     return dataclasses.replace(c, follower=follower)
 
 
