@@ -251,14 +251,14 @@ def test_hands_held_in_the_world_move_the_beam_in_four_cvps(reversal, reversal_h
     assert fits["held"].rmse <= 0.6 * fits["riding"].rmse
 
 
-def _motion_rms(r: dict) -> float:
-    """RMS of the leader's |F_xy| [N] over its motion, as the experiment's report takes it: from the
-    leader's start until 1 s after it last moved (the robot settling)."""
+def motion_force(r: dict) -> metrics.ForceStats:
+    """The leader's |F_xy| [N] over its motion (RMS, peak), as the experiment's report takes it:
+    from the leader's start until 1 s after it last moved (the robot settling)."""
     t = r["t"]
     v = metrics.velocity(t, r["leader_x"])
     moving = np.flatnonzero(np.abs(v) > metrics.V_ONSET)
     start = metrics.leader_onsets(t, v).start
-    return metrics.force_stats(t, r["F"], np.zeros_like(t), start, float(t[moving[-1]]) + 1.0).rms
+    return metrics.force_stats(t, r["F"], np.zeros_like(t), start, float(t[moving[-1]]) + 1.0)
 
 
 def test_a_hit_costs_the_leader_no_more_than_the_passive_follower():
@@ -267,7 +267,7 @@ def test_a_hit_costs_the_leader_no_more_than_the_passive_follower():
     # makes the leader hold it back. It may not cost more than the passive damper (Fig. 7).
     sim, profile = Simulator(), hit(ProfileOpts())
     follower, passive = closed_loop(sim, "follower", profile), closed_loop(sim, "passive", profile)
-    rms = {"follower": _motion_rms(follower), "passive": _motion_rms(passive)}
+    rms = {"follower": motion_force(follower).rms, "passive": motion_force(passive).rms}
     print(f"\nhit: leader |F_xy| RMS in motion {rms}; FSM {[e.cause for _, e in follower['events']]}")
     assert rms["follower"] <= rms["passive"]
 

@@ -6,7 +6,10 @@ one; only the planner differs, so a fall would be the walker's. Bounds from the 
 trunk tilt that keeps the CoM (0.85 m high) over the sole (0.10 m half length) is
 atan(0.10/0.85) = 6.7°; the leader's peak force stays a brief one-arm effort (80 N, about 8 kg),
 well inside the simulated arm's 150 N. A person carries a beam at 0.3-0.5 m/s; 0.4 m/s peak is
-the pace the walker is asked to keep up with.
+the pace the walker is asked to keep up with. At that pace the paper's task (forward, then
+straight back) makes the walker, about a step behind its command, turn under a partner who
+already pulls the other way; the passive damper (Fig. 7) is the cost the proactive follower may
+not exceed there, in RMS nor in peak (issue 12).
 """
 
 from __future__ import annotations
@@ -17,8 +20,8 @@ import numpy as np
 import pytest
 
 from sim import Simulator
-from tests.integration.test_closed_loop_inprocess import closed_loop
-from tools.profiles import ProfileOpts, build_profile, minjerk
+from tests.integration.test_closed_loop_inprocess import closed_loop, motion_force
+from tools.profiles import ProfileOpts, build_profile, minjerk, paper
 
 MODES = ("follower", "passive")
 TILT_MAX = math.degrees(math.atan(0.10 / 0.85))  # [deg]
@@ -74,3 +77,36 @@ def test_at_0_4_m_s_the_proactive_follower_costs_the_leader_no_more_than_the_pas
     rms = {m: float(np.sqrt(np.mean(fast[m]["F"][_moving(fast[m])] ** 2))) for m in MODES}
     print(f"\nleader |F_xy| RMS while moving at {FAST_V} m/s peak: {rms}")
     assert rms["follower"] <= rms["passive"]
+
+
+# The paper's reversal (Section II-A) at the brisk pace: 1.5 m forward and straight back at 0.4 m/s
+# cruise.
+PAPER_FAST = paper(ProfileOpts(speed=FAST_V))
+
+
+@pytest.fixture(scope="module")
+def paper_fast_follower(sim):
+    return closed_loop(sim, "follower", PAPER_FAST)
+
+
+@pytest.fixture(scope="module")
+def paper_fast_passive(sim):
+    return closed_loop(sim, "passive", PAPER_FAST)
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_the_papers_reversal_at_0_4_m_s_is_followed_upright(request, mode):
+    r = request.getfixturevalue(f"paper_fast_{mode}")
+    assert not r["fallen"], f"{mode} fell at {r['t'][-1]:.2f} s"
+    assert r["t"][-1] == pytest.approx(PAPER_FAST.duration, abs=0.01)
+    assert r["tilt"].max() < TILT_MAX
+    assert motion_force(r).peak <= F_PEAK
+
+
+def test_in_the_papers_reversal_at_0_4_m_s_the_proactive_follower_costs_no_more_than_the_passive(
+        paper_fast_follower, paper_fast_passive):
+    f, p = motion_force(paper_fast_follower), motion_force(paper_fast_passive)
+    print(f"\npaper at {FAST_V} m/s cruise, leader |F_xy| over the motion: proactive RMS {f.rms:.1f} N, "
+          f"peak {f.peak:.1f} N; passive RMS {p.rms:.1f} N, peak {p.peak:.1f} N")
+    assert f.rms <= p.rms
+    assert f.peak <= p.peak
