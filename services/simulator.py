@@ -79,9 +79,13 @@ class SimServiceCfg:
     # within about 1.2 s). None by default: the watchdog's own 50 ms is the freeze a late command
     # gets, and a command 10 ms later than that finds the legs 0.3 % of the way to standing. Cut
     # in every phase of single support at 0.3 m/s (tests/integration/test_safe_hold.py) the robot
-    # stands; 0.05 s more of freeze let it tip 0.25 s into a left stance, 0.1 s more in two phases
+    # stands; 0.05 s more of freeze let it tip 0.25 s into a left stance, 0.1 s more in two phases.
+    # The blend: over 0.35-0.4 s the robot stands in all 14 cuts at 0.3 m/s (and at 0.25); at
+    # 0.3 s it tips over at the start of a left stance, at 0.45 s 0.25 s into a right one (the
+    # walk with the hands held in the world and the body at their pace); at 0.35 m/s the start
+    # of a left stance falls whatever the blend: a posture cannot spend that momentum, a step can
     safe_hold_delay: float = num(0.0, ge=0.0, le=0.6, unit="s")
-    safe_hold_blend: float = num(0.3, gt=0.0, le=0.6, unit="s")
+    safe_hold_blend: float = num(0.375, gt=0.0, le=0.6, unit="s")
     # wall time after which the leader's last target is stale
     leader_stale: float = num(0.250, gt=0.0, le=60.0, unit="s")
     paused_state_period: float = num(0.1, gt=0.0, le=10.0, unit="s")  # how often state is republished while paused

@@ -117,15 +117,16 @@ def test_a_release_resumes_following_from_where_the_robot_stands(estop_run):
 
 
 def test_a_force_above_the_limit_for_longer_than_t_limit_is_a_protective_stop():
-    """The leader's hand jumps 0.6 m ahead of a standing robot, with an arm that may pull up to
-    400 N: the pull goes over 140 N for longer than 0.2 s. The robot then falls, stopped or not (it
+    """The leader's hand jumps 0.7 m ahead of a standing robot, with an arm that may pull up to
+    400 N: the pull goes over 140 N for longer than 0.2 s (0.27 s; at 0.6 m the hands, held in
+    the world against the body's sway, give way within 0.17 s). The robot then falls, stopped or not (it
     cannot take such a yank), and the next tick adds the fall to the causes."""
     cfg = SimCfg()
     sim = Simulator(dataclasses.replace(cfg, leader=dataclasses.replace(cfg.leader, max_force=400.0)))
     sim.reset()
     cc = CarryController(CarryCfg(), sim.model_info(), sim.state(), sim.description.urdf_path)
     limit, n = cc.cfg.safety.F_limit, round(cc.cfg.safety.t_limit / sim.model_info().dt_control)
-    ticks = run(sim, cc, 4.0, lambda t: 0.6 if t > 1.0 else 0.0)
+    ticks = run(sim, cc, 4.0, lambda t: 0.7 if t > 1.0 else 0.0)
     trips = [(i, trip) for i, t in enumerate(ticks) for trip in t.out.diagnostics.stop.trips]
     i, trip = trips[0]
     assert trip.cause is StopCause.FORCE and f"{limit:g} N" in trip.reason
