@@ -78,6 +78,7 @@ import numpy as np
 from cfg import apply, check, check_live, choice, flag, num, read
 from cfg import params as cfg_params
 from control.config import ControllerCfg
+from control.filters import StepNotch
 from control.fsm import FsmEvent
 from control.law import AdmittanceController, AxisOutput, LawOutput
 from control.planar import R_z2, YawLaw, wrap_angle, yaw_follower_cfg, yaw_moment
@@ -147,20 +148,24 @@ class CouplingCfg:
 
 
 def _default_controller() -> ControllerCfg:
-    """The paper's gains; the FSM sees v low-passed over 0.1 s (each step shakes the object's
-    velocity), and over 0.25 s to confirm a start (a push that comes back is none), a brake in
-    TV and a reversal, and for a start in the 3 s after a stop (the body walking its last steps
-    shakes it more); it brakes below V/2 at every pace it plans (v_brake is half of V_max: a
-    brisk partner's stop or turn is seen once the object has slowed to half the plan, not only
-    once it has all but stopped, the plan dragging it on meanwhile), eases the braking plan's
+    """The paper's gains; the FSM sees v without the steps' shake (a notch at the step
+    frequency, Q 2) and low-passed over 0.05 s, and over 0.25 s to confirm a start (a push that
+    comes back is none), a brake in TV and a reversal, and for a start in the 3 s after a stop
+    (the body walking its last steps shakes it more); it brakes below 0.6 V, and below V_max/2
+    at any pace (a brisk partner's stop or turn is seen once the object has slowed well below
+    the plan, not only once it has all but stopped, the plan dragging it on meanwhile; at the
+    paper's pace a partner's 1 s ramp to rest crosses 0.6 V 0.27 s after it leaves the cruise,
+    and the stop is seen 0.43-0.47 s after it at any phase of the gait: at 0.5 V, with the
+    shake low-passed over 0.1 s, 0.41-0.65 s as the phase went), eases the braking plan's
     rest point onto the object over 0.25 s, and plans at most 0.4 m/s, a person's brisk
     carrying pace: the hands ride on a body that trails the plan by about a step, and it
     catches up only while the plan is slower than its cap (`WalkCfg.v_max`); a faster V only
     winds x_d up against the reach box."""
     c = ControllerCfg()
     V_max = 0.4  # [m/s]
-    follower = dataclasses.replace(c.follower, v_filter_tau=0.1, v_slow_tau=0.25, settle_time=3.0,
-                                   v_brake=c.follower.brake_fraction * V_max, brake_tau=0.25, V_max=V_max)
+    follower = dataclasses.replace(c.follower, v_notch_q=2.0, v_filter_tau=0.1, v_slow_tau=0.25, settle_time=3.0,
+                                   brake_fraction=0.65, brisk_pace=0.3, brake_fraction_brisk=0.5, v_brake=0.5 * V_max,
+                                   brake_tau=0.25, V_max=V_max)
     return dataclasses.replace(c, follower=follower)
 
 
@@ -267,43 +272,6 @@ class TickOutput:
     diagnostics: TickDiagnostics
 
 
-class StepNotch:
-    """A second-order notch filter: a signal sampled every `dt` [s] without its component at
-    `f0` [Hz] (the walker's step frequency), unit gain at zero frequency; `Q` sets the width
-    (the band within about f0/Q of f0 is damped; at low frequency it delays by about
-    1/(2π f0 Q) [s]); Q = 0 passes the signal through. The digital biquad of the bilinear
-    transform, prewarped at f0 (R. Bristow-Johnson's audio EQ cookbook)."""
-
-    def __init__(self, f0: float, dt: float, Q: float) -> None:
-        self.f0, self.dt = f0, dt
-        self._x = [0.0, 0.0]  # the last two inputs
-        self._y = [0.0, 0.0]  # the last two outputs
-        self.set_Q(Q)
-
-    def set_Q(self, Q: float) -> None:
-        """Use the quality factor Q from the next step on, keeping the filter's state."""
-        self.Q = Q
-        if Q <= 0.0:
-            return
-        w0 = 2.0 * math.pi * self.f0 * self.dt
-        alpha = math.sin(w0) / (2.0 * Q)
-        c = -2.0 * math.cos(w0) / (1.0 + alpha)
-        self._b = (1.0 / (1.0 + alpha), c, 1.0 / (1.0 + alpha))
-        self._a = (c, (1.0 - alpha) / (1.0 + alpha))
-
-    def step(self, u: float, ticks: int = 1) -> float:
-        """The filtered value after `ticks` samples of u (an input held over skipped ticks)."""
-        for _ in range(min(ticks, _MAX_LAW_TICKS)):
-            if self.Q <= 0.0:
-                y = u
-            else:
-                (b0, b1, b2), (a1, a2) = self._b, self._a
-                y = b0 * u + b1 * self._x[0] + b2 * self._x[1] - a1 * self._y[0] - a2 * self._y[1]
-            self._x = [u, self._x[0]]
-            self._y = [y, self._y[0]]
-        return self._y[0]
-
-
 def _robot_state(obs: ObsLike) -> RobotState:
     return RobotState(
         np.asarray(obs.q, dtype=float),
@@ -316,13 +284,24 @@ def _default_plan(cfg: ControllerCfg) -> CvpSequence:
     return CvpSequence((Primitive(PrimitiveKind.STAY, 0.0, cfg.primitive.T),))
 
 
+def _plane_controller_cfg(c: ControllerCfg) -> ControllerCfg:
+    """The control core's settings as the follower's other planar FSMs (across, yaw) see them:
+    one brake test at every pace, `brake_fraction_brisk` (the quicker brake of a slow walk's stop
+    is tuned on the transport axis; on the others the steps' sway alone moves the object, and
+    a brisk walk at 0.4 m/s, whose fall or not turns on a few ms of their timing, stays as it was)."""
+    f = c.follower
+    f = dataclasses.replace(f, brisk_pace=None, brake_fraction=f.brake_fraction_brisk)
+    return dataclasses.replace(c, follower=f)
+
+
 def _yaw_controller_cfg(cfg: CarryCfg) -> ControllerCfg:
     """The control core's settings as the yaw planner sees them: the follower's speeds at the
     partner's hand (`planar.yaw_follower_cfg`); ValueError naming `yaw_arm` when one of them
     leaves its range (a short arm makes the rates large)."""
     c = cfg.controller
     try:
-        return dataclasses.replace(c, follower=yaw_follower_cfg(c.follower, c.admittance.yaw_arm))
+        yaw = yaw_follower_cfg(_plane_controller_cfg(c).follower, c.admittance.yaw_arm)
+        return dataclasses.replace(c, follower=yaw)
     except ValueError as exc:
         raise ValueError(f"yaw_arm {c.admittance.yaw_arm:g} m: the follower's speeds at the partner's hand "
                          f"would leave their range ({exc})") from None
@@ -379,7 +358,8 @@ class CarryController:
         self._v_h = np.zeros(2)  # [m/s] the last planar walk command (forward, lateral), heading frame
         # The object's velocity along the axis that the walk follows, without the steps' ripple
         # [m/s] (see the module docstring, step 4)
-        self._v_along = StepNotch(1.0 / self.walker.step_period, self.dt, cfg.carry.step_notch_q)
+        self._step_f0 = 1.0 / self.walker.step_period  # [Hz] the steps' frequency
+        self._v_along = StepNotch(self._step_f0, self.dt, cfg.carry.step_notch_q)
         self._wz = 0.0  # [rad/s]
         self._plan = _default_plan(cfg.controller)
         self.safety = SafetyLatch(cfg.safety)
@@ -433,7 +413,7 @@ class CarryController:
         self.safety.cfg = cfg.safety
         self.yaw.cfg = cfg.controller.admittance
         if self.admittance.cross is not None:
-            self.admittance.cross.set_cfg(cfg.controller)
+            self.admittance.cross.set_cfg(_plane_controller_cfg(cfg.controller))
         self.yaw.planner.set_cfg(yaw_controller)
 
     def _yaw_controller_cfg(self) -> ControllerCfg:
@@ -442,7 +422,7 @@ class CarryController:
     def _planner_for(self, mode: Mode) -> Planner:
         c = self.cfg.controller
         if mode is Mode.FOLLOWER:
-            return FollowerPlanner(c.follower, c.primitive)
+            return FollowerPlanner(c.follower, c.primitive, self._step_f0)
         if mode is Mode.STANDALONE:
             return StandalonePlanner(self._plan, c.primitive)
         if mode is Mode.LEADER:
@@ -460,7 +440,8 @@ class CarryController:
             return StopPlanner(), StopPlanner()
         if mode is Mode.FOLLOWER:
             yaw = self._yaw_controller_cfg()
-            return FollowerPlanner(c.follower, c.primitive), FollowerPlanner(yaw.follower, c.primitive)
+            cross = _plane_controller_cfg(c).follower
+            return FollowerPlanner(cross, c.primitive), FollowerPlanner(yaw.follower, c.primitive)
         if mode is Mode.PASSIVE:
             return PassivePlanner(), PassivePlanner()
         return StandalonePlanner(_default_plan(c), c.primitive), StandalonePlanner(_default_plan(c), c.primitive)

@@ -92,10 +92,21 @@ class FollowerCfg:
     v_reverse: float = num(0.1, gt=0.0, le=1.0, unit="m/s", live=True)
     v_brake: float = num(0.06, gt=0.0, le=1.0, unit="m/s", live=True)  # absolute braking threshold on u
     brake_fraction: float = num(0.5, gt=0.0, le=1.0, unit="-", live=True)  # relative braking threshold
+    # A brisk pace [m/s] (None: one brake test at every pace, the paper's): from half of it to
+    # it, the relative threshold goes linearly in U from `brake_fraction` to
+    # `brake_fraction_brisk` and the brake in V from the notch's view of v (`v_notch_q`) to v.
+    brisk_pace: float | None = num(None, gt=0.0, le=2.0, unit="m/s", live=True)
+    brake_fraction_brisk: float = num(0.5, gt=0.0, le=1.0, unit="-", live=True)
     # Time constant of a first-order low-pass on the v the FSM sees [s]; 0 is the paper's raw v.
     # Stepping shakes the object velocity (the paper's Fig. 6 oscillations): one noisy sample of v
     # would become V for a whole T.
     v_filter_tau: float = num(0.0, ge=0.0, le=5.0, unit="s", live=True)
+    # Quality factor of a notch at the walker's step frequency on that view of v, before the
+    # low-pass (`filters.StepNotch`; 0: none, the paper's). The steps shake v at that frequency
+    # by about ±0.03 m/s, which moves the instant a braking partner's v crosses a threshold
+    # with the gait's phase at their stop; a narrow notch (Q 2 delays slow motion by about
+    # 1/(2π f0 Q), 0.04 s at 2 Hz) takes that away where a low-pass would delay everything.
+    v_notch_q: float = num(0.0, ge=0.0, le=10.0, unit="-", live=True)
     # Time constant of a second, slower low-pass of v [s]; 0 is v itself. A start must show on it
     # beyond v_start (a push that comes back, e.g. a third person's hit, does not), for
     # settle_time after a stop (T0 → 0 on timeout) beyond v_reverse (the body that walks its last

@@ -99,8 +99,15 @@ class FollowerFsm:
         self._settle_left = 0.0  # [s] of settling left after a stop
         self._reversed = False  # in state 0 after a reversal
 
+    def _brisk(self, U: float) -> float:
+        """How brisk a pace U [m/s] is: 0 up to half of `brisk_pace`, 1 from it on (0 without)."""
+        b = self.cfg.brisk_pace
+        return 0.0 if b is None else min(max(2.0 * U / b - 1.0, 0.0), 1.0)
+
     def _braking(self, u: float, U: float) -> bool:
-        return u < min(self.cfg.v_brake, self.cfg.brake_fraction * U)
+        cfg = self.cfg
+        f = cfg.brake_fraction + self._brisk(U) * (cfg.brake_fraction_brisk - cfg.brake_fraction)
+        return u < min(cfg.v_brake, f * U)
 
     def _sampled(self, v: float) -> float:
         return min(max(v, -self.cfg.V_max), self.cfg.V_max)
@@ -113,13 +120,16 @@ class FollowerFsm:
         return event
 
     def step(self, v: float, dt: float, saturated: bool = False, hold: bool = False,
-             v_sample: float | None = None, v_slow: float | None = None) -> FsmOutput:
+             v_sample: float | None = None, v_slow: float | None = None,
+             v_stop: float | None = None) -> FsmOutput:
         """Advance by dt [s] with the object velocity v [m/s] along the transport axis.
 
         `v_sample` [m/s], when given, is the velocity a sample of V takes (TV → V and the
         re-sampling in V) instead of v. `v_slow` [m/s], when given, is a slower view of v: a start
         must show on it (beyond v_reverse while the body settles after a stop), and so must a
-        brake in TV and a reversal. The other thresholds are tested on v."""
+        brake in TV and a reversal. `v_stop` [m/s], when given, is the view a brake in V is
+        tested on (`planners.FollowerPlanner`: v without the steps' shake). The other thresholds
+        are tested on v."""
         cfg = self.cfg
         v_V = v if v_sample is None else v_sample
         v_S = v if v_slow is None else v_slow
@@ -162,7 +172,8 @@ class FollowerFsm:
                 event = self._go(FsmState.T0, 0.0, v, "brake")
             elif due:
                 event = self._go(FsmState.V, self._sampled(v_V), v, "sampled")
-        elif self._braking(u, abs(self.V)):
+        elif self._braking(self._sign * (v if v_stop is None else v_stop + self._brisk(abs(self.V)) * (v - v_stop)),
+                           abs(self.V)):
             event = self._go(FsmState.T0, 0.0, v, "brake")
         elif self._since_sample + _TIME_EPS >= cfg.T:
             self.V = self._sampled(v_V)

@@ -68,7 +68,10 @@ def yaw_follower_cfg(follower: FollowerCfg, arm: float) -> FollowerCfg:
     """The follower's speed thresholds seen at the partner's hand, `arm` [m] from the grasp: every
     speed of `follower` [m/s] divided by the arm gives the yaw FSM's [rad/s]."""
     speeds = ("V_default", "V_max", "v_start", "v_reverse", "v_brake")
-    return dataclasses.replace(follower, **{name: getattr(follower, name) / arm for name in speeds})
+    yaw = {name: getattr(follower, name) / arm for name in speeds}
+    if follower.brisk_pace is not None:
+        yaw["brisk_pace"] = follower.brisk_pace / arm
+    return dataclasses.replace(follower, **yaw)
 
 
 def wrap_angle(a: float) -> float:

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 from control.config import ControllerCfg, FollowerCfg, LeaderCfg, PrimitiveCfg
+from control.filters import StepNotch
 from control.fsm import FollowerFsm, FsmEvent
 from control.primitives import CvpSequence, Interpolator, omega0_from_T
 from protocol.vocabulary import FsmState, Mode, PrimitiveKind
@@ -90,7 +91,9 @@ class FollowerPlanner:
     Every primitive, FSM-made, lasts the FSM's T (`FollowerCfg.T`). While the hands are
     saturated the FSM sees `v_free`, the velocity they would take unclamped, instead of the clamped
     v. With `FollowerCfg.v_filter_tau` > 0 it sees that through an exact first-order low-pass,
-    started at v_d; `v_slow_tau` makes the slower view `v_slow` the
+    started at v_d; with a step frequency `step_f0` [Hz] and `FollowerCfg.v_notch_q` > 0 a brake
+    in V is tested on the same low-pass of v after a notch at `step_f0` (`v_stop`), the other
+    thresholds on v as it is; `v_slow_tau` makes the slower view `v_slow` the
     same way (`fsm`: confirmation of a start, of a brake in TV and of a reversal; starts after a
     stop).
 
@@ -111,10 +114,13 @@ class FollowerPlanner:
 
     mode = Mode.FOLLOWER
 
-    def __init__(self, follower: FollowerCfg, primitive: PrimitiveCfg):
+    def __init__(self, follower: FollowerCfg, primitive: PrimitiveCfg, step_f0: float | None = None):
         self.fsm = FollowerFsm(follower)
         self.interp = Interpolator(primitive)
+        self.step_f0 = step_f0  # [Hz] the walker's step frequency (None: no notch)
+        self._notch: StepNotch | None = None  # made on the first step, when dt is known
         self.v_filtered = 0.0  # [m/s]
+        self.v_stop: float | None = None  # [m/s] v without the steps' shake, low-passed (None: no notch)
         self.v_slow = 0.0  # [m/s]
         self._x_past: deque[float] = deque()  # the hands' positions over the last T [m]
 
@@ -122,6 +128,7 @@ class FollowerPlanner:
         self.fsm.reset()
         self.interp.reset(x_d, v_d, a_d)
         self.v_filtered = self.v_slow = float(v_d)
+        self._notch = self.v_stop = None
         self._x_past.clear()
 
     def shift_x_d(self, dx: float) -> PlanOutput:
@@ -139,10 +146,29 @@ class FollowerPlanner:
     def set_cfg(self, cfg: ControllerCfg) -> None:
         self.fsm.cfg = cfg.follower
         self.interp.cfg = cfg.primitive
+        if self._notch is not None:
+            self._notch.set_Q(cfg.follower.v_notch_q)
+
+    def _notched(self, v: float, dt: float) -> float | None:
+        """v [m/s] without the steps' shake at `step_f0` (None without a notch)."""
+        Q = self.fsm.cfg.v_notch_q
+        if self.step_f0 is None or Q <= 0.0:
+            self._notch = None
+            return None
+        if self._notch is None:
+            self._notch = StepNotch(self.step_f0, dt, Q)
+            self._notch.prime(v)
+        elif abs(self._notch.dt - dt) > 1e-12:  # a stall's one long step: the notch starts anew
+            self._notch.prime(v)
+            return v
+        return self._notch.step(v)
 
     def step(self, obs: PlannerObs, dt: float) -> PlanOutput:
         cfg = self.fsm.cfg
         v = obs.v if obs.v_free is None else obs.v_free
+        notched = self._notched(v, dt)
+        v_stop = self.v_filtered if self.v_stop is None else self.v_stop  # a notch just made starts there
+        self.v_stop = None if notched is None else _low_pass(v_stop, notched, cfg.v_filter_tau, dt)
         self.v_filtered = _low_pass(self.v_filtered, v, cfg.v_filter_tau, dt)
         self.v_slow = _low_pass(self.v_slow, v, cfg.v_slow_tau, dt)
         n = max(1, round(self.fsm.cfg.T / dt))
@@ -150,7 +176,7 @@ class FollowerPlanner:
         while len(self._x_past) > n + 1:
             self._x_past.popleft()
         v_mean = (obs.x - self._x_past[0]) / (n * dt) if len(self._x_past) == n + 1 else None
-        out = self.fsm.step(self.v_filtered, dt, obs.saturated, obs.hold, v_mean, self.v_slow)
+        out = self.fsm.step(self.v_filtered, dt, obs.saturated, obs.hold, v_mean, self.v_slow, self.v_stop)
         self.interp.set_target(out.V, cfg.T)
         self.interp.step(dt)
         if out.state is FsmState.T0 and cfg.brake_tau > 0.0 and not (obs.hold or obs.saturated):

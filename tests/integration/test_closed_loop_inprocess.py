@@ -221,6 +221,23 @@ def test_direct_reversal_detects_start_move_back_and_stop_within_half_a_second(r
         assert 0.0 <= d <= 0.5, (name, d)
 
 
+# Paper distances at which the gait's phase at the leader's stop made the stop late (0.585, 0.65,
+# 0.61 s) while the FSM tested the brake on the shaken v; the notch's view sees it 0.43-0.445 s on.
+STOP_PHASES = (1.40, 1.475, 1.55)  # [m]
+
+
+@pytest.mark.parametrize("distance", STOP_PHASES)
+def test_the_stop_is_seen_within_half_a_second_whatever_the_gaits_phase(distance):
+    r = closed_loop(Simulator(), "follower", paper(ProfileOpts(distance=distance)))
+    assert not r["fallen"]
+    onsets = metrics.leader_onsets(r["t"], metrics.velocity(r["t"], r["leader_x"]))
+    found = metrics.fsm_detections(metrics.fsm_switches(r["t"], r["fsm"], r["V"]))
+    delays = metrics.delays(onsets, found)
+    print(f"\n{distance} m: detection delays [s]: {delays}")
+    for name, d in delays.items():
+        assert d is not None and 0.0 <= d <= 0.5, (name, d)
+
+
 def test_direct_reversal_peak_force_stays_a_followers(reversal):
     # Issue 12's bound for a follower in the paper's task: 30 N, a push or pull a person makes
     # with one relaxed arm; a leader who drags the robot through a late turn pays far more.

@@ -304,3 +304,46 @@ def test_in_TV_a_brake_needs_the_slow_view_too(sign):
     events = simulate_two_views(lambda t: sign * v(t), lambda t: sign * v(t), 3.0, CFG)
     assert [e.cause for e in events][:2] == ["start", "brake"]
     assert events[1].t == pytest.approx(1.3, abs=DT)
+
+
+# -- a quicker brake at a slow pace (`FollowerCfg.brisk_pace`) ---------------------------------
+
+BRISK = dataclasses.replace(CFG, v_brake=1.0, brake_fraction=0.65, brisk_pace=0.3, brake_fraction_brisk=0.5)
+
+
+@pytest.mark.parametrize(("U", "fraction"), [(0.1, 0.65), (0.15, 0.65), (0.225, 0.575), (0.3, 0.5), (0.6, 0.5)])
+def test_the_relative_brake_threshold_goes_from_brake_fraction_to_the_brisk_one_over_half_the_brisk_pace(U, fraction):
+    fsm = FollowerFsm(BRISK)
+    threshold = fraction * U
+    assert fsm._braking(threshold * (1 - 1e-9), U)
+    assert not fsm._braking(threshold * (1 + 1e-9), U)
+
+
+def test_without_a_brisk_pace_the_threshold_is_brake_fraction_at_every_pace():
+    fsm = FollowerFsm(dataclasses.replace(BRISK, brisk_pace=None))
+    for U in (0.1, 0.3, 0.6):
+        assert fsm._braking(0.65 * U * (1 - 1e-9), U) and not fsm._braking(0.65 * U * (1 + 1e-9), U)
+
+
+def run_views(v_of_t, v_stop_of_t, t_end, cfg):
+    """Like `simulate`, with the view a brake in V is tested on (`FollowerFsm.step`'s v_stop)."""
+    fsm = FollowerFsm(cfg)
+    states = []
+    for i in range(round(t_end / DT)):
+        t = (i + 1) * DT
+        states.append(fsm.step(v_of_t(t), DT, v_stop=None if v_stop_of_t is None else v_stop_of_t(t)).state)
+    return states
+
+
+def test_in_V_a_slow_walk_brakes_on_the_stop_view_and_a_brisk_one_on_v():
+    # v dips below the threshold at 4 s; the stop view does not. At a slow plan (V 0.15) the
+    # brake is tested on the stop view: no brake; at a brisk one (V 0.4) on v: a brake.
+    dip = ((0.0, 0.0), (0.5, 0.0), (1.5, 0.0), (3.9, 0.0), (4.0, -1.0), (4.2, -1.0), (4.3, 0.0))
+    for V, brakes in ((0.15, False), (0.4, True)):
+        v = ramp(*[(t, V + (x * 0.8 * V if x else 0.0)) for t, x in dip])
+        states = run_views(v, lambda t, V=V: V, 6.0, dataclasses.replace(BRISK, V_default=V, V_max=0.6))
+        assert FsmState.V in states
+        assert (FsmState.T0 in states) == brakes, V
+    # without a stop view, v itself decides at any pace
+    v = ramp(*[(t, 0.15 + (x * 0.12 if x else 0.0)) for t, x in dip])
+    assert FsmState.T0 in run_views(v, None, 6.0, dataclasses.replace(BRISK, V_default=0.15, V_max=0.6))

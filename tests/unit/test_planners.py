@@ -287,3 +287,33 @@ def test_brake_tau_brings_the_braking_plan_to_rest_on_the_object(brake_tau):
         assert abs(end.x_d - end.x) > 0.5 * run_on
     steps = np.abs(np.diff([tel.x_d for tel, _ in rows]))
     assert steps.max() <= 1.05 * V * DT
+
+
+def follower_in_V(step_f0, ripple, cfg):
+    """A FollowerPlanner fed v = 0.15 m/s for 3 s (start, TV, V), then 0.15 + ripple(t) for 3 s;
+    the FSM states it went through after the ripple began."""
+    p = FollowerPlanner(cfg.follower, cfg.primitive, step_f0)
+    p.reset(0.0)
+    x, states, dt = 0.0, [], 0.005
+    for i in range(round(6.0 / dt)):
+        t = (i + 1) * dt
+        v = 0.15 + (ripple(t) if t > 3.0 else 0.0)
+        x += v * dt
+        out = p.step(PlannerObs(x=x, v=v, F=0.0), dt)
+        if t > 3.0:
+            states.append(out.fsm_state.value)
+    return states
+
+
+def test_the_notch_at_the_step_frequency_keeps_a_steps_shake_from_braking_a_slow_walk():
+    # A shake of ±0.12 m/s at the step frequency (2 Hz) low-passed over 0.1 s still dips v below
+    # 0.65 x 0.15 m/s: without the notch the FSM takes it for a stop, with it it stays in V.
+    f = dataclasses.replace(CFG.follower, V_default=0.15, V_max=0.4, v_filter_tau=0.1, v_brake=0.2,
+                            brake_fraction=0.65, brisk_pace=0.3, v_notch_q=2.0)
+    cfg = dataclasses.replace(CFG, follower=f)
+    shake = lambda t: 0.12 * math.sin(2.0 * math.pi * 2.0 * t)  # noqa: E731
+    assert "T0" in follower_in_V(None, shake, cfg)
+    assert set(follower_in_V(2.0, shake, cfg)) == {"V"}
+    # Q 0 is no notch
+    off = dataclasses.replace(cfg, follower=dataclasses.replace(f, v_notch_q=0.0))
+    assert "T0" in follower_in_V(2.0, shake, off)
