@@ -92,9 +92,10 @@ class FollowerCfg:
     v_reverse: float = num(0.1, gt=0.0, le=1.0, unit="m/s", live=True)
     v_brake: float = num(0.06, gt=0.0, le=1.0, unit="m/s", live=True)  # absolute braking threshold on u
     brake_fraction: float = num(0.5, gt=0.0, le=1.0, unit="-", live=True)  # relative braking threshold
-    # A brisk pace [m/s] (None: one brake test at every pace, the paper's): from half of it to
-    # it, the relative threshold goes linearly in U from `brake_fraction` to
-    # `brake_fraction_brisk` and the brake in V from the notch's view of v (`v_notch_q`) to v.
+    # A brisk pace [m/s] (None: one brake test at every pace, the paper's): in V, from half of
+    # it to it, the relative threshold goes linearly in U from `brake_fraction` to
+    # `brake_fraction_brisk` and the brake from the notch's view of v (`v_notch_q`) to v; in TV
+    # it is `brake_fraction_brisk` at any pace.
     brisk_pace: float | None = num(None, gt=0.0, le=2.0, unit="m/s", live=True)
     brake_fraction_brisk: float = num(0.5, gt=0.0, le=1.0, unit="-", live=True)
     # Time constant of a first-order low-pass on the v the FSM sees [s]; 0 is the paper's raw v.

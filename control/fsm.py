@@ -104,9 +104,18 @@ class FollowerFsm:
         b = self.cfg.brisk_pace
         return 0.0 if b is None else min(max(2.0 * U / b - 1.0, 0.0), 1.0)
 
-    def _braking(self, u: float, U: float) -> bool:
+    def _braking(self, u: float, U: float, cruise: bool = True) -> bool:
+        """Whether u [m/s] is a brake from the pace U [m/s]: below v_brake and below a fraction of
+        U, `brake_fraction` or, with a `brisk_pace`, faded to `brake_fraction_brisk` as U nears
+        it; out of a cruise (`cruise` False: TV, where U is the object's peak since the start
+        and a slow start's dips are no stop) `brake_fraction_brisk` then at any pace."""
         cfg = self.cfg
-        f = cfg.brake_fraction + self._brisk(U) * (cfg.brake_fraction_brisk - cfg.brake_fraction)
+        if cfg.brisk_pace is None:
+            f = cfg.brake_fraction
+        elif cruise:
+            f = cfg.brake_fraction + self._brisk(U) * (cfg.brake_fraction_brisk - cfg.brake_fraction)
+        else:
+            f = cfg.brake_fraction_brisk
         return u < min(cfg.v_brake, f * U)
 
     def _sampled(self, v: float) -> float:
@@ -168,7 +177,7 @@ class FollowerFsm:
             pass
         elif self.state is FsmState.TV:
             self._u_peak = max(self._u_peak, u)
-            if self._braking(u, self._u_peak) and self._braking(self._sign * v_S, self._u_peak):
+            if self._braking(u, self._u_peak, False) and self._braking(self._sign * v_S, self._u_peak, False):
                 event = self._go(FsmState.T0, 0.0, v, "brake")
             elif due:
                 event = self._go(FsmState.V, self._sampled(v_V), v, "sampled")

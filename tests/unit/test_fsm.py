@@ -317,6 +317,9 @@ def test_the_relative_brake_threshold_goes_from_brake_fraction_to_the_brisk_one_
     threshold = fraction * U
     assert fsm._braking(threshold * (1 - 1e-9), U)
     assert not fsm._braking(threshold * (1 + 1e-9), U)
+    # in TV (no cruise yet: U is the object's peak since the start) the brisk fraction at any pace
+    assert fsm._braking(0.5 * U * (1 - 1e-9), U, cruise=False)
+    assert not fsm._braking(0.5 * U * (1 + 1e-9), U, cruise=False)
 
 
 def test_without_a_brisk_pace_the_threshold_is_brake_fraction_at_every_pace():
