@@ -111,6 +111,16 @@ def paper_fast_passive(sim):
     return closed_loop(sim, "passive", PAPER_FAST)
 
 
+@pytest.mark.xfail(strict=True, reason="issue 12: at the end's stop the body runs on to the arms' reach, the "
+                   "leader's arm pushes the beam back and the FSM takes it for a reversal (a false restart)")
+def test_the_papers_reversal_at_0_35_m_s_is_followed_upright(sim):
+    # Found after the hands' hold and the brisk walk were merged: at 0.35 m/s (1.5 m) the
+    # follower falls a few seconds after the leader's last stop; at 1.4 and 1.6 m, and at 0.3
+    # and 0.4 m/s over 1.4-1.6 m, it stands.
+    r = closed_loop(sim, "follower", paper(ProfileOpts(speed=0.35)))
+    assert not r["fallen"], f"fell at {r['t'][-1]:.2f} s"
+
+
 @pytest.mark.parametrize("mode", MODES)
 def test_the_papers_reversal_at_0_4_m_s_is_followed_upright(request, mode):
     r = request.getfixturevalue(f"paper_fast_{mode}")
