@@ -148,15 +148,17 @@ class CouplingCfg:
 
 
 def _default_controller() -> ControllerCfg:
-    """The paper's gains; the FSM sees v without the steps' shake (a notch at the step
-    frequency, Q 2) and low-passed over 0.05 s, and over 0.25 s to confirm a start (a push that
-    comes back is none), a brake in TV and a reversal, and for a start in the 3 s after a stop
-    (the body walking its last steps shakes it more); it brakes below 0.6 V, and below V_max/2
-    at any pace (a brisk partner's stop or turn is seen once the object has slowed well below
-    the plan, not only once it has all but stopped, the plan dragging it on meanwhile; at the
-    paper's pace a partner's 1 s ramp to rest crosses 0.6 V 0.27 s after it leaves the cruise,
-    and the stop is seen 0.43-0.47 s after it at any phase of the gait: at 0.5 V, with the
-    shake low-passed over 0.1 s, 0.41-0.65 s as the phase went), eases the braking plan's
+    """The paper's gains; the FSM sees v low-passed over 0.1 s (each step shakes the object's
+    velocity), and over 0.25 s to confirm a start (a push that comes back is none), a brake in
+    TV and a reversal, and for a start in the 3 s after a stop (the body walking its last steps
+    shakes it more). A cruise at the paper's pace brakes below 0.65 V on v without the steps'
+    shake (a notch at the step frequency, Q 2, before the same low-pass): a partner's 1 s ramp
+    to rest from 0.15 m/s then shows 0.405-0.475 s after it leaves the cruise whatever the
+    gait's phase (at V/2 on the shaken v, 0.405-0.65 s as the phase went). From 0.15 to 0.3 m/s
+    that goes over to V/2 on v, and below V_max/2 at any pace (a brisk partner's stop or turn
+    is seen once the object has slowed to half the plan, not only once it has all but stopped,
+    the plan dragging it on meanwhile; a quicker brake there made the 0.4 m/s reversal fall); TV
+    brakes below half the object's peak. It eases the braking plan's
     rest point onto the object over 0.25 s, and plans at most 0.4 m/s, a person's brisk
     carrying pace: the hands ride on a body that trails the plan by about a step, and it
     catches up only while the plan is slower than its cap (`WalkCfg.v_max`); a faster V only

@@ -27,7 +27,11 @@ Transitions (δt is the time spent in the current state):
   the peak U, while the body takes its first steps and shakes v; a dip of v then fell under
   brake_fraction·U and the FSM stopped a partner who was still accelerating. A partner who
   aborts a start within T is seen a little later (the slow view lags by about
-  v_slow_tau - v_filter_tau); in V the brake stays on v alone, as fast as it is.
+  v_slow_tau - v_filter_tau); in V the brake stays on v alone, as fast as it is. With a
+  `brisk_pace` (cocarry's default, not the paper's) the fraction in V goes from
+  `brake_fraction` at half that pace to `brake_fraction_brisk` at it, and so does the view the
+  brake is tested on, from `v_stop` (the planner's v without the steps' shake) to v; in TV it
+  is `brake_fraction_brisk` at any pace.
 - T0 → 0 when δt ≥ T, or at once when the object already moves the other way, u < -v_reverse
   and, on the slower view, s·v_slow < -v_start (cause "reversal"; v_reverse ≥ v_start). A
   reversal thus goes V → T0 → 0 → TV with the other sign, the 0 → TV a tick after the T0 → 0.
