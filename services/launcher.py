@@ -40,7 +40,7 @@ from protocol.session import (
     resolve_zenoh_cfg,
 )
 from services import security
-from services.processes import cocarry_argv, spawn, wait_port
+from services.processes import cocarry_argv, niceness, spawn, wait_port
 from services.runtime import setup_logging, stop_on_signals
 
 STOP_GRACE_S = 8.0  # [s] SIGINT, then SIGTERM, then SIGKILL after this much each
@@ -56,6 +56,12 @@ class UpCfg:
     restart_delay_max: float = num(5.0, gt=0.0, le=600.0, unit="s")  # the doubling stops here
     restart_limit: int = integer(5, ge=0, le=1000, unit="restarts")  # within restart_window, then give up
     restart_window: float = num(60.0, gt=0.0, le=86400.0, unit="s")
+    # Scheduling niceness of the real-time loop's processes (router, simulator, controller):
+    # below 0 they win the cores from a browser rendering the UI or any other busy process,
+    # whose turn would delay a command past the simulator's 50 ms watchdog (ros2_control's
+    # real-time loop likewise asks for priority). Needs root or CAP_SYS_NICE; refused, they run
+    # at the launcher's own with a warning. 0 leaves them as any process.
+    rt_nice: int = integer(-10, ge=-20, le=0, unit="-")
 
     def __post_init__(self) -> None:
         check(self)
@@ -72,6 +78,8 @@ FLAGS = (
     Flag("--restart-limit", "restart_limit", "give up (stop the rig) after this many restarts of one child "
                                              "within --restart-window"),
     Flag("--restart-window", "restart_window", "the window in which restarts are counted"),
+    Flag("--rt-nice", "rt_nice", "scheduling niceness of the router, simulator and controller (-20 to 0; "
+                                 "below 0 needs root or CAP_SYS_NICE, else a warning)"),
 )
 
 
@@ -134,6 +142,9 @@ def add_args(parser: argparse.ArgumentParser) -> None:
                         help="extra argument passed to `cocarry ui` (repeatable), e.g. --ui-arg=--stats-file=ui.json")
 
 
+REAL_TIME = ("router", "sim", "controller")  # the children `UpCfg.rt_nice` applies to
+
+
 @dataclass
 class Child:
     name: str
@@ -141,11 +152,24 @@ class Child:
     proc: subprocess.Popen | None = None
     restart_at: float | None = field(default=None)  # [s] monotonic time of a pending restart
     restarts: int = field(default=0)
+    nice: int = 0  # the scheduling niceness asked for
 
     def start(self) -> subprocess.Popen:
-        self.proc = spawn(self.argv)
+        self.proc = spawn(self.argv, nice=self.nice)
         self.restart_at = None
         return self.proc
+
+    def log_start(self, log) -> None:
+        """Log the start: the pid and the niceness asked for; a warning when it was refused."""
+        assert self.proc is not None
+        got = niceness(self.proc.pid)
+        if not self.nice or got is None:
+            log.info("started %s (pid %d)", self.name, self.proc.pid)
+        elif got == self.nice:
+            log.info("started %s (pid %d, nice %d)", self.name, self.proc.pid, got)
+        else:
+            log.warning("started %s (pid %d) at nice %d: nice %d refused (needs root or CAP_SYS_NICE), so a "
+                        "busy machine may delay its real-time loop", self.name, self.proc.pid, got, self.nice)
 
     def alive(self) -> bool:
         return self.proc is not None and self.proc.poll() is None
@@ -315,6 +339,8 @@ def run(args: argparse.Namespace) -> int:
         security.ensure(args.secure, listen, say=log.info)
     host, port = _endpoint_host_port(listen)
     children = plan_children(args)
+    for c in children:
+        c.nice = cfg.rt_nice if c.name in REAL_TIME else 0
     supervisor = Supervisor(children, cfg, restart=not args.no_restart, log=log)
 
     stop = stop_on_signals()
@@ -323,6 +349,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         if not args.no_router:
             children[0].start()
+            children[0].log_start(log)
             try:
                 wait_port(port, 15.0, host, alive=children[0].alive)
             except (TimeoutError, RuntimeError) as exc:
@@ -330,7 +357,8 @@ def run(args: argparse.Namespace) -> int:
             log.info("router listening on %s", listen)
         for c in children:
             if c.proc is None:
-                log.info("started %s (pid %d)", c.name, c.start().pid)
+                c.start()
+                c.log_start(log)
         client = RigClient(args.rig, readiness_zenoh(args, listen))
         services = [c.name for c in children if c.name != "router"]
         deadline = time.monotonic() + cfg.ready_timeout

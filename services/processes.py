@@ -35,13 +35,33 @@ def die_with_parent() -> None:
         pass
 
 
-def spawn(argv: Sequence[str], quiet: bool = False, **popen_kw: Any) -> subprocess.Popen:
+def spawn(argv: Sequence[str], quiet: bool = False, nice: int = 0, **popen_kw: Any) -> subprocess.Popen:
     """Start `argv` in its own process group (so `interrupt` reaches its children too), dying
-    with its parent; `quiet` sends its output to /dev/null."""
+    with its parent; `quiet` sends its output to /dev/null. `nice` [-20, 19] is the child's
+    scheduling niceness, set before it runs (every thread it starts inherits it); one the
+    system refuses (below the parent's without root or CAP_SYS_NICE) leaves it at the parent's:
+    `niceness(proc.pid)` says which it got."""
     if quiet:
         popen_kw.setdefault("stdout", subprocess.DEVNULL)
         popen_kw.setdefault("stderr", subprocess.DEVNULL)
-    return subprocess.Popen(list(argv), start_new_session=True, preexec_fn=die_with_parent, **popen_kw)
+
+    def before_exec() -> None:
+        die_with_parent()
+        if nice:
+            try:
+                os.setpriority(os.PRIO_PROCESS, 0, nice)
+            except OSError:
+                pass  # refused: the parent's niceness
+
+    return subprocess.Popen(list(argv), start_new_session=True, preexec_fn=before_exec, **popen_kw)
+
+
+def niceness(pid: int) -> int | None:
+    """The scheduling niceness of process `pid` (None when it is gone)."""
+    try:
+        return os.getpriority(os.PRIO_PROCESS, pid)
+    except OSError:
+        return None
 
 
 def interrupt(proc: subprocess.Popen, timeout: float = 15.0) -> bool:

@@ -15,6 +15,7 @@ import re
 import subprocess
 import threading
 import time
+import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -114,6 +115,27 @@ def rig() -> Iterator[Rig]:
     finally:
         stop(up, timeout=30)
         log.close()
+
+
+@pytest.fixture(autouse=True)
+def upright(request: pytest.FixtureRequest) -> None:
+    """Each test after the first starts from a robot on its feet and not stopped. In real time
+    beside a rendering browser on two cores the robot sometimes falls in the drags: commands
+    more than 50 ms apart freeze it mid-step (issue 13's open real-time item; CI at f87569f
+    saw it fall 6 s after the first such gap, with 66 in 90 s). That is not what the panel's
+    tests check; the fall is reported as a warning, the scene reset and the protective stop it
+    latched released."""
+    if request.node.name == "test_dragging_the_handle_leads_the_simulated_leader":
+        return
+    rig: Rig = request.getfixturevalue("rig")
+    c = rig.client
+    if not (c.wait_state().fallen or c.wait_telemetry().estop):
+        return
+    warnings.warn(f"before {request.node.name}: the robot had fallen or stopped in real time (issue 13); "
+                  "scene reset", stacklevel=1)
+    assert c.reset()
+    c.estop(False)
+    c.wait_telemetry(timeout=20.0, predicate=lambda t: not t.estop and not t.estop_causes)
 
 
 def test_dragging_the_handle_leads_the_simulated_leader(rig: Rig) -> None:
