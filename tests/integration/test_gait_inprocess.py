@@ -111,8 +111,8 @@ def paper_fast_passive(sim):
     return closed_loop(sim, "passive", PAPER_FAST)
 
 
-@pytest.mark.xfail(strict=True, reason="issue 12: at the end's stop the body runs on to the arms' reach, the "
-                   "leader's arm pushes the beam back and the FSM takes it for a reversal (a false restart)")
+@pytest.mark.xfail(strict=True, reason="issue 12: after the last stop the body walks on 0.5 m while the plan "
+                   "rests, the FSM takes the beam's rebound for a reversal and the robot tips over backwards")
 def test_the_papers_reversal_at_0_35_m_s_is_followed_upright(sim):
     # Found after the hands' hold and the brisk walk were merged: at 0.35 m/s (1.5 m) the
     # follower falls a few seconds after the leader's last stop; at 1.4 and 1.6 m, and at 0.3
