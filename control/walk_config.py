@@ -108,6 +108,10 @@ class WalkCfg:
     body_drift_tau: float = num(1.5, gt=0.0, le=100.0, unit="s", live=True)
     hold_hands_max: float = num(0.03, ge=0.0, le=0.2, unit="m", live=True)
     hold_fade: float = num(1.0, gt=0.0, le=10.0, unit="s", live=True)
+    # The hold fades out too (over `hold_fade`) while the walk command is faster than this: a
+    # brisk body lurches off its plan by more than the sway, and held against it the follower
+    # fell at 0.3-0.35 m/s in 4 of 8 paper reversals where it stood with the hands riding.
+    hold_pace_max: float = num(0.25, ge=0.0, le=2.0, unit="m/s", live=True)
     regularization: float = num(1e-5, ge=0.0, le=1e6, unit="-")  # on the joint steps of each tick
 
     def __post_init__(self) -> None:

@@ -238,6 +238,7 @@ class WalkingController:
         self._d_world_sway = np.zeros(3)  # [m] their fast parts, which the hand targets hold against
         self._w_world_sway = np.zeros(3)  # [rad]
         self._hold = 0.0  # how much of them: 1 walking, 0 standing, ramps between
+        self._cmd_speed = 0.0  # [m/s] the last walk command's speed on the ground
 
         self._traj: Any = None  # the placo WPGTrajectory being followed, None when standing
         self._stopping = False
@@ -446,6 +447,7 @@ class WalkingController:
         if self._request is not None and self._request.k_apply <= self.k:
             self._apply_request()
         self._update_walk_state(cmd)
+        self._cmd_speed = math.hypot(cmd.vx, cmd.vy)  # [m/s]
         if p_world_hands is not None:
             self._p_world_hands = np.asarray(p_world_hands, dtype=float).copy()
         if measured is not None:
@@ -527,9 +529,11 @@ class WalkingController:
         fades in over `hold_fade` as a walk starts and out as soon as the command is zero: a
         standing body does not sway (holding would only make the arms creep as it settles under
         the load), and a body braking to a stop is steadied through its arms by the beam. It
-        fades out too while the caller skips states (a loaded real-time rig): the hold answers
-        the sway of the state it is given, which is then a tick or more old, and the body
-        held so late fell braking out of a walk back where one that rode with the beam stood."""
+        fades out too while the walk command is faster than `hold_pace_max` (a brisk body lurches
+        off its plan by more than its sway), and while the caller skips states (a loaded
+        real-time rig): the hold answers the sway of the state it is given, which is then a
+        tick or more old, and the body held so late fell braking out of a walk back where one
+        that rode with the beam stood."""
         cfg = self.cfg
         T_ik = self.robot.get_T_world_fbase()
         T_meas = _T_world_base(measured)
@@ -542,7 +546,8 @@ class WalkingController:
         self._w_world_body += alpha * (w - self._w_world_body)
         step = dt / cfg.hold_fade
         every_state = dt < 1.5 * cfg.dt  # no state skipped since the last one
-        holding = self.is_walking and self._zero_since is None and every_state
+        brisk = self._cmd_speed > cfg.hold_pace_max
+        holding = self.is_walking and self._zero_since is None and every_state and not brisk
         self._hold = min(self._hold + step, 1.0) if holding else max(self._hold - step, 0.0)
         g = cfg.hold_hands_gain * self._hold
         d_fast = g * (d - self._d_world_body)

@@ -111,14 +111,15 @@ def paper_fast_passive(sim):
     return closed_loop(sim, "passive", PAPER_FAST)
 
 
-@pytest.mark.xfail(strict=True, reason="issue 12: after the last stop the body walks on 0.5 m while the plan "
-                   "rests, the FSM takes the beam's rebound for a reversal and the robot tips over backwards")
-def test_the_papers_reversal_at_0_35_m_s_is_followed_upright(sim):
-    # Found after the hands' hold and the brisk walk were merged: at 0.35 m/s (1.5 m) the
-    # follower falls a few seconds after the leader's last stop; at 1.4 and 1.6 m, and at 0.3
-    # and 0.4 m/s over 1.4-1.6 m, it stands.
-    r = closed_loop(sim, "follower", paper(ProfileOpts(speed=0.35)))
+@pytest.mark.parametrize("distance", [1.45, 1.5, 1.55])
+def test_the_papers_reversal_at_0_35_m_s_is_followed_upright(sim, distance):
+    # Where the follower fell with the hands held against the sway at every pace: after the last
+    # stop the body walked on 0.5 m while the plan rested and the FSM took the beam's rebound for
+    # a reversal. The hold now fades out above `WalkCfg.hold_pace_max`. (At 1.6 m it still
+    # falls, 1 of 15 runs at 0.3-0.4 m/s over 1.4-1.6 m: issue 12.)
+    r = closed_loop(sim, "follower", paper(ProfileOpts(speed=0.35, distance=distance)))
     assert not r["fallen"], f"fell at {r['t'][-1]:.2f} s"
+    assert r["tilt"].max() < TILT_MAX
 
 
 @pytest.mark.parametrize("mode", MODES)
