@@ -104,6 +104,24 @@ def test_an_interrupted_sweep_resumes_without_running_its_finished_trials_again(
     assert len((inline["out"] / LEDGER).read_text().splitlines()) == 4
 
 
+def test_a_ctrl_c_between_the_ledgers_write_and_its_memory_keeps_the_row(tmp_path: Path, monkeypatch):
+    # The row is on disk when Ctrl-C lands, before the ledger holds it in memory: the outcome
+    # (and so the table) has it, as a resumed sweep would (CI once wrote a table one row short).
+    real_append = Ledger.append
+
+    def cut_after_the_write(self, r):
+        with open(self.path, "a") as f:
+            f.write(__import__("json").dumps(r) + "\n")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(Ledger, "append", cut_after_the_write)
+    out = tmp_path / "out"
+    first = run_sweep(SPEC, out, workers=1, progress=False)
+    monkeypatch.setattr(Ledger, "append", real_append)
+    assert first.interrupted
+    assert len(first.rows) == 1 and list(Ledger(out / LEDGER).rows) == [first.rows[0]["key"]]
+
+
 def test_a_trial_that_raises_is_a_row_with_its_reason(tmp_path: Path):
     spec = parse_spec({"fixed": {"lead.distance": 0.05},  # too short for the paper's task at 0.15 m/s
                        "params": {"profile": ["paper", f"csv:{tmp_path / 'missing.csv'}"]}})

@@ -283,5 +283,10 @@ def run_sweep(spec: SweepSpec, out: Path, workers: int = 0, limit: int | None = 
             if executor is not None:
                 executor.close()
     wall = time.perf_counter() - t0
+    if interrupted:
+        # Ctrl-C may land in `Ledger.append` after the row is on disk and before it is in
+        # memory: the file, which a resumed sweep reads, is the truth (the table had one row
+        # fewer than the ledger, seen in CI)
+        ledger = Ledger(out / LEDGER)
     rows = [ledger.rows[k] for k in keys if k in ledger.rows] + [r for _, r in _asked(spec, ledger)]
     return Outcome(rows, spec.n_total, ran, skipped, wall, startup, sim_s, interrupted)
