@@ -78,7 +78,7 @@ import numpy as np
 from cfg import apply, check, check_live, choice, flag, num, read
 from cfg import params as cfg_params
 from control.config import ControllerCfg
-from control.filters import StepNotch
+from control.filters import MAX_TICKS, StepNotch
 from control.fsm import FsmEvent
 from control.law import AdmittanceController, AxisOutput, LawOutput
 from control.planar import R_z2, YawLaw, wrap_angle, yaw_follower_cfg, yaw_moment
@@ -98,7 +98,7 @@ _TAKEOVER_AXIS_TOL = math.radians(30.0)
 # A step over more ticks than this (a stall: the shell takes the robot over afresh long before,
 # `services.controller`) runs the admittance and planner tick by tick over these, then one step of
 # the time left, so that its cost stays bounded (about 50 µs a tick).
-_MAX_LAW_TICKS = 200
+_MAX_LAW_TICKS = MAX_TICKS  # 200, the filters' bound too
 
 
 @dataclass(frozen=True)

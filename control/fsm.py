@@ -122,6 +122,11 @@ class FollowerFsm:
             f = cfg.brake_fraction_brisk
         return u < min(cfg.v_brake, f * U)
 
+    def _cruise_view(self, v: float, v_stop: float | None) -> float:
+        """The view of v [m/s] a brake in V is tested on: `v_stop` at a slow pace, v at a brisk
+        one, linear between (`_brisk`); v without a `v_stop`."""
+        return v if v_stop is None else v_stop + self._brisk(abs(self.V)) * (v - v_stop)
+
     def _sampled(self, v: float) -> float:
         return min(max(v, -self.cfg.V_max), self.cfg.V_max)
 
@@ -185,8 +190,7 @@ class FollowerFsm:
                 event = self._go(FsmState.T0, 0.0, v, "brake")
             elif due:
                 event = self._go(FsmState.V, self._sampled(v_V), v, "sampled")
-        elif self._braking(self._sign * (v if v_stop is None else v_stop + self._brisk(abs(self.V)) * (v - v_stop)),
-                           abs(self.V)):
+        elif self._braking(self._sign * self._cruise_view(v, v_stop), abs(self.V)):
             event = self._go(FsmState.T0, 0.0, v, "brake")
         elif self._since_sample + _TIME_EPS >= cfg.T:
             self.V = self._sampled(v_V)
