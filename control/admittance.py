@@ -8,10 +8,12 @@ Sign conventions (world frame, SI units):
 - The force the object (and through it the partner) applies on the hands is ``-F_meas_world``.
 - ``F`` of eq. (1) is the force the manipulator applies on the object: F = -b ẋ + k(x_0 - x).
 
-The hands render the dynamics of the robot's share m of the object, eq. (2) with the partner's
-force added:  m ẍ = -b ẋ + k(x_0 - x) + F_h,  F_h = -F_meas_world + m·g·e_z,
-the weight term cancelling the static load so that z holds still at rest. In standalone mode
-(F_h = 0) and with x_0 from eq. (3), the error x - x_d obeys eq. (4).
+The hands render the dynamics of an inertia m_r, eq. (2) with the partner's force added:
+m_r ẍ = -b ẋ + k(x_0 - x) + F_h,  F_h = -F_meas_world + m·g·e_z, where m is the robot's share of
+the object (estimated from the held load) and m_r = `inertia_factor`·m (the paper renders m
+itself; see `AdmittanceCfg.inertia_factor` for why the hands render more), the weight term
+cancelling the static load so that z holds still at rest. In standalone mode (F_h = 0) and with
+x_0 from eq. (3) (with m_r), the error x - x_d obeys eq. (4) with m_r.
 """
 
 from __future__ import annotations
@@ -96,6 +98,12 @@ class Admittance:
         return self._m
 
     @property
+    def m_rendered(self) -> float | None:
+        """The inertia the hands render in eqs. (2)-(3) [kg]: `inertia_factor` times the share m;
+        None while m is being estimated."""
+        return None if self._m is None else self._m * self.cfg.inertia_factor
+
+    @property
     def estimating(self) -> bool:
         return self._m is None
 
@@ -141,8 +149,8 @@ class Admittance:
             if self._F_z_count >= self.cfg.mass_samples:
                 self._m = max(self._F_z_sum / self._F_z_count / self.cfg.g, self.cfg.m_min)
             return self.x, self.xdot
-        m = self._m
-        F_h = -F_meas + np.array([0.0, 0.0, m * self.cfg.g])
+        m = self._m * self.cfg.inertia_factor  # the rendered inertia; the weight is the share's
+        F_h = -F_meas + np.array([0.0, 0.0, self._m * self.cfg.g])
         k, b = self.k, self.b
         u = k * np.asarray(x_0_world, dtype=float) + F_h
         key = (m, tuple(k), tuple(b), dt)

@@ -274,6 +274,14 @@ class TickOutput:
     diagnostics: TickDiagnostics
 
 
+def command_lag(obs: ObsLike) -> int:
+    """How many ticks before `obs` the command then in force answered: 1 on time, more when the
+    commands act late (a loaded rig, a controller across a network); 1 when the state does not
+    say (`command_tick` -1, or a state without it)."""
+    answered = int(getattr(obs, "command_tick", -1))
+    return 1 if answered < 0 else max(int(obs.tick) - answered, 1)
+
+
 def _robot_state(obs: ObsLike) -> RobotState:
     return RobotState(
         np.asarray(obs.q, dtype=float),
@@ -594,7 +602,8 @@ class CarryController:
         # The command is in the heading frame: forward = the transport axis (1-DoF), the planned
         # trunk's heading (planar: placo's footsteps turn with it).
         q = wc.step(WalkCommand(vx, vy, wz), law.x_world, _robot_state(obs), ticks=n,
-                    hands_yaw=None if yaw_out is None else self._grasp_yaw(yaw_out.x))
+                    hands_yaw=None if yaw_out is None else self._grasp_yaw(yaw_out.x),
+                    command_lag=command_lag(obs))
         self._supports_wanted = self._footprints_key()
         self._fsm = fsm
         telemetry = ControllerTelemetry(

@@ -40,6 +40,16 @@ class AdmittanceCfg:
     mass_samples: int = integer(50, ge=0, le=100_000, unit="samples", live=True)
     m_default: float = num(5.0, gt=0.0, unit="kg", live=True)
     m_min: float = num(0.5, gt=0.0, unit="kg", live=True)  # floor of the estimate (no object held)
+    # The inertia the hands render in eqs. (2)-(3) is this times the robot's estimated share m of
+    # the object (the paper renders m itself: 1). Along the transport axis the hands accelerate
+    # the whole beam, twice the share, the partner's hand being compliant, and the wrist force
+    # that measures it acts on targets a command's latency late: rendering less inertia than the
+    # hands carry gives the force loop a gain above 1 where that delay turns its phase, and it
+    # rings. In process with commands applied L ticks late (paper task, 5 ms ticks): at 1 the
+    # leader's peak goes from 12 N to 48-62 N at 15-30 ms and the robot falls at 40 ms (the
+    # passive follower at 30 ms); at 2 it falls at 40 ms; at 3 it follows to 40 ms at 12-15 N.
+    # The weight term (m·g) and the telemetry's m stay the share.
+    inertia_factor: float = num(3.0, ge=1.0, le=20.0, unit="-", live=True)
     g: float = num(9.81, gt=0.0, unit="m/s²", live=True)  # gravity
     # Hands held at a reach limit leave it only once the velocity they would take free of it
     # (`law`: eq. (2) without inertia) points inside, relative to the moving limit, by more than

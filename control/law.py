@@ -221,7 +221,7 @@ class AdmittanceController:
             x_0_world = self._x_0_world
         else:
             x_0_world = equilibrium_trajectory(
-                self._x_perp + plan.x_d * a, plan.v_d * a, plan.a_d * a, adm.m, adm.k, adm.b
+                self._x_perp + plan.x_d * a, plan.v_d * a, plan.a_d * a, adm.m_rendered, adm.k, adm.b
             )
         cross = None
         if self.cross is not None:
@@ -274,7 +274,7 @@ class AdmittanceController:
         elif was_estimating:
             x_0_n = float(n @ x_0_world)
         else:
-            x_0_n = plan.x_d + (float(adm.m or 0.0) * plan.a_d + b_n * plan.v_d) / k_n  # eq. (3)
+            x_0_n = plan.x_d + (float(adm.m_rendered or 0.0) * plan.a_d + b_n * plan.v_d) / k_n  # eq. (3)
         x_0_world = x_0_world + (x_0_n - float(n @ x_0_world)) * n
         out = AxisOutput(
             x=s, x_d=plan.x_d, x_0=x_0_n, X=plan.X, v=v,

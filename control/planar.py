@@ -27,9 +27,10 @@ Yaw gains (`AdmittanceCfg.k_yaw`, `b_yaw`, `yaw_arm`): the partner holds the bea
 moment F·L about the grasp, and a yaw rate ψ̇ moves their hand sideways at L·ψ̇. The yaw law
 feels to the partner like the translational one when k_ψ = k_xy·L² and b_ψ = b_xy·L²
 (40 N/m·(1.8 m)² = 130 N·m/rad, 85 N·s/m·(1.8 m)² = 275 N·m·s/rad), and its inertia is the
-robot's share m of the object at that arm, I = m·L² (the same time constant m/b and natural
-frequency √(k/m) as x). The yaw FSM's thresholds are the follower's speeds at the partner's hand,
-v/L (`yaw_follower_cfg`): a start at 0.05 m/s sideways at the handle is 0.028 rad/s.
+one the hands render along x (`inertia_factor` times the robot's share m) at that arm, I =
+inertia_factor·m·L² (the same time constant and natural frequency as x). The yaw FSM's
+thresholds are the follower's speeds at the partner's hand, v/L (`yaw_follower_cfg`): a start
+at 0.05 m/s sideways at the handle is 0.028 rad/s.
 """
 
 from __future__ import annotations
@@ -88,10 +89,10 @@ def R_z2(theta: float) -> np.ndarray:
 class YawLaw:
     """Eq. (2) about the vertical, a planner on ψ and eq. (3): the yaw ψ [rad] of the hands' grasp.
 
-    `step` integrates eq. (2) exactly over dt (`admittance.discretize`, I = m·yaw_arm²), clamps ψ
-    to the reach (anti-windup, as on x: the planner then sees the rate the unclamped hands would
-    take, (M_h + k_ψ(ψ_0 - ψ))/b_ψ), steps the planner, and gives ψ_0 by eq. (3) or the planner's
-    override."""
+    `step` integrates eq. (2) exactly over dt (`admittance.discretize`, I =
+    inertia_factor·m·yaw_arm²), clamps ψ to the reach (anti-windup, as on x: the planner then
+    sees the rate the unclamped hands would take, (M_h + k_ψ(ψ_0 - ψ))/b_ψ), steps the planner,
+    and gives ψ_0 by eq. (3) or the planner's override."""
 
     def __init__(self, cfg: AdmittanceCfg, planner: Planner):
         self.cfg = cfg
@@ -133,8 +134,9 @@ class YawLaw:
         return self._last.fsm_state
 
     def inertia(self, m: float) -> float:
-        """I = m·yaw_arm² [kg·m²]: the robot's share m [kg] of the object at the partner's arm."""
-        return m * self.cfg.yaw_arm**2
+        """I = inertia_factor·m·yaw_arm² [kg·m²]: the inertia the hands render along x and y (the
+        robot's share m [kg] of the object times `inertia_factor`) at the partner's arm."""
+        return m * self.cfg.inertia_factor * self.cfg.yaw_arm**2
 
     def step(self, M_meas: float, m: float | None, dt: float, reach: tuple[float, float] | None = None,
              hold: bool = False) -> AxisOutput:

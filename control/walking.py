@@ -237,6 +237,7 @@ class WalkingController:
         self._w_world_body = np.zeros(3)
         self._d_world_sway = np.zeros(3)  # [m] their fast parts, which the hand targets hold against
         self._w_world_sway = np.zeros(3)  # [rad]
+        self._command_lag = 1  # [ticks] how late the commands act (see `step`)
         self._hold = 0.0  # how much of them: 1 walking, 0 standing, ramps between
         self._cmd_speed = 0.0  # [m/s] the last walk command's speed on the ground
 
@@ -426,6 +427,7 @@ class WalkingController:
         measured: RobotState | None = None,
         ticks: int = 1,
         hands_yaw: float | None = None,
+        command_lag: int = 1,
     ) -> np.ndarray:
         """Advance `ticks` ticks: follow `cmd`, put the hands' midpoint at `p_world_hands` (world,
         [m]; None keeps the last target); return joint position targets in `joint_names` order.
@@ -434,7 +436,10 @@ class WalkingController:
         that world yaw (the planar law's ψ); None turns it with the planned trunk.
 
         With the `measured` state (its base pose; its q is not read), the hands hold their world
-        target while the measured body sways about the IK's (see `_sway`).
+        target while the measured body sways about the IK's (see `_sway`). `command_lag` is how
+        many ticks before the measured state the command then in force answered (the state's
+        `command_tick`; 1 on time): a later one means the sway measured is older than the
+        targets it corrects.
 
         More than one tick (states the caller skipped) jumps the trajectory's time by all of
         them, so that the planned gait keeps the simulator's clock: the IK solves once, at the
@@ -450,6 +455,7 @@ class WalkingController:
         self._cmd_speed = math.hypot(cmd.vx, cmd.vy)  # [m/s]
         if p_world_hands is not None:
             self._p_world_hands = np.asarray(p_world_hands, dtype=float).copy()
+        self._command_lag = command_lag
         if measured is not None:
             self._d_world_sway, self._w_world_sway = self._sway(measured, dt)
 
@@ -531,9 +537,11 @@ class WalkingController:
         the load), and a body braking to a stop is steadied through its arms by the beam. It
         fades out too while the walk command is faster than `hold_pace_max` (a brisk body lurches
         off its plan by more than its sway), and while the caller skips states (a loaded
-        real-time rig): the hold answers the sway of the state it is given, which is then a
-        tick or more old, and the body held so late fell braking out of a walk back where one
-        that rode with the beam stood."""
+        real-time rig) or its commands act late (`command_lag`): the hold answers the sway of the
+        state it is given, which is then a tick or more old, and the body held so late fell
+        braking out of a walk back where one that rode with the beam stood (in process, the
+        passive follower with its commands 30 ms late fell in the paper task; with the hold
+        faded it follows)."""
         cfg = self.cfg
         T_ik = self.robot.get_T_world_fbase()
         T_meas = _T_world_base(measured)
@@ -545,7 +553,8 @@ class WalkingController:
         self._d_world_body += alpha * (d - self._d_world_body)
         self._w_world_body += alpha * (w - self._w_world_body)
         step = dt / cfg.hold_fade
-        every_state = dt < 1.5 * cfg.dt  # no state skipped since the last one
+        # no state skipped since the last one, and the commands act on time
+        every_state = dt < 1.5 * cfg.dt and self._command_lag <= 1
         brisk = self._cmd_speed > cfg.hold_pace_max
         holding = self.is_walking and self._zero_since is None and every_state and not brisk
         self._hold = min(self._hold + step, 1.0) if holding else max(self._hold - step, 0.0)

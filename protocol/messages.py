@@ -90,6 +90,10 @@ class SimState(Message, frozen=True):
     paused: bool = False
     lockstep: bool = False
     resets: Count = 0  # scene resets since the simulator started: a tick 0 with a new count starts a new run
+    # the tick of the state that the robot/command in force answers: on time, `tick` - 1 (the
+    # command answering state k acts from tick k + 1); -1 while the targets in force answer no
+    # state (the standing posture before the first command or after a reset, a safe hold's blend)
+    command_tick: Annotated[int, Meta(ge=-1)] = -1
 
 
 class SimModel(Message, frozen=True):

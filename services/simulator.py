@@ -152,7 +152,7 @@ def state_message(s: SimulatorState, leader_stamp: float, paused: bool, lockstep
         "leader_active": s.leader_active, "feet_contact": s.feet_contact, "fallen": s.fallen,
         "leader_stamp": leader_stamp, "peak_torque_ratio": s.peak_torque_ratio,
         "p99_torque_ratio": s.p99_torque_ratio, "paused": paused,
-        "lockstep": lockstep, "resets": resets,
+        "lockstep": lockstep, "resets": resets, "command_tick": s.command_tick,
     }
     return SimState(**fields)
 
@@ -356,7 +356,7 @@ class SimService:
                                    f"tick {self.sim.tick} (the command answers a state from before a reset or restart)")
             return False
         try:
-            self.sim.apply_command(cmd.q)
+            self.sim.apply_command(cmd.q, answers=cmd.tick)
         except ValueError as exc:
             self.svc.report(key, exc, self.sim.data.time)
             return False

@@ -52,6 +52,9 @@ class SimulatorState:
     fallen: bool
     peak_torque_ratio: float  # max over joints and ticks since reset of |actuator force| / URDF effort
     p99_torque_ratio: float  # 99th percentile over ticks since reset of the tick's max over joints of that ratio
+    # the tick of the state that the joint targets in force answer (`apply_command`'s `answers`);
+    # -1 for targets that answer none (the standing posture, a safe hold, a caller that did not say)
+    command_tick: int = -1
 
 
 @dataclass(slots=True)
@@ -75,6 +78,7 @@ class RawState:
     peak_tau: np.ndarray  # [N·m] per joint since reset
     p99_ratio: float  # 99th percentile over ticks of the max torque ratio over joints
     noise: np.ndarray | None  # (2, 6) standard normal draws for the sensor noise, if configured
+    command_tick: int = -1  # the tick the targets in force answer (-1: none)
 
 
 @dataclass(frozen=True)
@@ -203,6 +207,7 @@ class Simulator:
         mujoco.mj_setState(self.model, self.data, self._initial, mujoco.mjtState.mjSTATE_INTEGRATION)
         mujoco.mj_forward(self.model, self.data)
         self._q_target = self._q_standing.copy()
+        self._command_tick = -1
         self.data.ctrl[:] = self._q_target
         self.leader.reset()
         self.leader.compute_force(*self._leader_handle()[:2])  # what the first tick applies
@@ -211,8 +216,13 @@ class Simulator:
         self._rng = np.random.default_rng(self.cfg.noise.seed)
         self.tick = 0
 
-    def apply_command(self, q_target: object) -> None:
+    def apply_command(self, q_target: object, answers: int | None = None) -> None:
         """Joint position targets [rad], joint order; refused (ValueError) unless all are sane.
+
+        `answers` is the tick of the state the targets were computed from (`robot/command`'s
+        tick), published back as the state's `command_tick`: a controller sees from it how late
+        its commands act (on time, the state after tick k is answered before tick k + 1). None:
+        targets that answer no state (a safe hold's).
 
         Refused: wrong length, a non-finite value, a target more than `joint_limit_tolerance`
         beyond its joint's limits. Targets within the tolerance are clipped onto the limit. A
@@ -230,6 +240,7 @@ class Simulator:
             )
         np.clip(q, self._lower, self._upper, out=q)
         self._q_target = q
+        self._command_tick = -1 if answers is None else int(answers)
         self.data.ctrl[:] = q
 
     def hold(self) -> None:
@@ -288,6 +299,7 @@ class Simulator:
             d.time, self.tick, d.qpos.take(self._qpos_take), d.qvel.take(self._qvel_take),
             d.sensordata.copy(), leader.force, leader.p_hand, leader.active, leader.grip,
             self._peak_tau.copy(), self._p99_ratio.value, self._rng.standard_normal((2, 6)) if self._noisy else None,
+            self._command_tick,
         )
 
     def state(self) -> SimulatorState:
@@ -327,6 +339,7 @@ class Simulator:
             "fallen": fallen,
             "peak_torque_ratio": peak,
             "p99_torque_ratio": min(raw.p99_ratio, peak),  # the bin edge may pass the peak it is under
+            "command_tick": raw.command_tick,
         })
 
     def readings(

@@ -1,5 +1,6 @@
 """Admittance of Section III against eqs. (1)-(8), with closed-form solutions where they exist."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -52,29 +53,34 @@ def run_free(adm, x_0, m, dt, n):
 )
 def test_standalone_error_follows_the_analytic_decay_of_eq4(m, k, b, dt, e0, de0):
     # Eq. (4) with x_d constant: x_0 = x_d by eq. (3), and x - x_d decays as m ë + b ė + k e = 0.
-    assume(abs(b * b - 4 * m * k) > 1e-2 * b * b)  # the closed form above excludes critical damping
     cfg = AdmittanceCfg(k_xy=k, b_xy=b, k_z=k, b_z=b)
+    m_r = m * cfg.inertia_factor
+    assume(abs(b * b - 4 * m_r * k) > 1e-2 * b * b)  # the closed form above excludes critical damping
     adm = Admittance(cfg)
     x_d = np.array([0.4, -0.1, 1.0])
     adm.reset(x_d + e0, [de0, de0, de0], m=m)
     n = 1000
-    xs = run_free(adm, equilibrium_trajectory(x_d, 0.0, 0.0, m, cfg.k_xy, cfg.b_xy), m, dt, n)
+    m_r = m * cfg.inertia_factor  # the inertia the hands render (`AdmittanceCfg.inertia_factor`)
+    assert adm.m == m and adm.m_rendered == pytest.approx(m_r)
+    xs = run_free(adm, equilibrium_trajectory(x_d, 0.0, 0.0, m_r, cfg.k_xy, cfg.b_xy), m, dt, n)
     t = dt * np.arange(1, n + 1)
-    expected = free_decay(t, e0, de0, m, k, b)
+    expected = free_decay(t, e0, de0, m_r, k, b)
     # Exact discretisation: only rounding. Relative to the error's own scale it stays ~1e-9; in
     # absolute terms x itself (|x| <= 1 m) is rounded at each step (eps ~2e-16), and a heavily
     # overdamped slow pole barely decays in n = 1000 steps, so up to n·eps·|x| ~ 2e-13 m adds up
     # (the 1e-11 m floor leaves a margin over that).
-    scale = abs(e0) + abs(de0) * m / b + 1e-3
+    scale = abs(e0) + abs(de0) * m_r / b + 1e-3
     for axis in range(3):
         np.testing.assert_allclose(xs[:, axis] - x_d[axis], expected, rtol=0, atol=1e-9 * scale + 1e-11)
 
 
 def test_critically_damped_decay():
-    m, k = 5.0, 40.0
-    b = 2 * math.sqrt(m * k)
-    w = b / (2 * m)
-    adm = Admittance(AdmittanceCfg(k_xy=k, b_xy=b))
+    m, k = 5.0, 40.0  # the share m; the hands render inertia_factor times it
+    cfg = AdmittanceCfg(k_xy=k, b_xy=1.0)
+    m_r = m * cfg.inertia_factor
+    b = 2 * math.sqrt(m_r * k)
+    w = b / (2 * m_r)
+    adm = Admittance(dataclasses.replace(cfg, b_xy=b))
     adm.reset([0.1, 0.0, 0.0], m=m)
     dt, n = 0.01, 400
     xs = run_free(adm, np.zeros(3), m, dt, n)
@@ -89,6 +95,7 @@ def test_ramp_tracking_of_eq4_with_x0_from_eq3():
     m, dt, V = 5.0, 0.005, 0.2
     cfg = AdmittanceCfg()
     k, b = cfg.k_xy, cfg.b_xy
+    m_r = m * cfg.inertia_factor  # the inertia the hands render in eqs. (2)-(3)
     adm = Admittance(cfg)
     e0 = 0.05
     adm.reset([e0, 0.0, 0.0], m=m)
@@ -96,14 +103,14 @@ def test_ramp_tracking_of_eq4_with_x0_from_eq3():
     err = []
     for i in range(n):
         t_mid = (i + 0.5) * dt
-        x_0 = equilibrium_trajectory(np.array([V * t_mid, 0.0, 0.0]), np.array([V, 0, 0]), 0.0, m, k, b)
+        x_0 = equilibrium_trajectory(np.array([V * t_mid, 0.0, 0.0]), np.array([V, 0, 0]), 0.0, m_r, k, b)
         x, _ = adm.step(held_beam(m), x_0, dt)
         err.append(x[0] - V * (i + 1) * dt)
     t = dt * np.arange(1, n + 1)
     # At t = 0, e = e0 and ė = 0 - V (the hands are at rest while x_d moves at V).
-    expected = free_decay(t, e0, -V, m, k, b)
-    np.testing.assert_allclose(err, expected, atol=dt**2 * k * V / m)
-    assert abs(err[-1]) < 2 * dt**2 * k * V / m  # converged: x tracks x_d
+    expected = free_decay(t, e0, -V, m_r, k, b)
+    np.testing.assert_allclose(err, expected, atol=dt**2 * k * V / m_r)
+    assert abs(err[-1]) < 2 * dt**2 * k * V / m_r  # converged: x tracks x_d
 
 
 def test_x0_of_eq3_keeps_a_gap_b_V_over_k_at_constant_velocity():

@@ -14,7 +14,7 @@ import msgspec
 import numpy as np
 import pytest
 
-from control.carry import CarryCfg, CarryController, StepNotch, TickOutput, apply_updates, params
+from control.carry import CarryCfg, CarryController, StepNotch, TickOutput, apply_updates, command_lag, params
 from protocol.messages import SimState
 from sim import Simulator
 
@@ -96,10 +96,18 @@ def test_mode_switching_keeps_x_d_continuous(sim):
 
     outs = run(sim, cc, 3.0, on_tick=on_tick)
     x_d = np.array([o.telemetry.x_d for o in outs])
+    x = np.array([o.telemetry.x for o in outs])
     modes = [o.telemetry.mode for o in outs]
     assert {"passive", "standalone", "leader", "follower"} <= set(modes)
-    # x_d moves at most at the plan's speed (0.1 m/s) or the hands' (well under 0.5 m/s): no jump
-    assert np.abs(np.diff(x_d)).max() < 0.5 * cc.dt
+    # x_d moves at the plan's speed (0.1 m/s, the follower's up to V_max), the hands' (well under
+    # 0.5 m/s), or a braking plan's rest point easing onto x (gap / brake_tau): no jump
+    f = cc.cfg.controller.follower
+    bound = np.maximum(0.5, np.abs(x_d - x)[:-1] / f.brake_tau + f.V_max) * cc.dt
+    assert (np.abs(np.diff(x_d)) < bound).all()
+    switched = [i for i in range(1, len(modes)) if modes[i] != modes[i - 1]]
+    assert len(switched) == 4
+    for i in switched:  # at a switch, a tick of the plan's or the hands' motion
+        assert abs(x_d[i] - x_d[i - 1]) < 0.5 * cc.dt
     assert not sim.state().fallen
     with pytest.raises(ValueError, match="mode"):
         cc.set_mode("dancing")
@@ -240,3 +248,17 @@ def test_the_step_notch_removes_the_step_frequency_and_passes_the_partners_pace(
         assert held.step(u, ticks=3) == [stepped.step(u) for _ in range(3)][-1]
     off = StepNotch(f0, dt, 0.0)
     assert [off.step(u) for u in (0.1, -0.2)] == [0.1, -0.2]
+
+
+def test_command_lag_is_how_many_ticks_back_the_command_in_force_answered():
+    class Obs:
+        def __init__(self, tick, command_tick=None):
+            self.tick = tick
+            if command_tick is not None:
+                self.command_tick = command_tick
+
+    assert command_lag(Obs(10, 9)) == 1  # on time: state 9's answer acted from tick 10
+    assert command_lag(Obs(10, 6)) == 4
+    assert command_lag(Obs(10, -1)) == 1  # no command in force: nothing is late
+    assert command_lag(Obs(10)) == 1  # a state that does not say (before the field)
+    assert command_lag(Obs(10, 10)) == 1

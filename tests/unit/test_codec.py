@@ -513,3 +513,12 @@ def test_the_json_form_of_a_message_validates_its_self_contained_schema_and_read
         assert msgpack_of_json(as_json) == encode(msg)
 
     check()
+
+
+def test_a_sim_state_from_before_command_tick_decodes_with_none_in_force():
+    # v1 states sent without the optional field (the pinned bytes leave defaults out) still decode
+    state = decode("cocarry/default/sim/state", m.SimState, bytes.fromhex(V1_BYTES["SimState"]))
+    assert state.command_tick == -1
+    with pytest.raises(ProtocolError, match="command_tick"):
+        decode("cocarry/default/sim/state", m.SimState,
+               encode(msgspec.structs.replace(state, command_tick=-1))[:-1] + b"\xfe")

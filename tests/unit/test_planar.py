@@ -28,7 +28,7 @@ CFG = ControllerCfg()
 ADM = CFG.admittance
 M, G, DT = 2.0, 9.81, 0.005  # the robot's share of the 4 kg beam [kg], [m/s²], the control tick [s]
 L = ADM.yaw_arm  # [m]
-I_YAW = M * L**2  # [kg·m²]
+I_YAW = M * ADM.inertia_factor * L**2  # [kg·m²] the inertia the hands render at the arm
 
 
 def test_yaw_moment_is_the_couple_of_the_two_hands_plus_their_torques():
@@ -195,7 +195,9 @@ def test_switching_the_cross_planner_keeps_its_x_d():
     x_d = out.cross.x_d
     c.set_cross_planner(PassivePlanner())
     nxt = c.step(np.array([0.0, 0.0, M * G]), DT)
-    assert nxt.cross is not None and abs(nxt.cross.x_d - x_d) < 0.3 * DT  # one tick at |v_d| < 0.3 m/s
+    # one tick of the plan's motion, no jump
+    assert nxt.cross is not None
+    assert abs(nxt.cross.x_d - x_d) <= 1.05 * max(abs(out.cross.v_d), abs(nxt.cross.v_d)) * DT + 1e-9
 
 
 def test_wrap_angle():

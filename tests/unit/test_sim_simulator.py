@@ -337,6 +337,23 @@ def test_bad_commands_are_refused_and_change_nothing(fresh: Simulator, make_bad,
     assert np.array_equal(fresh.data.ctrl, ctrl)
 
 
+def test_the_state_says_which_states_command_is_in_force(fresh: Simulator):
+    info = fresh.model_info()
+    q = np.array(info.standing_q)
+    assert fresh.state().command_tick == -1  # the standing posture answers no state
+    fresh.apply_command(q, answers=7)
+    fresh.step_control()
+    assert fresh.state().command_tick == 7
+    with pytest.raises(ValueError):
+        fresh.apply_command(q[:-1], answers=9)  # refused: the targets in force stay those of 7
+    assert fresh.state().command_tick == 7
+    fresh.apply_command(q)  # targets that answer no state (a safe hold's)
+    assert fresh.state().command_tick == -1
+    fresh.apply_command(q, answers=3)
+    fresh.reset()
+    assert fresh.state().command_tick == -1
+
+
 def test_targets_within_the_tolerance_are_clipped_onto_the_limit(fresh: Simulator):
     info = fresh.model_info()
     q = np.array(info.standing_q)

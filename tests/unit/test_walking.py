@@ -359,6 +359,23 @@ def test_the_hold_fades_out_while_states_are_skipped(description, standing):
         np.testing.assert_allclose(T, free.hand_targets()[side], atol=1e-9)
 
 
+def test_the_hold_fades_out_while_the_commands_act_late(description, standing):
+    # Every state given, but the command in force answers a state 3 ticks back (command_lag 3):
+    # the measured sway is older than the targets it would correct, so the hold fades out as for
+    # skipped states.
+    cfg = WalkCfg(hold_hands_gain=1.0, hold_fade=0.1)
+    held, free = make(description, standing, cfg), make(description, standing, cfg)
+    for wc in (held, free):
+        _walk_with_measured(wc, 1.0)
+    for _ in range(round(0.2 / cfg.dt)):
+        held.step(WalkCommand(V_WALK), None, _ik_state(held, dp=(0.01, 0.0, 0.0), pitch=0.02), command_lag=3)
+        free.step(WalkCommand(V_WALK), None, _ik_state(free))
+        held.do_pending_work()
+        free.do_pending_work()
+    for side, T in held.hand_targets().items():
+        np.testing.assert_allclose(T, free.hand_targets()[side], atol=1e-9)
+
+
 def test_without_the_hold_the_measured_state_changes_nothing(description, standing):
     cfg = WalkCfg(hold_hands_gain=0.0)
     a, b = make(description, standing, cfg), make(description, standing, cfg)
