@@ -201,13 +201,31 @@ def run_name(profile: str, mode: str) -> str:
     return mode if profile == "paper" else f"{profile}-{mode}"
 
 
+def release_stop(client: RigClient, log, name: str) -> tuple[str, ...]:
+    """Start a run without the last run's safety stop: a stop still latched (a fall after the last
+    run's end latches "fallen"; the scene has been reset since) is released, with a warning that
+    names its causes; returns them (empty if none was engaged). Raises RuntimeError if the stop
+    stays engaged (its cause holds in the new scene)."""
+    state = client.estop_state()
+    if not state.engaged:
+        return ()
+    causes = tuple(str(c) for c in state.causes)
+    log.warning("%s: the controller's safety stop was still engaged (%s) from before the reset; "
+                "releasing it for this run", name, ", ".join(causes) or "no cause given")
+    if client.estop(False).engaged:
+        raise RuntimeError(f"{name}: the safety stop stays engaged after its release ({', '.join(causes)})")
+    return causes
+
+
 def run_one(client: RigClient, zenoh_args: list[str], profile: Profile, mode: str, out: Path, log,
             foxglove: bool = False) -> RunResult:
     """Record one run of `profile` under the follower `mode` from tick 0 (in the Foxglove form
     with `foxglove`); returns it with its report.
 
     The simulation is paused before the reset and resumed by the leader's first target: the leader
-    is in lockstep from tick 0 on, and the recorder, started before the reset, has every tick.
+    is in lockstep from tick 0 on, and the recorder, started before the reset, has every tick. A
+    safety stop latched before the reset (`release_stop`) is released: otherwise the robot of the
+    run after one that fell stands stopped while the leader pulls it over.
     """
     name = run_name(profile.name, mode)
     mcap = out / f"{name}.mcap"
@@ -222,6 +240,7 @@ def run_one(client: RigClient, zenoh_args: list[str], profile: Profile, mode: st
             raise RuntimeError("the simulator refused the reset")
         # every state from before the reset is delivered once this one is: the leader sees tick 0 first
         client.wait_state(timeout=10.0, predicate=lambda s: s.tick == 0)
+        release_stop(client, log, name)
         log.info("%s, %s follower: leading (%.1f s of simulation time), recording into %s",
                  profile.name, LABELS[mode], profile.duration, mcap)
         show, tty = _progress_printer(LABELS[mode], profile.name)

@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import logging
+
 import pytest
 
-from tools.experiment import comparison_table, profile_names
+from protocol.messages import EstopReply
+from protocol.vocabulary import StopCause
+from tools.experiment import comparison_table, profile_names, release_stop
 
 
 def test_profiles_come_after_the_papers_each_once_and_unknown_ones_are_refused():
@@ -57,3 +61,32 @@ def test_the_profile_flags_shape_the_added_profiles_and_leave_the_papers_task_al
     with pytest.raises(ValueError, match="^--radius -1: out of range"):
         experiment.from_flags(experiment.ProfileOpts(), parser.parse_args(["paper", "--radius", "-1"]),
                               experiment.PROFILE_FLAGS)
+
+
+class _StopClient:
+    """A controller's `controller/estop` as `release_stop` sees it through the RigClient."""
+
+    def __init__(self, engaged: bool, causes=(), sticks: bool = False) -> None:
+        self.engaged, self.causes, self.sticks, self.released = engaged, causes, sticks, 0
+
+    def estop_state(self):
+        return EstopReply(t=0.0, engaged=self.engaged, causes=self.causes)
+
+    def estop(self, engaged: bool):
+        assert engaged is False
+        self.released += 1
+        self.engaged = self.sticks
+        return self.estop_state()
+
+
+def test_a_stop_latched_before_the_reset_is_released_with_a_warning_that_names_it(caplog):
+    log = logging.getLogger("experiment-test")
+    client = _StopClient(True, (StopCause.FALLEN,))
+    with caplog.at_level(logging.WARNING, logger="experiment-test"):
+        assert release_stop(client, log, "circle-passive") == ("fallen",)
+    assert client.released == 1 and not client.engaged
+    assert "circle-passive" in caplog.text and "fallen" in caplog.text
+    idle = _StopClient(False)
+    assert release_stop(idle, log, "paper") == () and idle.released == 0
+    with pytest.raises(RuntimeError, match="stays engaged"):
+        release_stop(_StopClient(True, (StopCause.FALLEN,), sticks=True), log, "circle-passive")
