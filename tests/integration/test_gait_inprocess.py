@@ -111,12 +111,14 @@ def paper_fast_passive(sim):
     return closed_loop(sim, "passive", PAPER_FAST)
 
 
-@pytest.mark.parametrize("distance", [1.45, 1.5, 1.55])
+@pytest.mark.parametrize("distance", [1.45, 1.5, 1.55, 1.6])
 def test_the_papers_reversal_at_0_35_m_s_is_followed_upright(sim, distance):
     # Where the follower fell with the hands held against the sway at every pace: after the last
     # stop the body walked on 0.5 m while the plan rested and the FSM took the beam's rebound for
-    # a reversal. The hold now fades out above `WalkCfg.hold_pace_max`. (At 1.6 m it still
-    # falls, 1 of 15 runs at 0.3-0.4 m/s over 1.4-1.6 m: issue 12.)
+    # a reversal. The hold fades out above `WalkCfg.hold_pace_max` (1.45-1.55 m then stood), and
+    # the hands render three times the robot's share of the beam (`inertia_factor`; 1.6 m then
+    # stood: at 1 the rebound rang in the force loop). Which brisk run falls still turns on a few
+    # ms of the gait's timing (issue 12): at factor 2 or 4, 4 and 7 of 45 brisk runs fell.
     r = closed_loop(sim, "follower", paper(ProfileOpts(speed=0.35, distance=distance)))
     assert not r["fallen"], f"fell at {r['t'][-1]:.2f} s"
     assert r["tilt"].max() < TILT_MAX
