@@ -43,6 +43,7 @@ from cfg import Flag, add_flags, check, from_flags, num
 from protocol.client import RigClient
 from protocol.keys import CONTROLLER_TELEMETRY, SIM_STATE, check_name
 from protocol.session import ZenohCfg, resolve_zenoh_cfg
+from protocol.vocabulary import StopCause
 from services.processes import cocarry_argv, free_port, interrupt, spawn, wait_port
 from services.runtime import setup_logging
 from tools import report as rp
@@ -202,14 +203,18 @@ def run_name(profile: str, mode: str) -> str:
 
 
 def release_stop(client: RigClient, log, name: str) -> tuple[str, ...]:
-    """Start a run without the last run's safety stop: a stop still latched (a fall after the last
-    run's end latches "fallen"; the scene has been reset since) is released, with a warning that
-    names its causes; returns them (empty if none was engaged). Raises RuntimeError if the stop
-    stays engaged (its cause holds in the new scene)."""
+    """Start a run without the last run's protective stop: a stop still latched by a protective
+    cause (a fall after the last run's end latches "fallen"; the scene has been reset since) is
+    released, with a warning that names its causes; returns them (empty if none was engaged).
+    An operator's emergency stop is not the experiment's to release: RuntimeError, as when the
+    stop stays engaged after its release (its cause holds in the new scene)."""
     state = client.estop_state()
     if not state.engaged:
         return ()
     causes = tuple(str(c) for c in state.causes)
+    if StopCause.OPERATOR in state.causes:
+        raise RuntimeError(f"{name}: the operator's emergency stop is engaged; release it "
+                           "(`cocarry estop --release`) to run the experiment")
     log.warning("%s: the controller's safety stop was still engaged (%s) from before the reset; "
                 "releasing it for this run", name, ", ".join(causes) or "no cause given")
     if client.estop(False).engaged:

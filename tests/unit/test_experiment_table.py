@@ -90,3 +90,7 @@ def test_a_stop_latched_before_the_reset_is_released_with_a_warning_that_names_i
     assert release_stop(idle, log, "paper") == () and idle.released == 0
     with pytest.raises(RuntimeError, match="stays engaged"):
         release_stop(_StopClient(True, (StopCause.FALLEN,), sticks=True), log, "circle-passive")
+    operator = _StopClient(True, (StopCause.OPERATOR, StopCause.FALLEN))
+    with pytest.raises(RuntimeError, match="operator"):
+        release_stop(operator, log, "paper")
+    assert operator.released == 0 and operator.engaged  # the operator's stop is theirs to release
