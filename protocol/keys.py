@@ -27,6 +27,10 @@ ALIVE = "alive"
 
 SERVICES = ("sim", "controller", "ui")
 
+# Rigs whose name starts with this take recordings republished by `cocarry replay` as the
+# secured rig's `replay` role (`services.security`), and no live robot should run on them.
+REPLAY_RIG = "replay"
+
 _NAME_RE = re.compile(r"^[A-Za-z0-9_\-]{1,64}$")
 
 

@@ -108,6 +108,14 @@ class ZenohCfg:
                 and json.loads(conf.get_json("access_control/enabled")) is True
                 and json.loads(conf.get_json("access_control/default_permission")) == "deny")
 
+    def user(self) -> str | None:
+        """The user name the configuration file authenticates as (a role of `cocarry up --secure`);
+        None without a file or a user."""
+        if self.config_file is None:
+            return None
+        user = json.loads(_load(self.config_file).get_json("transport/auth/usrpwd/user"))
+        return user if isinstance(user, str) else None
+
     def to_zenoh(self) -> zenoh.Config:
         conf = _load(self.config_file) if self.config_file is not None else zenoh.Config()
         conf.insert_json5("mode", json.dumps(self.mode))

@@ -22,8 +22,11 @@ asks for liveliness tokens, receives replies) and may engage the e-stop (`contro
   `controller/*`, holds `alive/controller`; both services may query `sim/model`;
 - `ui` puts `leader/hand` and `errors/ui`, queries `sim/*` and `controller/*`, holds `alive/ui`;
 - `leader` (a scripted leader) puts `leader/hand`, queries `sim/*` and `controller/*`;
-- `observer` puts nothing and queries `sim/model`.
-Keys are the suffixes under `cocarry/<rig>/`; the rules hold for every rig on the router.
+- `observer` puts nothing and queries `sim/model`;
+- `replay` (`cocarry replay`) puts every key, but only on rigs named `replay...` (`REPLAY_RIG`):
+  a recording republished onto a live rig would drive its robot.
+Keys are the suffixes under `cocarry/<rig>/`; the rules hold for every rig on the router (the
+replay role's, for the replay rigs).
 """
 
 from __future__ import annotations
@@ -54,6 +57,7 @@ from protocol.keys import (
     CONTROLLER_TELEMETRY,
     ERRORS,
     LEADER_HAND,
+    REPLAY_RIG,
     ROBOT_COMMAND,
     ROOT,
     SIM_MODEL,
@@ -63,6 +67,8 @@ from protocol.keys import (
 DEFAULT_SECURE_ENDPOINT = "tls/127.0.0.1:7447"
 SIM_ANY = "sim/*"
 CONTROLLER_ANY = "controller/*"
+
+REPLAY_ROLE = "replay"  # `cocarry replay`'s role: it may put only on rigs named REPLAY_RIG...
 
 CA_DAYS = 3650
 ROUTER_CERT_DAYS = 825
@@ -80,6 +86,7 @@ class Role:
     query: tuple[str, ...] = ()
     answer: tuple[str, ...] = ()  # declare queryables on, and reply
     token: tuple[str, ...] = ()  # liveliness tokens
+    put_rigs: str = "*"  # the rigs it may put on: a zenoh key chunk (`*`: every rig)
 
 
 ROLES: tuple[Role, ...] = (
@@ -94,6 +101,10 @@ ROLES: tuple[Role, ...] = (
          query=(SIM_ANY, CONTROLLER_ANY)),
     Role("observer", "read only (`cocarry watch`, `cocarry record`, the launcher's readiness check)",
          query=(SIM_MODEL, CONTROLLER_ESTOP)),
+    # A recording holds every service's messages: republished onto a live rig it would drive the
+    # robot as sim and controller at once, so its puts are allowed only on rigs of their own.
+    Role(REPLAY_ROLE, f"republishes a recording (`cocarry replay`) onto rigs named {REPLAY_RIG}*: every key there",
+         put=("**",), query=(SIM_MODEL, CONTROLLER_ESTOP), put_rigs=f"{REPLAY_RIG}$*"),
 )
 ROLE_NAMES = tuple(r.name for r in ROLES)
 
@@ -104,8 +115,8 @@ READ_DELIVER = ("put", "reply", "liveliness_token")  # to a reader
 DISCOVER = ("declare_subscriber", "declare_queryable")
 
 
-def _keys(suffixes: tuple[str, ...]) -> list[str]:
-    return [f"{ROOT}/*/{s}" for s in suffixes]
+def _keys(suffixes: tuple[str, ...], rigs: str = "*") -> list[str]:
+    return [f"{ROOT}/{rigs}/{s}" for s in suffixes]
 
 
 def access_control(roles: tuple[Role, ...] = ROLES) -> dict[str, Any]:
@@ -123,16 +134,16 @@ def access_control(roles: tuple[Role, ...] = ROLES) -> dict[str, Any]:
     policies = []
     for role in roles:
         own: list[dict[str, Any]] = []
-        for what, flows, messages, suffixes in (
-            ("put", ["ingress"], ["put"], role.put),
-            ("query", ["ingress"], ["query"], role.query),
-            ("answer", ["ingress"], ["declare_queryable", "reply"], role.answer),
-            ("asked", ["egress"], ["query"], role.answer),
-            ("token", ["ingress"], ["liveliness_token"], role.token),
+        for what, flows, messages, suffixes, rigs in (
+            ("put", ["ingress"], ["put"], role.put, role.put_rigs),
+            ("query", ["ingress"], ["query"], role.query, "*"),
+            ("answer", ["ingress"], ["declare_queryable", "reply"], role.answer, "*"),
+            ("asked", ["egress"], ["query"], role.answer, "*"),
+            ("token", ["ingress"], ["liveliness_token"], role.token, "*"),
         ):
             if suffixes:
                 own.append({"id": f"{role.name}-{what}", "permission": "allow", "flows": flows,
-                            "messages": messages, "key_exprs": _keys(suffixes)})
+                            "messages": messages, "key_exprs": _keys(suffixes, rigs)})
         rules.extend(own)
         policies.append({"id": role.name, "subjects": [role.name],
                          "rules": ["read-declare", "read-deliver", "discover", *(r["id"] for r in own)]})

@@ -36,11 +36,12 @@ from mcap.writer import MCAP0_MAGIC, CompressionType, Writer
 from cfg import Flag, add_flags, check, flag, from_flags, integer, num
 from protocol.client import QueryFailed, RigClient
 from protocol.codec import PROTOCOL_VERSION, ProtocolError, decode
-from protocol.keys import ALIVE, DEFAULT_RIG, RigKeys, split_key
+from protocol.keys import ALIVE, DEFAULT_RIG, REPLAY_RIG, RigKeys, split_key
 from protocol.messages import message_class_for
 from protocol.schemas import json_schema
 from protocol.session import add_zenoh_args, close_session, open_session, zenoh_cfg_from_args
 from services.runtime import Inbox, stop_on_signals
+from services.security import REPLAY_ROLE
 
 if TYPE_CHECKING:  # tools.foxglove builds on this module: imported where the Foxglove form is written
     from tools.foxglove import FoxgloveSink
@@ -400,6 +401,22 @@ def _retarget(key: str, rig: str) -> str | None:
     return None if parts is None else RigKeys(rig).key(parts[1])
 
 
+def replay_rig(asked: str | None, recorded: str, user: str | None) -> str:
+    """The rig a replay publishes onto: `--rig`, else the one it was recorded on. As the secured
+    rig's `replay` role (`services.security`), only a rig named `replay...`, `replay` by default:
+    the router drops that role's puts on any other rig, where they would drive a live robot.
+    ValueError naming `--rig` otherwise."""
+    if user == REPLAY_ROLE:
+        rig = asked or REPLAY_RIG
+        if not rig.startswith(REPLAY_RIG):
+            raise ValueError(f"--rig {rig}: the {REPLAY_ROLE!r} role may publish only onto rigs whose name starts "
+                             f"with {REPLAY_RIG!r} (e.g. --rig {REPLAY_RIG}); the router drops its puts elsewhere")
+    else:
+        rig = asked or recorded
+    RigKeys(rig)
+    return rig
+
+
 def run_replay(args: argparse.Namespace) -> int:
     cfg = from_flags(ReplayCfg(), args, REPLAY_FLAGS)
     if not args.recording.is_file():
@@ -410,9 +427,9 @@ def run_replay(args: argparse.Namespace) -> int:
     recorded = split_key(messages[0].key)
     if recorded is None:
         raise ValueError(f"{args.recording}: {messages[0].key!r} is not a cocarry key")
-    rig = args.rig or recorded[0]
-    RigKeys(rig)
-    session = open_session(zenoh_cfg_from_args(args))
+    zcfg = zenoh_cfg_from_args(args)
+    rig = replay_rig(args.rig, recorded[0], zcfg.user())
+    session = open_session(zcfg)
     try:
         client = RigClient(rig, session=session)
         try:

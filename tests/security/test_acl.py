@@ -5,7 +5,8 @@ material from `services.security.ensure`.
 The policy is written out here from issue 13, independently of `services.security.ROLES`:
 only `sim` publishes `sim/state` and answers `sim/*`; only `controller` publishes
 `robot/command` and answers `controller/*`; `ui` and `leader` put `leader/hand` and may query
-the simulator and the controller; `observer` puts nothing; every role may engage the e-stop
+the simulator and the controller; `observer` puts nothing; `replay` (`cocarry replay`) puts
+every key, but only on rigs named `replay...`; every role may engage the e-stop
 (`controller/estop`) and read `sim/model`.
 
 A refused message is dropped by the router, so "refused" is seen as an absence. Each absence is
@@ -19,6 +20,7 @@ every rig), so that nothing one test sent is seen by another.
 from __future__ import annotations
 
 import itertools
+import subprocess
 import threading
 from collections.abc import Iterator
 from pathlib import Path
@@ -26,17 +28,20 @@ from pathlib import Path
 import pytest
 import zenoh
 
+from protocol.codec import encode
 from protocol.keys import RigKeys
 from protocol.session import Unreachable, ZenohCfg, open_session
 from services import security
 from tests.conftest import cocarry, free_port, stop, wait_port
+from tests.integration.test_record import state
+from tools.record import McapSink
 
 _rigs = itertools.count()
 
 
 def fresh_keys() -> RigKeys:
     return RigKeys(f"acl{next(_rigs)}")
-ROLES = ("sim", "controller", "ui", "leader", "observer")
+ROLES = ("sim", "controller", "ui", "leader", "observer", "replay")
 PUT_KEYS = ("sim/state", "robot/command", "leader/hand", "controller/telemetry", "errors/sim",
             "errors/controller", "errors/ui")
 SIM_QUERIES = ("sim/model", "sim/reset", "sim/pause")
@@ -48,6 +53,7 @@ MAY_PUT = {
     "ui": {"leader/hand", "errors/ui"},
     "leader": {"leader/hand"},
     "observer": set(),
+    "replay": set(),  # on these tests' rigs: only on rigs named replay... (below)
 }
 MAY_QUERY = {
     "sim": {"sim/model", "controller/estop"},
@@ -55,6 +61,7 @@ MAY_QUERY = {
     "ui": set(SIM_QUERIES) | set(CONTROLLER_QUERIES),
     "leader": set(SIM_QUERIES) | set(CONTROLLER_QUERIES),
     "observer": {"sim/model", "controller/estop"},
+    "replay": {"sim/model", "controller/estop"},
 }
 MAY_TOKEN = {"sim": "alive/sim", "controller": "alive/controller", "ui": "alive/ui"}
 
@@ -211,6 +218,48 @@ def test_a_liveliness_token_is_refused_but_for_the_service_it_names(rig: Rig, pa
             if r.ok}
     assert (keys.alive(service) in seen) == (MAY_TOKEN.get(role) == f"alive/{service}")
     token.undeclare()
+
+
+@pytest.mark.parametrize(("target", "allowed"), [("replay", True), ("replay-7", True), ("default", False),
+                                                 ("xreplay", False)])
+def test_the_replay_role_puts_every_key_on_replay_rigs_only(rig: Rig, parties, target: str, allowed: bool) -> None:
+    actors, sim_rx, _ = parties
+    keys = RigKeys(target)
+    for suffix in PUT_KEYS:
+        pub = actors["replay"].declare_publisher(keys.key(suffix))
+        for _ in range(3):
+            pub.put(b"x")
+            marker(actors["replay"], keys, "sim")
+        pub.undeclare()
+    assert {s: sim_rx.count("put", keys.key(s)) for s in PUT_KEYS} == {s: 3 if allowed else 0 for s in PUT_KEYS}
+
+
+def test_cocarry_replay_with_the_replay_role_republishes_onto_a_replay_rig_and_refuses_another(
+        rig: Rig, parties, tmp_path: Path) -> None:
+    """`cocarry replay` as the `replay` role: onto rig `replay` by default (a recording of rig
+    `default`), every message through the router; `--rig default` refused before it publishes."""
+    _, sim_rx, _ = parties
+    n = 20
+    out = tmp_path / "rec.mcap"
+    with out.open("wb") as f:
+        sink = McapSink(f, "default")
+        for k in range(1, n + 1):
+            sink.write(RigKeys("default").sim_state, encode(state(k)), k * 10_000_000)
+        sink.close()
+    role = str(rig.dir.role_config("replay"))
+    replayed = RigKeys("replay").sim_state
+    before = sim_rx.count("put", replayed), sim_rx.count("put", RigKeys("default").sim_state)
+    rp = cocarry("replay", str(out), "--zenoh-config", role, "--connect", rig.endpoint, "--speed", "10",
+                 stderr=subprocess.PIPE)
+    assert rp.wait(timeout=60) == 0, rp.stderr.read().decode()
+    marker(parties[0]["replay"], RigKeys("replay"), "sim")
+    assert sim_rx.count("put", replayed) - before[0] == n
+    refused = cocarry("replay", str(out), "--zenoh-config", role, "--connect", rig.endpoint, "--rig", "default",
+                      stderr=subprocess.PIPE)
+    assert refused.wait(timeout=60) == 2
+    assert "--rig default: the 'replay' role may publish only onto rigs whose name starts with 'replay'" in (
+        refused.stderr.read().decode())
+    assert sim_rx.count("put", RigKeys("default").sim_state) == before[1]
 
 
 def _client(rig: Rig, name: str, **overrides: object) -> ZenohCfg:

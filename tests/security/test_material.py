@@ -14,7 +14,7 @@ from cryptography import x509
 
 from services import security
 
-ROLES = ("sim", "controller", "ui", "leader", "observer")
+ROLES = ("sim", "controller", "ui", "leader", "observer", "replay")
 
 
 def files(d: security.SecureDir) -> dict[str, bytes]:
