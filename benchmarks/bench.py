@@ -365,30 +365,58 @@ def bench_closed_loop() -> dict:
     return results
 
 
-def realtime_gaps(seconds: float, busy: bool) -> dict:
-    """`cocarry up --headless` in real time with a leader swinging the beam 1 m forward and back
-    (peak 0.16 m/s, so the robot starts, walks, replans and stops), optionally beside a busy
-    core (a pure-Python loop in another process): how often the simulator's 50 ms command
-    watchdog fires (each firing is an `errors/sim` report on robot/command), and the robot's fall."""
-    import math
+REALTIME_LOADS = ("idle", "busy", "browser")
 
+
+def realtime_gaps(seconds: float, load: str) -> dict:
+    """`cocarry up` in real time with a leader swinging the beam 1 m forward and back (peak
+    0.16 m/s, so the robot starts, walks, replans and stops), beside `load`: nothing (`idle`),
+    a busy core (`busy`: a pure-Python loop in another process), or headless Chromium rendering
+    the rig's web UI for the whole run (`browser`: the UI started by `cocarry up`, the page
+    only watched, the leader still the script). How often the simulator's 50 ms command watchdog
+    fires (each firing is an `errors/sim` report on robot/command), and the robot's fall."""
     from protocol.client import RigClient
     from protocol.session import ZenohCfg
 
-    port = free_port()
+    if load not in REALTIME_LOADS:
+        raise ValueError(f"load {load!r}: one of {', '.join(REALTIME_LOADS)}")
+    port, ui_port = free_port(), free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
-    rig = f"benchrt{os.getpid()}{int(busy)}"
-    spinner = spawn([sys.executable, "-c", "while True: pass"]) if busy else None
-    up = spawn(cocarry_argv("up", "--headless", "--rig", rig, "--listen", endpoint, "--no-restart"),
-               cwd=REPO, quiet=True)
+    rig = f"benchrt{os.getpid()}{REALTIME_LOADS.index(load)}"
+    spinner = spawn([sys.executable, "-c", "while True: pass"]) if load == "busy" else None
+    ui = ["--ui-port", str(ui_port)] if load == "browser" else ["--headless"]
+    up = spawn(cocarry_argv("up", *ui, "--rig", rig, "--listen", endpoint, "--no-restart"), cwd=REPO, quiet=True)
     gaps: list[float] = []
     fallen = [False]
+    done = threading.Event()
+    page_up = threading.Event()
+    page_error: list[BaseException] = []
+
+    def watch_page() -> None:  # the page renders the scene until the run is over
+        from benchmarks.browser import open_page, wait_for_scene
+
+        try:
+            with open_page(f"http://127.0.0.1:{ui_port}", width=1280, height=800) as page:
+                wait_for_scene(page)
+                page_up.set()
+                while not done.wait(0.5):
+                    page.wait_for_timeout(1)  # let Playwright's loop breathe; the page renders on its own
+        except BaseException as exc:  # noqa: BLE001 - reported by the run
+            page_error.append(exc)
+            page_up.set()
+
+    browser = threading.Thread(target=watch_page, daemon=True) if load == "browser" else None
     try:
         wait_port(port, timeout=30)
         client = RigClient(rig, ZenohCfg(connect=(endpoint,)))
         try:
-            client.wait_alive(["sim", "controller"], timeout=180)
+            client.wait_alive(["sim", "controller", *(["ui"] if browser else [])], timeout=180)
             client.wait_telemetry(timeout=60)
+            if browser is not None:
+                browser.start()
+                page_up.wait(timeout=180)
+                if page_error:
+                    raise RuntimeError(f"the browser did not show the UI: {page_error[0]}")
             x0, y0, z0 = client.model().leader_handle_pos
             t_start = time.monotonic()
 
@@ -407,6 +435,9 @@ def realtime_gaps(seconds: float, busy: bool) -> dict:
         finally:
             client.close()
     finally:
+        done.set()
+        if browser is not None and browser.is_alive():
+            browser.join(timeout=30)
         interrupt(up, timeout=30)
         if spinner is not None:
             spinner.kill()
@@ -415,12 +446,17 @@ def realtime_gaps(seconds: float, busy: bool) -> dict:
 
 
 def bench_realtime(seconds: float = 60.0) -> dict:
-    """Command gaps over 50 ms per minute of a real-time rig walking, beside a busy core and
-    (the baseline, in the same run) without it."""
-    busy = realtime_gaps(seconds, busy=True)
-    idle = realtime_gaps(seconds, busy=False)
+    """Command gaps over 50 ms per minute of a real-time rig walking, beside a busy core, beside
+    headless Chromium rendering the UI (where /usr/bin/chromium is installed; None otherwise) and
+    (the baseline, in the same run) alone."""
+    from benchmarks.browser import CHROMIUM
+
+    busy = realtime_gaps(seconds, "busy")
+    browser = realtime_gaps(seconds, "browser") if Path(CHROMIUM).exists() else None
+    idle = realtime_gaps(seconds, "idle")
     return {"command_gaps_per_min": busy["gaps_per_min"], "command_gaps_per_min_idle": idle["gaps_per_min"],
-            "realtime_fallen": busy["fallen"] or idle["fallen"]}
+            "command_gaps_per_min_browser": None if browser is None else browser["gaps_per_min"],
+            "realtime_fallen": busy["fallen"] or idle["fallen"] or bool(browser and browser["fallen"])}
 
 
 def bench_ui() -> dict:
