@@ -38,6 +38,10 @@ BEAM_HEADING_MAX = 15.0  # [deg] the issue's bound on the beam's yaw off the bod
 DISTANCE_TOL = 0.3  # [m] the bound on the robot-leader distance off its start
 F_GOAL = 60.0  # [N] the goal for the peak leader force
 SETTLE = 4.0  # [s] after the profile's end, for the robot to come to rest
+# The circle's robot is watched longer at rest: it once stepped in place on the walk's small
+# corrections for 13 s after the leader stopped, and fell (at 100.9 s of this 89.8 s profile).
+SETTLE_OF = {"circle": 16.0}  # [s]
+STOOD = 4.0  # [s] at the end of that rest without a step
 
 
 def yaw_of(q) -> float:
@@ -50,7 +54,7 @@ def off(a: float, b: float) -> float:
     return abs(math.degrees((a - b + math.pi) % (2 * math.pi) - math.pi))
 
 
-def lead(sim: Simulator, profile) -> dict:
+def lead(sim: Simulator, profile, settle: float = SETTLE) -> dict:
     sim.reset()
     info = sim.model_info()
     state = sim.state()
@@ -80,12 +84,13 @@ def lead(sim: Simulator, profile) -> dict:
             fsm=tel.plane_fsm,
             vy=tel.walk_vy,
             wz=tel.walk_wz,
+            walking=tel.walking,
         ))
 
-    last = closed_loop(sim, cc, profile, round((profile.duration + SETTLE) / info.dt_control), row, stop_on_fall=True)
+    last = closed_loop(sim, cc, profile, round((profile.duration + settle) / info.dt_control), row, stop_on_fall=True)
     if last.fallen:  # the state it fell in, answered by no tick
         row(last, cc.step(last))
-    return dict(rows=rows, cfg=cc.cfg, duration=profile.duration + SETTLE, dt=info.dt_control)
+    return dict(rows=rows, cfg=cc.cfg, duration=profile.duration + settle, dt=info.dt_control)
 
 
 @pytest.fixture(scope="module")
@@ -103,7 +108,7 @@ def runs(sim):
 
 def run_of(runs, sim, name):
     if name not in runs:
-        runs[name] = lead(sim, PROFILES[name]())
+        runs[name] = lead(sim, PROFILES[name](), SETTLE_OF.get(name, SETTLE))
     return runs[name]
 
 
@@ -153,6 +158,14 @@ def test_the_beam_stays_in_front_and_the_footprints_turn_with_the_body(runs, sim
     f = figures(name, r)
     assert f["beam_off"] < BEAM_HEADING_MAX
     assert f["support_off"] < BEAM_HEADING_MAX
+
+
+def test_after_the_circle_the_robot_stops_walking_and_stands(runs, sim):
+    r = run_of(runs, sim, "circle")
+    rows = r["rows"]
+    assert not rows[-1]["fallen"]
+    assert rows[-1]["t"] == pytest.approx(r["duration"], abs=2 * r["dt"])
+    assert not any(x["walking"] for x in rows if x["t"] >= r["duration"] - STOOD)
 
 
 def test_the_corner_is_turned_by_stepping(runs, sim):
