@@ -112,12 +112,6 @@ class CouplingCfg:
     # Reach error (x - x_trunk - nominal) below this gives no walk correction: 0.05 m of reach is
     # the admittance's answer (F = k·dx) to a 2 N residual at k = 40 N/m.
     reach_deadband: float = num(0.05, ge=0.0, le=0.2, unit="m", live=True)
-    # A body whose walk is zero (closing or stood) while every FSM is in 0 steps again only for a
-    # reach error beyond reach_deadband + restart_band (yaw: yaw_deadband + restart_band /
-    # yaw_arm): the body's own last steps and the drift of the real body off the command's
-    # integral kept a body that had followed a circle stepping in place on 0.02 m/s blips for
-    # 13 s after its partner stopped, until it fell. 0 turns it off.
-    restart_band: float = num(0.03, ge=0.0, le=0.2, unit="m", live=True)
     # The walk command leads the hands by walk_lead·V [m] while moving, so that the walker, which
     # trails its command integral, keeps the hands near mid-reach.
     walk_lead: float = num(0.6, ge=0.0, le=3.0, unit="s", live=True)
@@ -591,8 +585,7 @@ class CarryController:
             c = cfg.carry
             V_walk = self._V_walk(law.fsm, law.V, v_along, self._v_hands(law))
             err = law.x - self._s_walk - (self.reach.nominal - c.walk_lead * V_walk)
-            idle = self._vx == 0.0 and law.fsm in (None, FsmState.ZERO)
-            dz = math.copysign(max(abs(err) - (c.reach_deadband + (c.restart_band if idle else 0.0)), 0.0), err)
+            dz = math.copysign(max(abs(err) - c.reach_deadband, 0.0), err)
             vx = walk_velocity(V_walk, self.reach.nominal + dz, 0.0, self.reach, cfg.walk.k_c, cfg.walk.v_max)
             target = self._reach_push(vx, law.x - s_body)
             if abs(target) < c.v_walk_min or stop.engaged:  # stopped: stand, whatever the forces
@@ -768,12 +761,8 @@ class CarryController:
             V_world = V_world + self._V_walk(cr.fsm, cr.V, cr.v_object, self._v_hands(cr)) * n_ax
         R = R_z2(self._theta)
         hands = law.x_world[:2]
-        idle = (not np.any(self._v_h) and self._wz == 0.0
-                and all(f in (None, FsmState.ZERO) for f in (law.fsm, None if law.cross is None else law.cross.fsm,
-                                                             yaw.fsm)))
-        extra = c.restart_band if idle else 0.0
         err_h = R.T @ (hands - self._p_walk + c.walk_lead * V_world) - self._reach_h0
-        dz = np.sign(err_h) * np.maximum(np.abs(err_h) - (c.reach_deadband + extra), 0.0)
+        dz = np.sign(err_h) * np.maximum(np.abs(err_h) - c.reach_deadband, 0.0)
         target = R.T @ V_world + w.k_c * dz
         target[0] = float(np.clip(target[0], -w.v_max, w.v_max))
         target[1] = float(np.clip(target[1], -w.vy_max, w.vy_max))
@@ -782,7 +771,7 @@ class CarryController:
         # The measured twist counts as a turn the plan has still to make: the plan turns the
         # footsteps to where the real body faces, so that the IK's world stays the real one.
         e_psi = yaw.x - self._theta_walk + twist
-        dz_psi = math.copysign(max(abs(e_psi) - (c.yaw_deadband + extra / arm), 0.0), e_psi)
+        dz_psi = math.copysign(max(abs(e_psi) - c.yaw_deadband, 0.0), e_psi)
         wz_plan = self._V_walk(yaw.fsm, yaw.V, yaw.v_object, scale=arm)
         wz_target = min(max(wz_plan + w.k_c * dz_psi, -w.wz_max), w.wz_max)
         v_min, wz_min = c.v_walk_min, c.v_walk_min / arm
