@@ -52,6 +52,10 @@ RATE = 10_000  # [Hz] bad inputs per second, every key and queryable together
 QUIET = 4.0  # [s] led without a flood first, for the real-time figure to compare with
 WALK = 0.6  # [m] the leader's move in lockstep: the robot walks
 REACH = 0.1  # [m] and in real time: within the arms' reach
+# [s] of simulated time the leader holds still after its move: it must still be leading when the
+# flood ends, and lockstep runs several times faster than real time (at 30 s a quiet machine's
+# lockstep finished the whole profile, 4 + 10 s of wall time, before the check that it still runs)
+LEAD_HOLD_END = 600.0
 HELD = re.compile(r"\(and (\d+) more refused on this key")
 
 GARBAGE = [  # payloads for the subscribed keys: any of these must be refused
@@ -187,7 +191,7 @@ def flood(lockstep: bool, distance: float, speed: float) -> Run:
             client.on_telemetry(watch.on_telemetry)
             sub = client.session.declare_subscriber(client.keys.errors("*"), watch.on_report)
             lead = cocarry("lead", "minjerk", "--rig", RIG, "--connect", endpoint, "--distance", str(distance),
-                           "--speed", str(speed), "--hold-start", "1", "--hold-end", "30", "--quiet",
+                           "--speed", str(speed), "--hold-start", "1", "--hold-end", str(LEAD_HOLD_END), "--quiet",
                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
             first = client.wait_state(timeout=60, predicate=lambda s: s.leader_active)
             time.sleep(QUIET)  # led without a flood: the speed to compare with
