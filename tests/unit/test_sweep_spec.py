@@ -168,6 +168,14 @@ def test_the_example_spec_tunes_the_follower_against_the_passive_one():
     assert spec.objective == "effort_ratio_to_passive"
 
 
+def test_the_circle_spec_walks_nine_paces_of_the_2_m_circle_with_a_rest_after_it():
+    spec = load_spec(Path(__file__).resolve().parents[2] / "examples" / "sweep_circle.yaml")
+    trials = spec.trials()
+    assert [t.settings["lead.speed"] for t in trials] == pytest.approx([0.11 + 0.01 * i for i in range(9)])
+    assert all(t.settings["profile"] == "circle" and t.settings["mode"] == "follower" for t in trials)
+    assert all(t.settings["lead.hold_end"] == 19.0 for t in trials)
+
+
 def test_an_optuna_search_runs_its_baseline_for_every_task_before_the_trials_it_asks_for():
     spec = parse_spec({"search": "optuna", "trials": 20, "seed": 2, "fixed": {"mode": "follower"},
                        "params": {"k_xy": {"low": 20, "high": 80}, "profile": ["paper", "hit"],
