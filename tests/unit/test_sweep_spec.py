@@ -176,6 +176,15 @@ def test_the_circle_spec_walks_nine_paces_of_the_2_m_circle_with_a_rest_after_it
     assert all(t.settings["lead.hold_end"] == 19.0 for t in trials)
 
 
+def test_the_brisk_spec_runs_45_reversals_under_both_followers():
+    spec = load_spec(Path(__file__).resolve().parents[2] / "examples" / "sweep_brisk.yaml")
+    trials = spec.trials()
+    tasks = {(t.settings["lead.speed"], t.settings["lead.distance"], t.settings["lead.hold_start"]) for t in trials}
+    assert len(tasks) == 45 and len(trials) == 90
+    assert sorted(t.settings["mode"] for t in trials) == ["follower"] * 45 + ["passive"] * 45
+    assert all(t.settings["profile"] == "paper" for t in trials)
+
+
 def test_an_optuna_search_runs_its_baseline_for_every_task_before_the_trials_it_asks_for():
     spec = parse_spec({"search": "optuna", "trials": 20, "seed": 2, "fixed": {"mode": "follower"},
                        "params": {"k_xy": {"low": 20, "high": 80}, "profile": ["paper", "hit"],
