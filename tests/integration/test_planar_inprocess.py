@@ -108,8 +108,18 @@ def runs(sim):
 
 
 def run_of(runs, sim, name):
+    """The run of profile `name` with SETTLE s after it; the circle's is the first part of one
+    run with CIRCLE_REST s after it (`circle-rest`), stepped once for both."""
     if name not in runs:
-        runs[name] = lead(sim, PROFILES[name]())
+        profile = PROFILES[name.removesuffix("-rest")]()
+        if name.startswith("circle"):
+            full = lead(sim, profile, CIRCLE_REST)
+            end = profile.duration + SETTLE
+            runs["circle-rest"] = full
+            runs["circle"] = dict(full, rows=[x for x in full["rows"] if x["t"] <= end + full["dt"] / 2],
+                                  duration=end)
+        else:
+            runs[name] = lead(sim, profile)
     return runs[name]
 
 
@@ -165,8 +175,8 @@ def test_the_beam_stays_in_front_and_the_footprints_turn_with_the_body(runs, sim
 # stood it still after this circle, but it fell at 0.16 and 0.18 m/s where it had stood before
 # (and the circle at 0.12 and 0.14 m/s falls mid-way either way): not landed.
 @pytest.mark.xfail(strict=True, reason="after the circle the body steps in place until it falls (issue 14)")
-def test_after_the_circle_the_robot_stops_walking_and_stands(sim):
-    r = lead(sim, circle(), CIRCLE_REST)
+def test_after_the_circle_the_robot_stops_walking_and_stands(runs, sim):
+    r = run_of(runs, sim, "circle-rest")
     rows = r["rows"]
     assert not rows[-1]["fallen"]
     assert rows[-1]["t"] == pytest.approx(r["duration"], abs=2 * r["dt"])
