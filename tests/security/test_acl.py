@@ -22,6 +22,7 @@ from __future__ import annotations
 import itertools
 import subprocess
 import threading
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -252,6 +253,10 @@ def test_cocarry_replay_with_the_replay_role_republishes_onto_a_replay_rig_and_r
     rp = cocarry("replay", str(out), "--zenoh-config", role, "--connect", rig.endpoint, "--speed", "10",
                  stderr=subprocess.PIPE)
     assert rp.wait(timeout=60) == 0, rp.stderr.read().decode()
+    # the replay's own session is closed: wait for its puts (the marker orders one session's only)
+    deadline = time.monotonic() + REPLY_TIMEOUT
+    while sim_rx.count("put", replayed) - before[0] < n and time.monotonic() < deadline:
+        time.sleep(0.05)
     marker(parties[0]["replay"], RigKeys("replay"), "sim")
     assert sim_rx.count("put", replayed) - before[0] == n
     refused = cocarry("replay", str(out), "--zenoh-config", role, "--connect", rig.endpoint, "--rig", "default",
