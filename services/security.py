@@ -23,8 +23,8 @@ asks for liveliness tokens, receives replies) and may engage the e-stop (`contro
 - `ui` puts `leader/hand` and `errors/ui`, queries `sim/*` and `controller/*`, holds `alive/ui`;
 - `leader` (a scripted leader) puts `leader/hand`, queries `sim/*` and `controller/*`;
 - `observer` puts nothing and queries `sim/model`;
-- `replay` (`cocarry replay`) puts every key, but only on rigs named `replay...` (`REPLAY_RIG`):
-  a recording republished onto a live rig would drive its robot.
+- `replay` (`cocarry replay`) puts every key and answers `sim/model`, but only on rigs named
+  `replay...` (`REPLAY_RIG`): a recording republished onto a live rig would drive its robot.
 Keys are the suffixes under `cocarry/<rig>/`; the rules hold for every rig on the router (the
 replay role's, for the replay rigs).
 """
@@ -86,7 +86,7 @@ class Role:
     query: tuple[str, ...] = ()
     answer: tuple[str, ...] = ()  # declare queryables on, and reply
     token: tuple[str, ...] = ()  # liveliness tokens
-    put_rigs: str = "*"  # the rigs it may put on: a zenoh key chunk (`*`: every rig)
+    own_rigs: str = "*"  # the rigs it may put and answer on: a zenoh key chunk (`*`: every rig)
 
 
 ROLES: tuple[Role, ...] = (
@@ -102,9 +102,11 @@ ROLES: tuple[Role, ...] = (
     Role("observer", "read only (`cocarry watch`, `cocarry record`, the launcher's readiness check)",
          query=(SIM_MODEL, CONTROLLER_ESTOP)),
     # A recording holds every service's messages: republished onto a live rig it would drive the
-    # robot as sim and controller at once, so its puts are allowed only on rigs of their own.
-    Role(REPLAY_ROLE, f"republishes a recording (`cocarry replay`) onto rigs named {REPLAY_RIG}*: every key there",
-         put=("**",), query=(SIM_MODEL, CONTROLLER_ESTOP), put_rigs=f"{REPLAY_RIG}$*"),
+    # robot as sim and controller at once, so its puts are allowed only on rigs of their own; there
+    # it answers `sim/model` from the recording, for a web UI to draw the robot.
+    Role(REPLAY_ROLE, f"republishes a recording (`cocarry replay`) onto rigs named {REPLAY_RIG}*: every key "
+         "there, and answers their sim/model",
+         put=("**",), query=(SIM_MODEL, CONTROLLER_ESTOP), answer=(SIM_MODEL,), own_rigs=f"{REPLAY_RIG}$*"),
 )
 ROLE_NAMES = tuple(r.name for r in ROLES)
 
@@ -135,10 +137,10 @@ def access_control(roles: tuple[Role, ...] = ROLES) -> dict[str, Any]:
     for role in roles:
         own: list[dict[str, Any]] = []
         for what, flows, messages, suffixes, rigs in (
-            ("put", ["ingress"], ["put"], role.put, role.put_rigs),
+            ("put", ["ingress"], ["put"], role.put, role.own_rigs),
             ("query", ["ingress"], ["query"], role.query, "*"),
-            ("answer", ["ingress"], ["declare_queryable", "reply"], role.answer, "*"),
-            ("asked", ["egress"], ["query"], role.answer, "*"),
+            ("answer", ["ingress"], ["declare_queryable", "reply"], role.answer, role.own_rigs),
+            ("asked", ["egress"], ["query"], role.answer, role.own_rigs),
             ("token", ["ingress"], ["liveliness_token"], role.token, "*"),
         ):
             if suffixes:

@@ -10,8 +10,13 @@ the form Foxglove opens instead (JSON, FrameTransforms, log time = simulation ti
 
 The zenoh callback only enqueues the raw sample; the writer loop writes. Chunks are small and
 flushed every `--flush-interval` seconds, so a recorder killed with SIGKILL leaves a file that
-`read_messages` reads up to its last complete chunk. Queries and their replies (sim/model,
-controller/mode, ...) are not puts and are not recorded; neither are liveliness tokens.
+`read_messages` reads up to its last complete chunk. Queries and their replies are not puts and
+are not recorded (controller/mode, sim/reset, ...), with one exception: the recorder asks the
+simulator for `sim/model` when it starts, at the first state, and whenever the ticks go back (a
+reset or a new simulator), and records each reply on channel `cocarry/<rig>/sim/model` at the
+time it came. `cocarry replay` answers `sim/model` queries from those replies (the one in force
+at the replayed time), so that a web UI on the replay rig can draw the robot; it does not
+republish them as puts. Liveliness tokens are not recorded.
 """
 
 from __future__ import annotations
@@ -20,7 +25,7 @@ import argparse
 import struct
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, BinaryIO
@@ -36,11 +41,11 @@ from mcap.writer import MCAP0_MAGIC, CompressionType, Writer
 from cfg import Flag, add_flags, check, flag, from_flags, integer, num
 from protocol.client import QueryFailed, RigClient
 from protocol.codec import PROTOCOL_VERSION, ProtocolError, decode
-from protocol.keys import ALIVE, DEFAULT_RIG, REPLAY_RIG, RigKeys, split_key
-from protocol.messages import message_class_for
+from protocol.keys import ALIVE, DEFAULT_RIG, REPLAY_RIG, SIM_MODEL, SIM_STATE, RigKeys, split_key
+from protocol.messages import SimModel, message_class_for
 from protocol.schemas import json_schema
 from protocol.session import add_zenoh_args, close_session, open_session, zenoh_cfg_from_args
-from services.runtime import Inbox, stop_on_signals
+from services.runtime import Inbox, check_query, reply, reply_error, stop_on_signals
 from services.security import REPLAY_ROLE
 
 if TYPE_CHECKING:  # tools.foxglove builds on this module: imported where the Foxglove form is written
@@ -65,6 +70,65 @@ except ImportError:  # pragma: no cover - mcap then cannot read zstd chunks at a
 _MSGPACK = msgspec.msgpack.Encoder()
 
 # -- writing --------------------------------------------------------------------------------------
+
+
+def _tick_of(payload: bytes) -> int | None:
+    """A `sim/state` payload's `tick`, or None when it has none (a payload the protocol refuses)."""
+    try:
+        data = msgpack.unpackb(payload, raw=False)
+    except Exception:
+        return None
+    tick = data.get("tick") if isinstance(data, dict) else None
+    return tick if isinstance(tick, int) and not isinstance(tick, bool) else None
+
+
+class ModelAsker:
+    """Asks the rig's simulator for `sim/model` and hands each reply to `deliver` (key, payload,
+    reception wall time [ns]), as if it had been put: at `start`, and from `saw_state` at the
+    first state and whenever the ticks go back. One query at a time; a simulator that never
+    answers is asked again at the next of those moments only."""
+
+    TIMEOUT_S = 5.0  # [s] a query's reply timeout
+
+    def __init__(self, session: zenoh.Session, keys: RigKeys,
+                 deliver: Callable[[tuple[str, bytes, int]], None]) -> None:
+        self.session = session
+        self.key = keys.sim_model
+        self.deliver = deliver
+        self.asked = 0
+        self.answered = 0
+        self._pending = False
+        self._last_tick: int | None = None
+
+    def start(self) -> None:
+        self._ask()
+
+    def saw_state(self, payload: bytes) -> None:
+        tick = _tick_of(payload)
+        if tick is None:
+            return
+        first, last = self._last_tick is None, self._last_tick
+        self._last_tick = tick
+        if (first and not self.answered) or (last is not None and tick < last):
+            self._ask()
+
+    def _ask(self) -> None:
+        if self._pending:
+            return
+        self._pending = True
+        self.asked += 1
+        try:
+            self.session.get(self.key, zenoh.handlers.Callback(self._on_reply, self._done), timeout=self.TIMEOUT_S)
+        except zenoh.ZError:
+            self._pending = False
+
+    def _on_reply(self, reply: zenoh.Reply) -> None:
+        if reply.ok is not None:
+            self.answered += 1
+            self.deliver((self.key, reply.ok.payload.to_bytes(), time.time_ns()))
+
+    def _done(self) -> None:  # the query is over: its replies are in, or it timed out
+        self._pending = False
 
 
 def _publish_time(payload: bytes, default: int) -> int:
@@ -341,6 +405,8 @@ def run_record(args: argparse.Namespace) -> int:
             sink = McapSink(f, args.rig, chunk_size=cfg.chunk_kib * 1024)
         sink.flush()
         sub = session.declare_subscriber(keys.all, on_sample)
+        asker = ModelAsker(session, keys, inbox.put)
+        asker.start()
         print(f"record: recording {keys.all} into {args.out} (Ctrl-C to stop)", file=sys.stderr, flush=True)
         t0 = last_flush = time.monotonic()
         first = True
@@ -353,6 +419,8 @@ def run_record(args: argparse.Namespace) -> int:
                     print(f"record: first message received ({items[0][0]})", file=sys.stderr, flush=True)
                 for key, payload, log_ns in items:
                     sink.write(key, payload, log_ns)
+                    if key == keys.sim_state:
+                        asker.saw_state(payload)
                 now = time.monotonic()
                 if now - last_flush >= cfg.flush_interval:
                     sink.flush()
@@ -417,6 +485,56 @@ def replay_rig(asked: str | None, recorded: str, user: str | None) -> str:
     return rig
 
 
+class ModelAnswerer:
+    """Answers `sim/model` on the replay rig from the recording's `sim/model` replies (see the
+    module's docstring): the one in force at the replayed time (the first one until then), with
+    the replay rig's name and the last replayed state's time. A recording without one gets an
+    error reply that says so; a query with parameters or a payload, the simulator's refusal."""
+
+    SERVICE = "replay"  # ErrorReport.service of its refusals
+
+    def __init__(self, rig: str, messages: list[Recorded]) -> None:
+        self.rig = rig
+        self.models: dict[int, SimModel] = {}  # id(message) -> its decoded model
+        for m in messages:
+            parts = split_key(m.key)
+            if parts is not None and parts[1] == SIM_MODEL:
+                try:
+                    self.models[id(m)] = decode(m.key, SimModel, m.payload)
+                except ProtocolError:
+                    continue
+        first = next(iter(self.models.values()), None)
+        self.current: SimModel | None = None if first is None else msgspec.structs.replace(first, rig=rig)
+        self.t = 0.0 if first is None else first.t  # [s] the simulation time the replay has reached
+        self.answered = 0
+
+    def reached(self, msg: Recorded) -> bool:
+        """Take note of a message the replay has reached; True for a `sim/model` reply (which is
+        answered, not republished)."""
+        parts = split_key(msg.key)
+        suffix = None if parts is None else parts[1]
+        if suffix == SIM_STATE:
+            self.t = msg.publish_time / 1e9
+        elif suffix == SIM_MODEL:
+            model = self.models.get(id(msg))
+            if model is not None:  # one the protocol refuses is left out
+                self.current = msgspec.structs.replace(model, rig=self.rig)
+            return True
+        return False
+
+    def answer(self, query: zenoh.Query) -> None:
+        try:
+            check_query(query, (), payload=False)
+            if self.current is None:
+                raise ValueError("the recording holds no sim/model reply (it was recorded before `cocarry record` "
+                                 "asked for one), so the replay cannot tell a client about the robot")
+        except ValueError as exc:
+            reply_error(query, self.SERVICE, str(exc), self.t)
+            return
+        reply(query, msgspec.structs.replace(self.current, t=self.t))
+        self.answered += 1
+
+
 def run_replay(args: argparse.Namespace) -> int:
     cfg = from_flags(ReplayCfg(), args, REPLAY_FLAGS)
     if not args.recording.is_file():
@@ -440,6 +558,12 @@ def run_replay(args: argparse.Namespace) -> int:
             raise ValueError(f"rig '{rig}' has a live simulator: replaying would mix the recording with "
                              "live messages; stop it, replay into another --rig, or pass --force")
         stop = stop_on_signals()
+        model = ModelAnswerer(rig, messages)
+        # with --force onto a live simulator, that simulator answers sim/model
+        queryable = None if "sim" in up else session.declare_queryable(RigKeys(rig).sim_model, model.answer)
+        if model.current is None:
+            print(f"replay: {args.recording} holds no sim/model reply: a web UI on rig '{rig}' cannot draw the robot",
+                  file=sys.stderr, flush=True)
         pubs: dict[str, zenoh.Publisher] = {}
         schedule = replay_schedule(messages, cfg.speed)
         status = _Status(args.quiet)
@@ -457,6 +581,8 @@ def run_replay(args: argparse.Namespace) -> int:
                 break
             if stop.is_set():
                 break
+            if model.reached(msg):
+                continue
             pub = pubs.get(key)
             if pub is None:
                 pub = pubs[key] = session.declare_publisher(
@@ -467,7 +593,10 @@ def run_replay(args: argparse.Namespace) -> int:
         status.done()
         for pub in pubs.values():
             pub.undeclare()
-        print(f"replay: published {sent} messages on {len(pubs)} keys", file=sys.stderr, flush=True)
+        if queryable is not None:
+            queryable.undeclare()
+        print(f"replay: published {sent} messages on {len(pubs)} keys, answered {model.answered} sim/model "
+              "queries", file=sys.stderr, flush=True)
         return 0
     finally:
         close_session(session)

@@ -21,13 +21,14 @@ import zenoh
 from conftest import cocarry, stop
 from mcap.reader import make_reader
 
+from protocol.client import QueryFailed, RigClient
 from protocol.codec import decode, encode
 from protocol.keys import RigKeys
-from protocol.messages import ControllerTelemetry, LeaderHand, SimState
+from protocol.messages import ControllerTelemetry, LeaderHand, SimModel, SimState
 from protocol.schemas import json_schema
 from protocol.session import ZenohCfg, open_session
 from tools.experiment import Recorder
-from tools.record import decode_messages, read_messages, replay_schedule
+from tools.record import McapSink, decode_messages, read_messages, replay_schedule
 
 DT = 0.005  # [s] the control tick
 
@@ -40,6 +41,15 @@ def state(tick: int) -> SimState:
         leader_force=(1.0, 0.0, 0.0), leader_target=(1.8, 0.0, 0.9), leader_active=True,
         feet_contact=(True, True), fallen=False,
     )
+
+
+def model(beam_mass: float = 10.0, rig: str = "default") -> SimModel:
+    return SimModel(
+        t=0.0, robot="talos", joint_names=tuple(f"joint_{i}" for i in range(32)), joint_lower=(-1.0,) * 32,
+        joint_upper=(1.0,) * 32, dt_physics=0.001, dt_control=DT, beam_mass=beam_mass, beam_length=1.6,
+        leader_handle_pos=(1.7, 0.0, 0.9), robot_handle_left=(0.35, 0.25, 0.9), robot_handle_right=(0.35, -0.25, 0.9),
+        standing_q=(0.1,) * 32, standing_base_pos=(0.0, 0.0, 1.02), standing_base_quat=(1.0, 0.0, 0.0, 0.0),
+        lockstep=False, rig=rig)
 
 
 def telemetry(tick: int) -> ControllerTelemetry:
@@ -250,6 +260,112 @@ def test_replay_republishes_with_the_original_timing_and_refuses_a_live_sim(rout
         assert forced.wait(timeout=30) == 0
     finally:
         token.undeclare()
+
+
+def test_the_recorder_asks_for_sim_model_at_the_start_and_after_the_ticks_go_back(router, session, tmp_path):
+    """Each reply lands on channel .../sim/model (schema SimModel), in order with the states; a
+    simulator that is reset (ticks back to 1) is asked again and its new model recorded."""
+    rig = "rec5"
+    keys = RigKeys(rig)
+    answering = [model(beam_mass=10.0, rig=rig)]
+    asked: list[float] = []
+
+    def answer(query: zenoh.Query) -> None:
+        asked.append(time.monotonic())
+        query.reply(query.key_expr, encode(answering[0]))
+
+    queryable = session.declare_queryable(keys.sim_model, answer)
+    out = tmp_path / "model.mcap"
+    proc, err = start_recorder(router, out, rig)
+    pub = session.declare_publisher(keys.sim_state, congestion_control=zenoh.CongestionControl.BLOCK)
+    prime(err, pub)
+    for k in range(1, 31):
+        pub.put(encode(state(k)))
+        time.sleep(0.005)
+    wait_recorded_tick(out, 30)
+    answering[0] = model(beam_mass=12.0, rig=rig)  # the simulator restarted with another beam
+    for k in range(1, 11):
+        pub.put(encode(state(k)))
+        time.sleep(0.005)
+    deadline = time.monotonic() + 15.0
+    while time.monotonic() < deadline and sum(r.key == keys.sim_model for r in read_messages(out)) < 2:
+        time.sleep(0.1)
+    assert stop(proc) == 0
+    queryable.undeclare()
+    recs = list(read_messages(out))
+    models = [(i, r) for i, r in enumerate(recs) if r.key == keys.sim_model]
+    assert [decode(r.key, SimModel, r.payload).beam_mass for _, r in models] == [10.0, 12.0]
+    assert all(r.schema == "SimModel" for _, r in models)
+    assert len(asked) == 2  # at the start, and once after the ticks went back: not at every state
+    ticks = [(i, decode(r.key, SimState, r.payload).tick) for i, r in enumerate(recs) if r.key == keys.sim_state]
+    back = next(i for (i, t), (_, prev) in zip(ticks[1:], ticks[:-1], strict=True) if t < prev)
+    assert models[0][0] < back < models[1][0]  # the second model came after the reset
+
+
+def _recording(path: Path, rig: str, models: dict[int, SimModel], ticks: int, period_s: float) -> None:
+    """sim/state ticks 1..`ticks` every `period_s` of log time, and each of `models` logged just
+    after the state of its tick (as the recorder logs a reply)."""
+    keys = RigKeys(rig)
+    with path.open("wb") as f:
+        sink = McapSink(f, rig)
+        for k in range(1, ticks + 1):
+            log_ns = round(k * period_s * 1e9)
+            sink.write(keys.sim_state, encode(state(k)), log_ns)
+            if k in models:
+                sink.write(keys.sim_model, encode(models[k]), log_ns + 1000)
+        sink.close()
+
+
+def first_answer(client: RigClient, timeout: float = 10.0) -> SimModel:
+    """`sim/model`, asked until the replay's queryable is routed (before that a query ends with no
+    reply; one that reaches it ends the loop, refused or not)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            return client.model(timeout=timeout)
+        except QueryFailed as exc:
+            if "no reply" not in str(exc) or time.monotonic() > deadline:
+                raise
+            time.sleep(0.02)
+
+
+def test_the_replay_answers_sim_model_from_the_recording_on_the_replay_rig(router, tmp_path):
+    """The model in force at the replayed time, with the replay rig's name and the replayed
+    state's time; republished as a reply, never as a put."""
+    out = tmp_path / "rec.mcap"
+    _recording(out, "default", {1: model(10.0), 250: model(12.0)}, ticks=300, period_s=0.01)  # 3 s
+    target = "rec6-replay"
+    client = RigClient(target, ZenohCfg(connect=(router,)))
+    puts: list[str] = []
+    sub = client.session.declare_subscriber(RigKeys(target).sim_model, lambda s: puts.append(str(s.key_expr)))
+    rp = cocarry("replay", str(out), "--rig", target, "--connect", router, stderr=subprocess.PIPE)
+    err = Stderr(rp)
+    try:
+        err.wait_for("replay: 302 messages over 3.0 s")
+        first = first_answer(client)  # within the first 2.5 s: before the second model's place
+        assert first.beam_mass == 10.0 and first.rig == target
+        assert 0.0 < first.t < 2.5 and first.t == pytest.approx(round(first.t / DT) * DT)  # a replayed state's
+        assert rp.wait(timeout=30) == 0
+    finally:
+        client.close()
+    err.wait_for("answered 1 sim/model queries")
+    sub.undeclare()
+    assert puts == []
+
+
+def test_the_replay_of_a_recording_without_sim_model_says_so_in_its_answer(router, tmp_path):
+    out = tmp_path / "old.mcap"
+    _recording(out, "default", {}, ticks=200, period_s=0.01)
+    client = RigClient("rec7-replay", ZenohCfg(connect=(router,)))
+    rp = cocarry("replay", str(out), "--rig", "rec7-replay", "--connect", router, stderr=subprocess.PIPE)
+    err = Stderr(rp)
+    try:
+        err.wait_for("holds no sim/model reply: a web UI on rig 'rec7-replay' cannot draw the robot")
+        with pytest.raises(QueryFailed, match="the recording holds no sim/model reply"):
+            first_answer(client)
+        assert rp.wait(timeout=30) == 0
+    finally:
+        client.close()
 
 
 def test_each_schema_validates_the_messages_of_its_channel():

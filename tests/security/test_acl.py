@@ -6,7 +6,7 @@ The policy is written out here from issue 13, independently of `services.securit
 only `sim` publishes `sim/state` and answers `sim/*`; only `controller` publishes
 `robot/command` and answers `controller/*`; `ui` and `leader` put `leader/hand` and may query
 the simulator and the controller; `observer` puts nothing; `replay` (`cocarry replay`) puts
-every key, but only on rigs named `replay...`; every role may engage the e-stop
+every key and answers `sim/model`, but only on rigs named `replay...`; every role may engage the e-stop
 (`controller/estop`) and read `sim/model`.
 
 A refused message is dropped by the router, so "refused" is seen as an absence. Each absence is
@@ -185,9 +185,10 @@ def test_a_declared_querier_keeps_reaching_the_e_stop(rig: Rig, parties, role: s
     assert answers == [[b"answered"]] * 3 and ctl_rx.count("query", keys.key("controller/estop")) == 3
 
 
-@pytest.mark.parametrize("role", ["controller", "ui", "leader", "observer"])
+@pytest.mark.parametrize("role", ["controller", "ui", "leader", "observer", "replay"])
 def test_only_the_sim_answers_sim_queries(rig: Rig, parties, role: str) -> None:
-    """An impostor's queryable on `sim/model` is refused: a query reaches the real one only."""
+    """An impostor's queryable on `sim/model` is refused: a query reaches the real one only (the
+    `replay` role's too, on a rig not named replay...)."""
     actors, _, _ = parties
     keys = fresh_keys()
     impostor = rig.open(role)
@@ -197,7 +198,7 @@ def test_only_the_sim_answers_sim_queries(rig: Rig, parties, role: str) -> None:
     q.undeclare()
 
 
-@pytest.mark.parametrize("role", ["sim", "ui", "leader", "observer"])
+@pytest.mark.parametrize("role", ["sim", "ui", "leader", "observer", "replay"])
 def test_only_the_controller_answers_controller_queries(rig: Rig, parties, role: str) -> None:
     actors, _, _ = parties
     keys = fresh_keys()
@@ -233,6 +234,20 @@ def test_the_replay_role_puts_every_key_on_replay_rigs_only(rig: Rig, parties, t
             marker(actors["replay"], keys, "sim")
         pub.undeclare()
     assert {s: sim_rx.count("put", keys.key(s)) for s in PUT_KEYS} == {s: 3 if allowed else 0 for s in PUT_KEYS}
+
+
+@pytest.mark.parametrize(("target", "allowed"), [("replay", True), ("replay-7", True), ("default", False),
+                                                 ("xreplay", False)])
+def test_the_replay_role_answers_sim_model_on_replay_rigs_only(rig: Rig, parties, target: str,
+                                                                allowed: bool) -> None:
+    """`cocarry replay` answers `sim/model` from the recording, for a web UI on the replay rig."""
+    actors, _, _ = parties
+    keys = RigKeys(target)
+    replayer = rig.open("replay")
+    q = replayer.declare_queryable(keys.sim_model, lambda query: query.reply(query.key_expr, b"recorded"))
+    marker(replayer, keys, "sim")  # the declaration went first, on the same route
+    assert replies(actors["ui"], keys.sim_model) == sorted([b"answered", *([b"recorded"] if allowed else [])])
+    q.undeclare()
 
 
 def test_cocarry_replay_with_the_replay_role_republishes_onto_a_replay_rig_and_refuses_another(
