@@ -113,6 +113,26 @@ class WalkCfg:
     # fell at 0.3-0.35 m/s in 4 of 8 paper reversals where it stood with the hands riding.
     hold_pace_max: float = num(0.25, ge=0.0, le=2.0, unit="m/s", live=True)
     regularization: float = num(1e-5, ge=0.0, le=1e6, unit="-")  # on the joint steps of each tick
+    # The stance ankles turned against the measured body's tilt off the IK's planned one
+    # (`WalkingController._stabilized`): dq = tilt_gain * tilt + tilt_rate_gain * d(tilt)/dt, in
+    # roll and pitch about the planned heading, on the fast part of the tilt (its part slower than
+    # `body_drift_tau`, a body settled a little off its plan, is left alone: fed back too, with a
+    # proportional gain alone, 6 of 9 circles fell). Without it the walker had no feedback of the
+    # measured body: the circle of issue 14 fell at 4 of 9 paces between 0.11 and 0.19 m/s, and
+    # the proactive follower's peak leader force in the 45 brisk reversals was 59 N against the
+    # passive one's 51 N. The rate term is what holds the body up: it damps its rocking from
+    # foot to foot. With 0.05 s alone, the 9 circles and the 45 brisk reversals stand under both
+    # followers (peak 55.6 N proactive, 59.9 N passive), and the paper task's beam fits its four
+    # CVPs with r = 0.991; all stand with 0.1 s too, and with tilt_gain 0.5 or 1.0 beside it. A
+    # proportional gain alone (0.5, 1.0) only moved the falls about (7 of 9 circles stood, 3-10 of
+    # 45 brisk reversals fell); beside the rate term, 1.0 lowers the brisk peak to 38 N, but leans
+    # the body back at the reversal: the move-back is seen up to 0.545 s late (0.395-0.445 s
+    # without it) and r falls to 0.98. Faded out at a brisk pace, like the hands' hold, 7 of 45
+    # brisk reversals fell.
+    tilt_gain: float = num(0.0, ge=0.0, le=10.0, unit="rad/rad", live=True)
+    tilt_rate_gain: float = num(0.05, ge=0.0, le=10.0, unit="s", live=True)
+    # the correction's bound: a body tipping over by more is past what its ankles can save
+    tilt_max: float = num(0.15, ge=0.0, le=1.0, unit="rad", live=True)
 
     def __post_init__(self) -> None:
         check(self)

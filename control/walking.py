@@ -209,6 +209,13 @@ class WalkingController:
         self.robot = placo.HumanoidRobot(str(Path(urdf_path).parent), placo.Flags.ignore_collisions,
                                          kinematics_urdf_text(urdf_path))
         self._q_index = np.array([self.robot.get_joint_offset(n) for n in self.joint_names])
+        self._ankle_index = {side: (self.joint_names.index(f"leg_{side}_5_joint"),
+                                    self.joint_names.index(f"leg_{side}_6_joint")) for side in ("left", "right")}
+        limits = {j.name: (j.lower, j.upper) for j in urdf_joints(urdf_path)}
+        self._ankle_limits = {i: limits[self.joint_names[i]] for pair in self._ankle_index.values() for i in pair}
+        self._tilt = np.zeros(3)  # [rad] the measured body's tilt off the IK's (`_stabilized`)
+        self._tilt_rate = np.zeros(3)  # [rad/s]
+        self._tilt_seen = False
         self._set_state(state)
 
         self.k = 0  # ticks done
@@ -483,7 +490,46 @@ class WalkingController:
         self.robot.update_kinematics()
         if self._timer is not None:
             self.last_solve_ms = (self._timer() - t1) * 1e3
-        return self.q_targets()
+        return self._stabilized(self.q_targets())
+
+    def _stance_sides(self) -> tuple[str, ...]:
+        """The feet on the floor in the plan: both while standing or in double support."""
+        if self._traj is None:
+            return ("left", "right")
+        return tuple("left" if fs.side == placo.HumanoidRobot_Side.left else "right"
+                     for fs in self._current_support().footsteps)
+
+    def ankle_tilt_feedback(self) -> tuple[float, float]:
+        """The stance ankles' correction [rad] for the measured tilt: (roll about the planned
+        heading, pitch about its left), before the clip at `tilt_max`. See `_stabilized`."""
+        cfg = self.cfg
+        e = cfg.tilt_gain * self._tilt + cfg.tilt_rate_gain * self._tilt_rate  # world rotation vector
+        c, s = math.cos(self.yaw_planned), math.sin(self.yaw_planned)
+        return c * e[0] + s * e[1], -s * e[0] + c * e[1]
+
+    def _stabilized(self, q: np.ndarray) -> np.ndarray:
+        """The IK's joint targets with the stance ankles turned against the measured body's tilt.
+
+        The IK plans a posture and the walk pattern generator a CoM that keeps the ZMP in the
+        support; the simulated body tilts off that plan with each step (the soles roll, the servos
+        give under the beam and the partner's pull), and nothing else in the walker sees it. The
+        ankle strategy of a position-controlled humanoid's stabilizer answers it: each stance
+        ankle's pitch and roll targets move by the measured tilt off the IK's (the fast part of the
+        rotation `_sway` measures, in the planned heading's frame) times `tilt_gain`, plus its rate
+        times `tilt_rate_gain`. A body leaning forward by θ has its ankles' targets turned by
+        `tilt_gain` θ the other way, which moves the centre of pressure forward under the sole and
+        pushes the body back. The swing foot is left alone (turned, it would land on its edge); the
+        correction is clipped at `tilt_max` and at the ankles' joint limits."""
+        cfg = self.cfg
+        if (cfg.tilt_gain == 0.0 and cfg.tilt_rate_gain == 0.0) or not self._tilt_seen:
+            return q
+        roll, pitch = (float(np.clip(v, -cfg.tilt_max, cfg.tilt_max)) for v in self.ankle_tilt_feedback())
+        for side in self._stance_sides():
+            i_pitch, i_roll = self._ankle_index[side]
+            # the ankles' axes: pitch about the foot's y, roll about its x (Talos' leg_*_5, leg_*_6)
+            q[i_pitch] = np.clip(q[i_pitch] + pitch, *self._ankle_limits[i_pitch])
+            q[i_roll] = np.clip(q[i_roll] + roll, *self._ankle_limits[i_roll])
+        return q
 
     def do_pending_work(self) -> bool:
         """Compute a requested (re)plan now (call after publishing a tick's targets); returns
@@ -552,6 +598,9 @@ class WalkingController:
         alpha = dt / (cfg.body_drift_tau + dt)  # over the dt [s] since the last tick
         self._d_world_body += alpha * (d - self._d_world_body)
         self._w_world_body += alpha * (w - self._w_world_body)
+        tilt = w - self._w_world_body  # the fast part: the slow one is the servos' sag under the load
+        self._tilt_rate = (tilt - self._tilt) / dt if self._tilt_seen else np.zeros(3)
+        self._tilt, self._tilt_seen = tilt, True
         step = dt / cfg.hold_fade
         # no state skipped since the last one, and the commands act on time
         every_state = dt < 1.5 * cfg.dt and self._command_lag <= 1

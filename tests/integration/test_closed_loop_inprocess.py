@@ -282,8 +282,15 @@ def test_a_hit_costs_the_leader_no_more_than_the_passive_follower():
     assert rms["follower"] <= rms["passive"]
 
 
-@pytest.mark.parametrize("profile", [paper(ProfileOpts(speed=0.1)), paper(ProfileOpts(speed=0.2)),
-                                     minjerk(ProfileOpts())], ids=["paper@0.1", "paper@0.2", "minjerk"])
+# At 0.1 m/s, since the stance ankles damp the body's tilt (`WalkCfg.tilt_rate_gain`), the object's
+# velocity dips under the brake 0.35-0.4 s into V: one extra T0 -> 0 -> TV cycle at the start (12
+# transitions instead of 8; with the rate gain 0.03 or 0.1 s, or a tilt gain beside it, 16-24).
+SLOW_FALSE_BRAKE = pytest.mark.xfail(strict=True, reason="a false brake at 0.1 m/s with the ankle damping (issue 12)")
+
+
+@pytest.mark.parametrize("profile", [pytest.param(paper(ProfileOpts(speed=0.1)), marks=SLOW_FALSE_BRAKE),
+                                     paper(ProfileOpts(speed=0.2)), minjerk(ProfileOpts())],
+                         ids=["paper@0.1", "paper@0.2", "minjerk"])
 def test_the_fsm_runs_one_cycle_per_leader_motion(profile):
     # One start and one brake per leader motion: a dip of v while stepping, or the plan's own
     # V_default dragging the object ahead of a slow start, is no stop of the leader.

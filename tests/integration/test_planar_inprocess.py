@@ -173,8 +173,10 @@ def test_the_beam_stays_in_front_and_the_footprints_turn_with_the_body(runs, sim
 
 # A dead band that let the stood or closing body step again only beyond 0.03 m more reach error
 # stood it still after this circle, but it fell at 0.16 and 0.18 m/s where it had stood before
-# (and the circle at 0.12 and 0.14 m/s falls mid-way either way): not landed.
-@pytest.mark.xfail(strict=True, reason="after the circle the body steps in place until it falls (issue 14)")
+# (and the circle at 0.12 and 0.14 m/s falls mid-way either way): not landed. Since the stance
+# ankles damp the body's tilt (`WalkCfg.tilt_rate_gain`) it no longer falls (before: 14 s after
+# the circle), but it still steps in place for the whole rest.
+@pytest.mark.xfail(strict=True, reason="after the circle the body steps in place (issue 14)")
 def test_after_the_circle_the_robot_stops_walking_and_stands(runs, sim):
     r = run_of(runs, sim, "circle-rest")
     rows = r["rows"]

@@ -376,8 +376,8 @@ def test_the_hold_fades_out_while_the_commands_act_late(description, standing):
         np.testing.assert_allclose(T, free.hand_targets()[side], atol=1e-9)
 
 
-def test_without_the_hold_the_measured_state_changes_nothing(description, standing):
-    cfg = WalkCfg(hold_hands_gain=0.0)
+def test_without_the_hold_and_the_ankle_feedback_the_measured_state_changes_nothing(description, standing):
+    cfg = WalkCfg(hold_hands_gain=0.0, tilt_gain=0.0, tilt_rate_gain=0.0)
     a, b = make(description, standing, cfg), make(description, standing, cfg)
     for _ in range(round(1.0 / a.cfg.dt)):
         qa = a.step(WalkCommand(V_WALK), None, _ik_state(a, dp=(0.02, 0.01, 0.0), pitch=0.03))
@@ -391,3 +391,83 @@ def mujoco_mat(state: RobotState) -> np.ndarray:
     R = np.empty(9)
     mujoco.mju_quat2Mat(R, np.asarray(state.quat_world_base, dtype=float))
     return R.reshape(3, 3)
+
+
+ANKLES = {side: (f"leg_{side}_5_joint", f"leg_{side}_6_joint") for side in ("left", "right")}  # pitch, roll
+
+
+def _tilted(wc: WalkingController, pitch: float = 0.0, roll: float = 0.0) -> RobotState:
+    """The IK's own posture as a measured state, its base tilted about the world's y (pitch,
+    positive: leaning forward, x down) and x (roll) axes [rad]."""
+    T = wc.robot.get_T_world_fbase()
+    R = np.empty(9)
+    mujoco.mju_quat2Mat(R, _quat_of_rotvec((roll, pitch, 0.0)))
+    quat = np.empty(4)
+    mujoco.mju_mat2Quat(quat, (R.reshape(3, 3) @ T[:3, :3]).ravel())
+    return RobotState(wc.q_targets(), T[:3, 3].copy(), quat)
+
+
+def _quat_of_rotvec(w) -> np.ndarray:
+    q = np.empty(4)
+    mujoco.mju_axisAngle2Quat(q, np.asarray(w, dtype=float) / max(np.linalg.norm(w), 1e-300),
+                              float(np.linalg.norm(w)))
+    return q
+
+
+@pytest.mark.parametrize(("pitch", "roll"), [(0.02, 0.0), (-0.015, 0.0), (0.0, 0.01), (0.01, -0.02)])
+def test_the_stance_ankles_turn_against_the_measured_tilt(description, standing, pitch, roll):
+    # Standing (both feet stance), the IK's posture measured tilted by a constant (pitch, roll)
+    # from the first tick: the body's slow tilt low-passes it (tau body_drift_tau), so the fast
+    # tilt after k ticks is (1 - alpha)^k of it, and its rate the difference over dt. Each stance
+    # ankle's target moves by tilt_gain * tilt + tilt_rate_gain * rate (the walker's heading is the
+    # world's x), its other joints not at all.
+    cfg = WalkCfg(tilt_gain=1.0, tilt_rate_gain=0.05)
+    fed, free = make(description, standing, cfg), make(description, standing,
+                                                       WalkCfg(tilt_gain=0.0, tilt_rate_gain=0.0))
+    names = fed.joint_names
+    alpha = cfg.dt / (cfg.body_drift_tau + cfg.dt)
+    for k in range(1, 6):
+        q_fed = fed.step(WalkCommand(), None, _tilted(fed, pitch, roll))
+        q_free = free.step(WalkCommand(), None, _tilted(free, pitch, roll))
+        fast, before = (1.0 - alpha) ** k, (1.0 - alpha) ** (k - 1)
+        rate = 0.0 if k == 1 else (fast - before) / cfg.dt
+        expect = {"pitch": cfg.tilt_gain * fast * pitch + cfg.tilt_rate_gain * rate * pitch,
+                  "roll": cfg.tilt_gain * fast * roll + cfg.tilt_rate_gain * rate * roll}
+        d = q_fed - q_free
+        for j_pitch, j_roll in ANKLES.values():
+            assert d[names.index(j_pitch)] == pytest.approx(expect["pitch"], abs=1e-4)
+            assert d[names.index(j_roll)] == pytest.approx(expect["roll"], abs=1e-4)
+        others = [i for i, n in enumerate(names) if n not in {j for pair in ANKLES.values() for j in pair}]
+        assert np.abs(d[others]).max() < 1e-9
+
+
+def test_the_ankle_correction_is_clipped_at_tilt_max(description, standing):
+    cfg = WalkCfg(tilt_gain=10.0, tilt_rate_gain=0.0, tilt_max=0.05)
+    fed, free = make(description, standing, cfg), make(description, standing,
+                                                       WalkCfg(tilt_gain=0.0, tilt_rate_gain=0.0))
+    d = fed.step(WalkCommand(), None, _tilted(fed, pitch=0.1)) - free.step(WalkCommand(), None, _tilted(free, 0.1))
+    for j_pitch, _ in ANKLES.values():
+        assert d[fed.joint_names.index(j_pitch)] == pytest.approx(0.05, abs=1e-9)
+
+
+def test_in_single_support_only_the_stance_ankle_is_turned(description, standing):
+    # Walking, at a tick of single support: the swing foot's ankle keeps the IK's target (turned,
+    # the foot would land on its edge).
+    cfg = WalkCfg(tilt_gain=1.0, tilt_rate_gain=0.0)
+    fed, free = make(description, standing, cfg), make(description, standing,
+                                                       WalkCfg(tilt_gain=0.0, tilt_rate_gain=0.0))
+    for _ in range(round(3.0 / cfg.dt)):
+        q_fed = fed.step(WalkCommand(V_WALK), None, _tilted(fed, pitch=0.02))
+        q_free = free.step(WalkCommand(V_WALK), None, _tilted(free, pitch=0.02))
+        fed.do_pending_work()
+        free.do_pending_work()
+        stance = [f.side.value for f in fed.footprints().current]
+        if len(stance) == 1:
+            break
+    else:
+        raise AssertionError("no single support within 3 s of walking")
+    names = fed.joint_names
+    d = q_fed - q_free
+    for side, (j_pitch, _) in ANKLES.items():
+        turned = abs(d[names.index(j_pitch)]) > 1e-4
+        assert turned == (side in stance), (side, stance, d[names.index(j_pitch)])
