@@ -1,7 +1,8 @@
 # Whether the follower walks the issue's 2 m circle, and stands after it, at paces about its
 # 0.15 m/s: nine speeds 0.01 m/s apart, each circle followed by 19 s at rest (the leader's
-# hold_end; a robot that steps in place after the circle fell 14 s after it at 0.15 m/s). The
-# table's `status` says which fell and when. 9 trials, about 950 simulated seconds.
+# hold_end; a robot that steps in place after the circle fell 14 s after it at 0.15 m/s before
+# the stance ankles damped its tilt). The table's `status` says which fell and when: none since
+# that damping (`walk.tilt_rate_gain`; 4 of 9 before). 9 trials, about 950 simulated seconds.
 #
 #   cocarry sweep examples/sweep_circle.yaml            # into sweep-circle/, on every core
 name: circle
