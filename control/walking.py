@@ -598,7 +598,7 @@ class WalkingController:
         alpha = dt / (cfg.body_drift_tau + dt)  # over the dt [s] since the last tick
         self._d_world_body += alpha * (d - self._d_world_body)
         self._w_world_body += alpha * (w - self._w_world_body)
-        tilt = w - self._w_world_body  # the fast part: the slow one is the servos' sag under the load
+        tilt = w - self._w_world_body  # its fast part (the slow one: a body settled a little off its plan)
         self._tilt_rate = (tilt - self._tilt) / dt if self._tilt_seen else np.zeros(3)
         self._tilt, self._tilt_seen = tilt, True
         step = dt / cfg.hold_fade
