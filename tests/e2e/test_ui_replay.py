@@ -5,6 +5,7 @@ one)."""
 
 from __future__ import annotations
 
+import re
 import subprocess
 import threading
 from pathlib import Path
@@ -49,7 +50,8 @@ def test_the_web_ui_on_a_replay_rig_draws_the_recorded_robot(router: str, tmp_pa
         seen = wait_stats(stats, lambda s: s["model"] and s["sim_tick_hz"] > 50, timeout=30)
         assert "sim" not in seen["alive"]  # the replay holds no liveliness token: only its answers
         assert replay.wait(timeout=60) == 0
-        assert "answered" in replay.stderr.read()
+        answered = re.search(r"answered (\d+) sim/model queries", replay.stderr.read())
+        assert answered and int(answered.group(1)) >= 1  # the UI's query reached the replay
         assert any(f"talos model: {len(live.joint_names)} joints" in ln for ln in list(lines)), lines[-20:]
     finally:
         if replay is not None and replay.poll() is None:
