@@ -162,12 +162,16 @@ def _default_controller() -> ControllerCfg:
     rest point onto the object over 0.25 s, and plans at most 0.4 m/s, a person's brisk
     carrying pace: the hands ride on a body that trails the plan by about a step, and it
     catches up only while the plan is slower than its cap (`WalkCfg.v_max`); a faster V only
-    winds x_d up against the reach box."""
+    winds x_d up against the reach box. A partner who walks back at 0.1 m/s, under v_reverse,
+    is seen once the object is 0.05 m off where it stood (`drift_start`): the body's own last
+    steps moved it 0.027 m at most (the paper task at 0.1-0.3 m/s, trapezoid and minimum jerk),
+    and the paper task at 0.1 m/s waited out T and the 3 s of settling before, its spring
+    holding the partner back with 20 N."""
     c = ControllerCfg()
     V_max = 0.4  # [m/s]
     follower = dataclasses.replace(c.follower, v_notch_q=2.0, v_filter_tau=0.1, v_slow_tau=0.25, settle_time=3.0,
                                    brake_fraction=0.65, brisk_pace=0.3, brake_fraction_brisk=0.5, v_brake=0.5 * V_max,
-                                   brake_tau=0.25, V_max=V_max)
+                                   brake_tau=0.25, V_max=V_max, drift_start=0.05)
     return dataclasses.replace(c, follower=follower)
 
 
@@ -298,9 +302,12 @@ def _plane_controller_cfg(c: ControllerCfg) -> ControllerCfg:
     """The control core's settings as the follower's other planar FSMs (across, yaw) see them:
     one brake test at every pace, `brake_fraction_brisk` (the quicker brake of a slow walk's stop
     is tuned on the transport axis; on the others the steps' sway alone moves the object, and
-    a brisk walk at 0.4 m/s, whose fall or not turns on a few ms of their timing, stays as it was)."""
+    a brisk walk at 0.4 m/s, whose fall or not turns on a few ms of their timing, stays as it was),
+    and no drift test (`drift_start`: across the heading, a drift of the object is the beam
+    pivoting at a turn as much as a partner stepping aside; started on it, the body side-stepped
+    the 90° corner of `profiles.corner` with the beam 19° off its heading, against 4.6° without)."""
     f = c.follower
-    f = dataclasses.replace(f, brisk_pace=None, brake_fraction=f.brake_fraction_brisk)
+    f = dataclasses.replace(f, brisk_pace=None, brake_fraction=f.brake_fraction_brisk, drift_start=0.0)
     return dataclasses.replace(c, follower=f)
 
 

@@ -31,10 +31,18 @@ Transitions (δt is the time spent in the current state):
   `brisk_pace` (cocarry's default, not the paper's) the fraction in V goes from
   `brake_fraction` at half that pace to `brake_fraction_brisk` at it, and so does the view the
   brake is tested on, from `v_stop` (the planner's v without the steps' shake) to v; in TV it
-  is `brake_fraction_brisk` at any pace.
+  is `brake_fraction_brisk` at any pace, and so it is in V's first primitive (until its first
+  re-sample): that V was sampled while TV's V_default still dragged the object past a partner
+  slower than V_default, and the object easing back to the partner's pace is no stop.
 - T0 → 0 when δt ≥ T, or at once when the object already moves the other way, u < -v_reverse
   and, on the slower view, s·v_slow < -v_start (cause "reversal"; v_reverse ≥ v_start). A
   reversal thus goes V → T0 → 0 → TV with the other sign, the 0 → TV a tick after the T0 → 0.
+- With `drift_start` and the object's position x, distance stands in for speed where a partner
+  walks slowly: in T0 the object back by more than drift_start from its furthest point along s
+  (slow view beyond -v_start) is a reversal too, and in state 0 at rest (not while the body
+  settles after a stop: its last steps and its turn to face the partner carry the grasp on) the
+  object more than drift_start from where it came to rest, the slow view still going that way
+  beyond v_start/2, is a start that way. A push that comes back turns before it has gone that far.
 
 Departure from the paper: its T0 always lasts T, so a direct reversal (the task of Section II,
 forward then straight back) is detected only T after the brake. IV-B itself says a primitive is
@@ -102,6 +110,9 @@ class FollowerFsm:
         self._u_peak = 0.0  # [m/s]
         self._settle_left = 0.0  # [s] of settling left after a stop
         self._reversed = False  # in state 0 after a reversal
+        self._first_cvp = False  # in V's first primitive, before its first re-sample
+        self._x_far = 0.0  # [m] in T0: the object's furthest position along s
+        self._x_rest: float | None = None  # [m] the object's position when state 0 began
 
     def _brisk(self, U: float) -> float:
         """How brisk a pace U [m/s] is: 0 up to half of `brisk_pace`, 1 from it on (0 without)."""
@@ -139,15 +150,16 @@ class FollowerFsm:
 
     def step(self, v: float, dt: float, saturated: bool = False, hold: bool = False,
              v_sample: float | None = None, v_slow: float | None = None,
-             v_stop: float | None = None) -> FsmOutput:
+             v_stop: float | None = None, x: float | None = None) -> FsmOutput:
         """Advance by dt [s] with the object velocity v [m/s] along the transport axis.
 
         `v_sample` [m/s], when given, is the velocity a sample of V takes (TV → V and the
         re-sampling in V) instead of v. `v_slow` [m/s], when given, is a slower view of v: a start
         must show on it (beyond v_reverse while the body settles after a stop), and so must a
         brake in TV and a reversal. `v_stop` [m/s], when given, is the view a brake in V is
-        tested on (`planners.FollowerPlanner`: v without the steps' shake). The other thresholds
-        are tested on v."""
+        tested on (`planners.FollowerPlanner`: v without the steps' shake). `x` [m], when given, is
+        the object's position, for the drift tests of `drift_start`. The other thresholds are
+        tested on v."""
         cfg = self.cfg
         v_V = v if v_sample is None else v_sample
         v_S = v if v_slow is None else v_slow
@@ -157,14 +169,24 @@ class FollowerFsm:
         u = self._sign * v
         due = self._in_state + _TIME_EPS >= cfg.T
         self._settle_left -= dt
+        drifts = x is not None and cfg.drift_start > 0.0
+        x_o = 0.0 if x is None else x
+        if self._x_rest is None and self.state is FsmState.ZERO:
+            self._x_rest = x
         event = None
         if self.state is FsmState.T0:
+            if drifts:
+                self._x_far = max(self._x_far, self._sign * x_o)
+            # Walked back beyond the rebound's speed, or (at a pace near v_reverse) beyond its reach.
+            back = u < -cfg.v_reverse or (drifts and self._sign * x_o < self._x_far - cfg.drift_start)
             if due:
                 event = self._go(FsmState.ZERO, 0.0, v, "timeout")
                 self._settle_left = cfg.settle_time
-            elif not hold and u < -cfg.v_reverse and self._sign * v_S < -cfg.v_start:
+                self._x_rest = x
+            elif not hold and back and self._sign * v_S < -cfg.v_start:
                 event = self._go(FsmState.ZERO, 0.0, v, "reversal")
                 self._reversed = True
+                self._x_rest = x
         elif hold:
             pass
         elif self.state is FsmState.ZERO:
@@ -176,6 +198,11 @@ class FollowerFsm:
             sustained = settling or math.copysign(1.0, v) * v_S > cfg.v_start
             if self._reversed and -self._sign * v > cfg.v_start:
                 v_test, v_thr, sustained = v, cfg.v_start, True
+            elif not settling and drifts and self._x_rest is not None and abs(x_o - self._x_rest) > cfg.drift_start \
+                    and math.copysign(1.0, x_o - self._x_rest) * v_S > 0.5 * cfg.v_start:
+                # The object has gone further than the body's last steps or a push take it,
+                # and still goes on: a partner walking slowly.
+                v_test, v_thr, sustained = v_S, 0.5 * cfg.v_start, True
             if abs(v_test) > v_thr and sustained:
                 self._sign = math.copysign(1.0, v_test)
                 self._u_peak = abs(v)
@@ -188,11 +215,15 @@ class FollowerFsm:
             self._u_peak = max(self._u_peak, u)
             if self._braking(u, self._u_peak, False) and self._braking(self._sign * v_S, self._u_peak, False):
                 event = self._go(FsmState.T0, 0.0, v, "brake")
+                self._x_far = self._sign * x_o
             elif due:
                 event = self._go(FsmState.V, self._sampled(v_V), v, "sampled")
-        elif self._braking(self._sign * self._cruise_view(v, v_stop), abs(self.V)):
+                self._first_cvp = True
+        elif self._braking(self._sign * self._cruise_view(v, v_stop), abs(self.V), not self._first_cvp):
             event = self._go(FsmState.T0, 0.0, v, "brake")
+            self._x_far = self._sign * x_o
         elif self._since_sample + _TIME_EPS >= cfg.T:
             self.V = self._sampled(v_V)
             self._since_sample = 0.0
+            self._first_cvp = False
         return FsmOutput(self.state, self.V, () if event is None else (event,))

@@ -176,7 +176,7 @@ class FollowerPlanner:
         while len(self._x_past) > n + 1:
             self._x_past.popleft()
         v_mean = (obs.x - self._x_past[0]) / (n * dt) if len(self._x_past) == n + 1 else None
-        out = self.fsm.step(self.v_filtered, dt, obs.saturated, obs.hold, v_mean, self.v_slow, self.v_stop)
+        out = self.fsm.step(self.v_filtered, dt, obs.saturated, obs.hold, v_mean, self.v_slow, self.v_stop, obs.x)
         self.interp.set_target(out.V, cfg.T)
         self.interp.step(dt)
         if out.state is FsmState.T0 and cfg.brake_tau > 0.0 and not (obs.hold or obs.saturated):

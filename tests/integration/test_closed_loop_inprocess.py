@@ -282,13 +282,10 @@ def test_a_hit_costs_the_leader_no_more_than_the_passive_follower():
     assert rms["follower"] <= rms["passive"]
 
 
-# At 0.1 m/s, since the stance ankles damp the body's tilt (`WalkCfg.tilt_rate_gain`), the object's
-# velocity dips under the brake 0.35-0.4 s into V: one extra T0 -> 0 -> TV cycle at the start (12
-# transitions instead of 8; with the rate gain 0.03 or 0.1 s, or a tilt gain beside it, 16-24).
-SLOW_FALSE_BRAKE = pytest.mark.xfail(strict=True, reason="a false brake at 0.1 m/s with the ankle damping (issue 12)")
-
-
-@pytest.mark.parametrize("profile", [pytest.param(paper(ProfileOpts(speed=0.1)), marks=SLOW_FALSE_BRAKE),
+# At 0.1 m/s the first sample of V (0.13 m/s) still carries TV's V_default, and the object easing
+# back to the leader's pace dipped under the cruise's brake 0.35 s into V: one extra T0 -> 0 -> TV
+# cycle, until V's first primitive braked as TV does (`fsm`).
+@pytest.mark.parametrize("profile", [paper(ProfileOpts(speed=0.1)),
                                      paper(ProfileOpts(speed=0.2)), minjerk(ProfileOpts())],
                          ids=["paper@0.1", "paper@0.2", "minjerk"])
 def test_the_fsm_runs_one_cycle_per_leader_motion(profile):
@@ -297,3 +294,18 @@ def test_the_fsm_runs_one_cycle_per_leader_motion(profile):
     r = closed_loop(Simulator(), "follower", profile)
     steps = [(e.src.value, e.dst.value) for _, e in r["events"]]
     assert steps == [("0", "TV"), ("TV", "V"), ("V", "T0"), ("T0", "0")] * 2, steps
+
+
+def test_a_leader_who_walks_back_slower_than_v_reverse_is_followed_back():
+    # The paper's task at 0.1 m/s: the walk back never moves the object past v_reverse, so only
+    # its drift (`FollowerCfg.drift_start`) ends T0 as a reversal; before, the follower waited out
+    # T and the 3 s of settling while its spring k(x_0 - x) held the leader back (peak 20 N against
+    # the passive damper's 12 N).
+    profile = paper(ProfileOpts(speed=0.1))
+    sim = Simulator()
+    follower, passive = closed_loop(sim, "follower", profile), closed_loop(sim, "passive", profile)
+    causes = [e.cause for _, e in follower["events"]]
+    assert causes[:5] == ["start", "sampled", "brake", "reversal", "start"], causes
+    peak = {"follower": follower["F"].max(), "passive": passive["F"].max()}
+    print(f"\npaper@0.1: leader peak |F_xy| {peak}")
+    assert peak["follower"] <= peak["passive"]

@@ -1,6 +1,7 @@
 """The follower FSM of Section IV-B on synthetic object-velocity traces, for both signs of motion."""
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -350,3 +351,104 @@ def test_in_V_a_slow_walk_brakes_on_the_stop_view_and_a_brisk_one_on_v():
     # without a stop view, v itself decides at any pace
     v = ramp(*[(t, 0.15 + (x * 0.12 if x else 0.0)) for t, x in dip])
     assert FsmState.T0 in run_views(v, None, 6.0, dataclasses.replace(BRISK, V_default=0.15, V_max=0.6))
+
+
+# -- V's first primitive, and a partner slower than v_reverse (`FollowerCfg.drift_start`) -------
+
+def test_in_Vs_first_primitive_a_brake_is_tested_as_in_TV():
+    # TV's V_default drags the object past a slow partner's pace, and V's first sample (0.13 m/s)
+    # still carries it; the object then eases to the partner's 0.08 m/s, under the cruise's
+    # 0.65·V but above TV's 0.5·V: no stop there. After the first re-sample it is one.
+    def trace(dip_at):
+        return ramp((0.0, 0.0), (0.5, 0.0), (0.7, 0.13), (dip_at, 0.13), (dip_at + 0.1, 0.08), (dip_at + 0.4, 0.08),
+                    (dip_at + 0.5, 0.13))
+
+    fsm_start = first_time(trace(9.0), lambda u: u > CFG.v_start)
+    sampled = fsm_start + CFG.T
+    for dip_at, brakes in ((sampled + 0.1, False), (sampled + CFG.T + 0.1, True)):
+        states = run_views(trace(dip_at), None, dip_at + 1.0, BRISK)
+        assert FsmState.V in states
+        assert (FsmState.T0 in states) == brakes, dip_at
+
+
+def simulate_drift(v_of_t, t_end, cfg, sign=1.0):
+    """Like `simulate`, with the object's position x = ∫v dt passed as well (`drift_start`)."""
+    fsm = FollowerFsm(cfg)
+    x, events = 0.0, []
+    for i in range(round(t_end / DT)):
+        t = (i + 1) * DT
+        v = sign * v_of_t(t)
+        x += v * DT
+        events.extend(fsm.step(v, DT, x=x).events)
+    return events
+
+
+DRIFT = dataclasses.replace(CFG, drift_start=0.04)
+# Forward at 0.2 m/s, a stop at 4.5 s, then back at 0.08 m/s (under v_reverse = 0.1 m/s) from 4.6 s.
+SLOW_BACK = ramp(*START, (4.0, 0.2), (4.5, 0.0), (4.6, 0.0), (4.8, -0.08))
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_in_T0_the_object_back_by_drift_start_is_a_reversal(sign):
+    events = simulate_drift(SLOW_BACK, 8.0, DRIFT, sign)
+    assert [e.cause for e in events][:5] == ["start", "sampled", "brake", "reversal", "start"]
+    # the furthest point is where v crosses 0 (4.5-4.6 s); from 4.6 s the object goes back
+    # 0.008 m by 4.8 s and then 0.08 m/s: 0.04 m back at 4.8 + 0.032/0.08 = 5.2 s
+    assert events[3].t == pytest.approx(5.2, abs=2 * DT)
+    assert events[4].V == -sign * CFG.V_default
+    # without the drift test the walk back is seen only after T0's T and the settling
+    events = simulate_drift(SLOW_BACK, 8.0, CFG, sign)
+    assert [e.cause for e in events][3] == "timeout"
+    assert len(events) == 4 or events[4].t > events[3].t + CFG.settle_time - DT
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+@pytest.mark.parametrize("back", [True, False])
+def test_while_settling_a_drift_is_no_start(sign, back):
+    # a stop (T0 times out at about 5.4 s), then from 6.0 s the object drifts at 0.08 m/s, forward
+    # or back, as the body's last steps and its turn to face the partner carry the grasp on:
+    # past drift_start by 6.5 s, but no start until settle_time is over
+    w = -0.08 if back else 0.08
+    v = ramp(*START, (4.0, 0.2), (4.5, 0.0), (6.0, 0.0), (6.01, w))
+    cfg = dataclasses.replace(DRIFT, settle_time=2.0)
+    events = simulate_drift(v, 9.0, cfg, sign)
+    assert [e.cause for e in events][:5] == ["start", "sampled", "brake", "timeout", "start"]
+    assert events[4].t == pytest.approx(events[3].t + cfg.settle_time, abs=2 * DT)
+    assert events[4].V == math.copysign(CFG.V_default, sign * w)
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_the_bodys_own_shake_drifts_no_start(sign):
+    # after the stop the body's last steps shake the object by ±0.09 m/s at 2 Hz (±7 mm):
+    # no start while settling, with or without the drift test
+    def v(t):
+        return STOP(t) + (0.09 * math.sin(2 * math.pi * 2.0 * (t - 5.6)) if t >= 5.6 else 0.0)
+
+    timeout = simulate_drift(v, 6.0, SETTLE, sign)[3]
+    assert timeout.cause == "timeout"
+    for cfg in (SETTLE, dataclasses.replace(SETTLE, drift_start=0.04)):
+        events = simulate_drift(v, timeout.t + SETTLE.settle_time - DT, cfg, sign)
+        assert [e.cause for e in events] == ["start", "sampled", "brake", "timeout"]
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_from_rest_a_partner_slower_than_v_start_is_a_start_once_the_object_has_drifted(sign):
+    # 0.04 m/s, under v_start: the object drifts 0.04 m (drift_start) in 1 s after the ramp
+    v = ramp((0.0, 0.0), (0.5, 0.0), (0.6, 0.04))
+    events = simulate_drift(v, 2.0, DRIFT, sign)
+    assert [e.cause for e in events] == ["start"]
+    # 0.002 m during the ramp, then 0.04 m/s: past 0.04 m at 0.6 + 0.038/0.04 = 1.55 s
+    assert events[0].t == pytest.approx(1.55, abs=2 * DT)
+    assert events[0].V == sign * CFG.V_default
+    assert simulate_drift(v, 3.0, CFG, sign) == []  # without the drift test: never
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_a_push_that_comes_back_drifts_no_start(sign):
+    # pushed at 0.04 m/s for 0.9 s (0.036 m), then back: under drift_start, no start; pushed
+    # 0.06 m, it has started by the time it turns
+    for push, started in ((0.9, False), (1.6, True)):
+        v = ramp((0.0, 0.0), (0.5, 0.0), (0.51, 0.04), (0.5 + push, 0.04), (0.51 + push, -0.04),
+                 (0.5 + 2 * push, -0.04), (0.51 + 2 * push, 0.0))
+        events = simulate_drift(v, 5.0, DRIFT, sign)
+        assert ([e.cause for e in events][:1] == ["start"]) is started, push
