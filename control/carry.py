@@ -163,10 +163,10 @@ def _default_controller() -> ControllerCfg:
     carrying pace: the hands ride on a body that trails the plan by about a step, and it
     catches up only while the plan is slower than its cap (`WalkCfg.v_max`); a faster V only
     winds x_d up against the reach box. A partner who walks back at 0.1 m/s, under v_reverse,
-    is seen once the object is 0.05 m off where it stood (`drift_start`): the body's own last
-    steps moved it 0.027 m at most (the paper task at 0.1-0.3 m/s, trapezoid and minimum jerk),
-    and the paper task at 0.1 m/s waited out T and the 3 s of settling before, its spring
-    holding the partner back with 20 N."""
+    is seen once the object is 0.05 m back from its furthest point in T0 (`drift_start`): the
+    body's own last steps moved it 0.027 m at most (the paper task at 0.1-0.3 m/s, trapezoid and
+    minimum jerk), and the paper task at 0.1 m/s waited out T and the 3 s of settling before,
+    its spring holding the partner back with 20 N."""
     c = ControllerCfg()
     V_max = 0.4  # [m/s]
     follower = dataclasses.replace(c.follower, v_notch_q=2.0, v_filter_tau=0.1, v_slow_tau=0.25, settle_time=3.0,

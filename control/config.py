@@ -124,15 +124,14 @@ class FollowerCfg:
     # steps pushes the object by up to ±0.1 m/s); a brake in TV and a reversal must show on it.
     v_slow_tau: float = num(0.0, ge=0.0, le=5.0, unit="s", live=True)
     settle_time: float = num(1.0, ge=0.0, le=60.0, unit="s", live=True)  # after a stop, see v_slow_tau
-    # A drift of the object [m] that is a partner's motion where its speed alone is not (0: none,
-    # the paper's). A partner who walks back at about v_reverse (0.1 m/s) does not pass the
-    # reversal's test in T0, and then waits out T and settle_time while the spring k(x_0 - x) holds
-    # them back; one who starts slower than v_start is held until the spring's force pushes the
-    # object past it. So in T0 the object back by more than drift_start from its furthest point,
-    # with the slow view beyond -v_start, is a reversal; and in state 0 at rest (not within
-    # settle_time of a stop) the object more than drift_start from where it came to rest, the
-    # slow view still going that way beyond v_start/2, is a start. The body's own last steps move
-    # the object by up to about 0.03 m, and a push that comes back turns before that.
+    # A drift of the object [m] back from its furthest point that is a reversal in T0 where its
+    # speed alone is not (0: none, the paper's). A partner who walks back at about v_reverse
+    # (0.1 m/s) does not pass the reversal's speed test, and then waits out T and settle_time
+    # while the spring k(x_0 - x) holds them back. The body's own rebound at a stop moves the
+    # object by up to about 0.03 m. (As a start from rest too, for a partner slower than
+    # v_start, it started the follower early in the min-jerk profile but, after the corner of
+    # `profiles.corner`, a turning body's grasp drifting along x restarted it against a partner
+    # who stood: not used.)
     drift_start: float = num(0.0, ge=0.0, le=1.0, unit="m", live=True)
     # In T0, x_d's rest point (where the braking plan comes to rest) eases onto the object with this
     # time constant [s]; 0 leaves it where the plan would stop (the paper's). The brake is seen once

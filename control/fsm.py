@@ -38,11 +38,9 @@ Transitions (δt is the time spent in the current state):
   and, on the slower view, s·v_slow < -v_start (cause "reversal"; v_reverse ≥ v_start). A
   reversal thus goes V → T0 → 0 → TV with the other sign, the 0 → TV a tick after the T0 → 0.
 - With `drift_start` and the object's position x, distance stands in for speed where a partner
-  walks slowly: in T0 the object back by more than drift_start from its furthest point along s
-  (slow view beyond -v_start) is a reversal too, and in state 0 at rest (not while the body
-  settles after a stop: its last steps and its turn to face the partner carry the grasp on) the
-  object more than drift_start from where it came to rest, the slow view still going that way
-  beyond v_start/2, is a start that way. A push that comes back turns before it has gone that far.
+  walks back at about v_reverse: in T0 the object back by more than drift_start from its furthest
+  point along s, with the slow view beyond -v_start, is a reversal too. The body's rebound at a
+  stop is quick but short.
 
 Departure from the paper: its T0 always lasts T, so a direct reversal (the task of Section II,
 forward then straight back) is detected only T after the brake. IV-B itself says a primitive is
@@ -112,7 +110,6 @@ class FollowerFsm:
         self._reversed = False  # in state 0 after a reversal
         self._first_cvp = False  # in V's first primitive, before its first re-sample
         self._x_far = 0.0  # [m] in T0: the object's furthest position along s
-        self._x_rest: float | None = None  # [m] the object's position when state 0 began
 
     def _brisk(self, U: float) -> float:
         """How brisk a pace U [m/s] is: 0 up to half of `brisk_pace`, 1 from it on (0 without)."""
@@ -171,8 +168,6 @@ class FollowerFsm:
         self._settle_left -= dt
         drifts = x is not None and cfg.drift_start > 0.0
         x_o = 0.0 if x is None else x
-        if self._x_rest is None and self.state is FsmState.ZERO:
-            self._x_rest = x
         event = None
         if self.state is FsmState.T0:
             if drifts:
@@ -182,11 +177,9 @@ class FollowerFsm:
             if due:
                 event = self._go(FsmState.ZERO, 0.0, v, "timeout")
                 self._settle_left = cfg.settle_time
-                self._x_rest = x
             elif not hold and back and self._sign * v_S < -cfg.v_start:
                 event = self._go(FsmState.ZERO, 0.0, v, "reversal")
                 self._reversed = True
-                self._x_rest = x
         elif hold:
             pass
         elif self.state is FsmState.ZERO:
@@ -198,11 +191,6 @@ class FollowerFsm:
             sustained = settling or math.copysign(1.0, v) * v_S > cfg.v_start
             if self._reversed and -self._sign * v > cfg.v_start:
                 v_test, v_thr, sustained = v, cfg.v_start, True
-            elif not settling and drifts and self._x_rest is not None and abs(x_o - self._x_rest) > cfg.drift_start \
-                    and math.copysign(1.0, x_o - self._x_rest) * v_S > 0.5 * cfg.v_start:
-                # The object has gone further than the body's last steps or a push take it,
-                # and still goes on: a partner walking slowly.
-                v_test, v_thr, sustained = v_S, 0.5 * cfg.v_start, True
             if abs(v_test) > v_thr and sustained:
                 self._sign = math.copysign(1.0, v_test)
                 self._u_peak = abs(v)

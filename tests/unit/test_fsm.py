@@ -403,21 +403,6 @@ def test_in_T0_the_object_back_by_drift_start_is_a_reversal(sign):
 
 
 @pytest.mark.parametrize("sign", [1.0, -1.0])
-@pytest.mark.parametrize("back", [True, False])
-def test_while_settling_a_drift_is_no_start(sign, back):
-    # a stop (T0 times out at about 5.4 s), then from 6.0 s the object drifts at 0.08 m/s, forward
-    # or back, as the body's last steps and its turn to face the partner carry the grasp on:
-    # past drift_start by 6.5 s, but no start until settle_time is over
-    w = -0.08 if back else 0.08
-    v = ramp(*START, (4.0, 0.2), (4.5, 0.0), (6.0, 0.0), (6.01, w))
-    cfg = dataclasses.replace(DRIFT, settle_time=2.0)
-    events = simulate_drift(v, 9.0, cfg, sign)
-    assert [e.cause for e in events][:5] == ["start", "sampled", "brake", "timeout", "start"]
-    assert events[4].t == pytest.approx(events[3].t + cfg.settle_time, abs=2 * DT)
-    assert events[4].V == math.copysign(CFG.V_default, sign * w)
-
-
-@pytest.mark.parametrize("sign", [1.0, -1.0])
 def test_the_bodys_own_shake_drifts_no_start(sign):
     # after the stop the body's last steps shake the object by ±0.09 m/s at 2 Hz (±7 mm):
     # no start while settling, with or without the drift test
@@ -431,24 +416,10 @@ def test_the_bodys_own_shake_drifts_no_start(sign):
         assert [e.cause for e in events] == ["start", "sampled", "brake", "timeout"]
 
 
-@pytest.mark.parametrize("sign", [1.0, -1.0])
-def test_from_rest_a_partner_slower_than_v_start_is_a_start_once_the_object_has_drifted(sign):
-    # 0.04 m/s, under v_start: the object drifts 0.04 m (drift_start) in 1 s after the ramp
-    v = ramp((0.0, 0.0), (0.5, 0.0), (0.6, 0.04))
-    events = simulate_drift(v, 2.0, DRIFT, sign)
-    assert [e.cause for e in events] == ["start"]
-    # 0.002 m during the ramp, then 0.04 m/s: past 0.04 m at 0.6 + 0.038/0.04 = 1.55 s
-    assert events[0].t == pytest.approx(1.55, abs=2 * DT)
-    assert events[0].V == sign * CFG.V_default
-    assert simulate_drift(v, 3.0, CFG, sign) == []  # without the drift test: never
-
 
 @pytest.mark.parametrize("sign", [1.0, -1.0])
-def test_a_push_that_comes_back_drifts_no_start(sign):
-    # pushed at 0.04 m/s for 0.9 s (0.036 m), then back: under drift_start, no start; pushed
-    # 0.06 m, it has started by the time it turns
-    for push, started in ((0.9, False), (1.6, True)):
-        v = ramp((0.0, 0.0), (0.5, 0.0), (0.51, 0.04), (0.5 + push, 0.04), (0.51 + push, -0.04),
-                 (0.5 + 2 * push, -0.04), (0.51 + 2 * push, 0.0))
-        events = simulate_drift(v, 5.0, DRIFT, sign)
-        assert ([e.cause for e in events][:1] == ["start"]) is started, push
+def test_in_T0_a_rebound_short_of_drift_start_is_no_reversal(sign):
+    # the stopping body pushes the object back at 0.08 m/s for 0.3 s: 0.024 m, under drift_start
+    v = ramp(*START, (4.0, 0.2), (4.5, 0.0), (4.55, -0.08), (4.85, -0.08), (4.9, 0.0))
+    events = simulate_drift(v, 7.0, DRIFT, sign)
+    assert [e.cause for e in events] == ["start", "sampled", "brake", "timeout"]
