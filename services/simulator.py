@@ -105,7 +105,7 @@ FLAGS = (
     Flag("--leader-damping", "leader.damping", "human-arm damping, all three axes", every=True),
     Flag("--command-timeout", "command_timeout", "simulated time without commands before holding"),
     Flag("--torque-scale", "actuator.torque_scale", "actuator force limits as a multiple of the URDF's effort"),
-    Flag("--noslip-iterations", "sole.noslip_iterations", "with --soles-hold-yaw: MuJoCo noslip iterations"),
+    Flag("--noslip-iterations", "sole.noslip_iterations", "with soles that hold their yaw: MuJoCo noslip iterations"),
 )
 NOISE_FLAGS = (
     Flag("--force-noise", "noise.force_std", "white noise per axis on the wrist forces", metavar="STD"),
@@ -121,9 +121,10 @@ def add_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rig", default=DEFAULT_RIG)
     parser.add_argument("--lockstep", action="store_true",
                         help="step only when the command answering the last state arrives")
-    parser.add_argument("--soles-hold-yaw", action="store_true",
+    parser.add_argument("--soles-hold-yaw", action=argparse.BooleanOptionalAction, default=None,
                         help="soles with torsional friction and hard friction inside the cone, holding their "
-                             "yaw as rubber soles do (sim/config.py SoleCfg; off: soft friction, condim 3)")
+                             "yaw as rubber soles do (sim/config.py SoleCfg; the default); "
+                             "--no-soles-hold-yaw: soft friction, condim 3")
     add_flags(parser, SimServiceCfg(), FLAGS)
     add_flags(parser.add_argument_group("wrist force-torque sensor imperfections (off by default)"),
               SimServiceCfg(), NOISE_FLAGS)
@@ -136,8 +137,8 @@ def add_args(parser: argparse.ArgumentParser) -> None:
 def cfg_from_args(args: argparse.Namespace) -> SimServiceCfg:
     """The cfg the flags set; ValueError naming the flag and the field's range when one is refused."""
     cfg = SimServiceCfg(rig=args.rig, lockstep=args.lockstep, free_run=args.free_run)
-    if args.soles_hold_yaw:
-        sole = dataclasses.replace(cfg.sim.sole, holds_yaw=True)
+    if args.soles_hold_yaw is not None:
+        sole = dataclasses.replace(cfg.sim.sole, holds_yaw=args.soles_hold_yaw)
         cfg = dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, sole=sole))
     return from_flags(cfg, args, FLAGS + NOISE_FLAGS + HIDDEN_FLAGS)
 

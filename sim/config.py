@@ -52,28 +52,28 @@ class SoleCfg:
     side: a support polygon no larger than the real one. It is also the walker's foot
     (control/walk_config.py `foot_length`, `foot_width`).
 
-    `holds_yaw` makes the soles hold their yaw as rubber soles do (sim/scene.py
+    `holds_yaw` (the default) makes the soles hold their yaw as rubber soles do (sim/scene.py
     `sole_torsional_friction`): torsional friction (condim 4), and MuJoCo's noslip pass, which makes
     friction hard inside its cone. Without the pass, soft contacts creep under any tangential load:
     a standing robot under a twist 80 % of what its soles can hold turns by degrees in seconds and
     keeps turning (tests/integration/test_sole_contact.py). With it the soles get their own,
     overdamped contact (`solref`): on MuJoCo's own (0.02 s, 1) the 90° corner falls (a side step
     begun while the body sways toward the foot it lifts: tests/integration/test_planar_inprocess.py)
-    and at 0.1 m/s the follower's FSM runs two cycles more (test_closed_loop_inprocess.py). With
-    both, the corner, the sideways step (side-stepped) and the circle are followed, and the 1-DoF
-    in-process tests pass (test_closed_loop_inprocess.py, test_gait_inprocess.py). It is still off
-    by default: a controller that answers every 2nd state, or 2 of 3, tilts past 6.7° or falls on
-    them (test_skipped_states.py), and the simulator's safe hold falls when the controller goes at
-    the start of a left stance at a brisk walk (test_safe_hold.py). The walker plans from its own
-    model with no feedback of the measured body, and on soles that no longer slip its sideways sway
-    is what decides these: which run falls changes with the contact's parameters (a contact four
-    times as stiff, (0.01 s, 1), drops the paper task), so a balance feedback in the walker, not a
-    contact tuned to the tests, is what would let it become the default.
+    and at 0.1 m/s the follower's FSM runs two cycles more (test_closed_loop_inprocess.py).
+    On soles that no longer slip the walker's sideways sway is what decides whether a walk stays
+    up, and until the walker damped its measured tilt (`WalkCfg.tilt_rate_gain`) these soles were
+    not the default: a controller that answered every 2nd state tilted past 6.7° or fell on them
+    (test_skipped_states.py), and the simulator's safe hold fell when the controller went at the
+    start of a left stance at a brisk walk (test_safe_hold.py). With the damping those pass, the
+    circle of 2 m radius keeps the beam within 6.6° of the heading and the footprints within 6.0°
+    of the body (on the soft soles the body turned 37-45° off its footprints), and 9 circles at
+    0.11-0.19 m/s and 90 brisk reversals (0.3-0.4 m/s, both followers) stand. False (`cocarry sim
+    --no-soles-hold-yaw`) is MuJoCo's soft friction, condim 3: about 20 % less physics time.
     """
 
     size: tuple[float, float, float] = vec((0.20, 0.12, 0.02), gt=0.0, le=1.0, unit="m")  # length, width, thickness
     friction: float = num(1.0, gt=0.0, le=10.0, unit="-")  # sliding friction coefficient (floor uses the same)
-    holds_yaw: bool = flag(False)  # torsional friction and the noslip pass (above); False: condim 3, soft
+    holds_yaw: bool = flag(True)  # torsional friction and the noslip pass (above); False: condim 3, soft
     # MuJoCo noslip iterations with `holds_yaw` (opt.noslip_iterations, for every contact: the
     # soles', and a dropped beam's): 3 already stops the creep, 10 leaves a margin
     noslip_iterations: int = integer(10, ge=1, le=1000, unit="-")

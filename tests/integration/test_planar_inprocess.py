@@ -141,15 +141,6 @@ def figures(name: str, r: dict) -> dict:
     return f
 
 
-# On the current soles the body slips in yaw while it walks (about 0.5°/s to the left walking
-# straight, and 30-40° off its footprints round the circle, measured): the simulator's contact
-# model has no torsional friction worth the name yet (issue 14's contact part, branch planarsim).
-# The planned footprints then cannot turn with a body that turns without them: round the
-# circle its plan runs up to 30° off its real heading (with the hands riding on the trunk's
-# sway, the robot fell after about 28 s; held against it, it stays up, turned off its footprints).
-SLIP = pytest.mark.xfail(strict=True, reason="soles slip in yaw: the body turns off its footprints (contact model)")
-
-
 @pytest.mark.parametrize("name", ["corner", "sideways", "circle"])
 def test_planar_leader_is_followed_without_falling_at_its_distance(runs, sim, name):
     r = run_of(runs, sim, name)
@@ -163,7 +154,12 @@ def test_planar_leader_is_followed_without_falling_at_its_distance(runs, sim, na
     assert f["F"] < F_GOAL
 
 
-@pytest.mark.parametrize("name", ["corner", "sideways", pytest.param("circle", marks=SLIP)])
+# The soles hold their yaw (`SoleCfg.holds_yaw`): on MuJoCo's soft friction the body slipped in
+# yaw while it walked (about 0.5°/s to the left walking straight, and 37-45° off its footprints
+# round the circle, measured), and the planned footprints could not turn with a body that turned
+# without them. With the soles holding and the stance ankles damping the tilt, the circle keeps
+# the beam within 6.6° of the heading and the footprints within 6.0° of the body.
+@pytest.mark.parametrize("name", ["corner", "sideways", "circle"])
 def test_the_beam_stays_in_front_and_the_footprints_turn_with_the_body(runs, sim, name):
     r = run_of(runs, sim, name)
     f = figures(name, r)
@@ -202,4 +198,8 @@ def test_the_corner_is_turned_by_stepping(runs, sim):
 def test_the_sideways_step_is_followed_to_the_left(runs, sim):
     rows = run_of(runs, sim, "sideways")["rows"]
     assert max(x["vy"] for x in rows) > 0.0  # side-stepping to the left was commanded
-    assert rows[-1]["base"][1] - rows[0]["base"][1] > 0.0
+    # By side-stepping, not by turning: the body goes more than half the leader's 0.5 m to the
+    # left (0.36 m measured; 0.14 m on soles that slipped in yaw, the body turning 8.5° instead)
+    # and turns less than 5° (a turn of 15° at 2.15 m would take up the whole step).
+    assert rows[-1]["base"][1] - rows[0]["base"][1] > 0.25
+    assert abs(math.degrees(rows[-1]["body"] - rows[0]["body"])) < 5.0

@@ -64,7 +64,9 @@ def test_construction_and_first_tick_match_the_standing_robot(sim):
 
 def test_standing_still_holds_after_the_mass_estimate(sim):
     cc = make(sim)
-    outs = run(sim, cc, 3.0)
+    # the arms settle on the mass estimate within 3 s (their largest target change per second:
+    # 3e-3, 1.1e-3, 1.9e-4 rad in the 2nd to 4th second on soles that hold their yaw)
+    outs = run(sim, cc, 4.0)
     est = next(i for i, o in enumerate(outs) if not o.diagnostics.estimating)
     m = outs[-1].diagnostics.m
     # the robot carries about the half the leader does not (weight_share 0.5)

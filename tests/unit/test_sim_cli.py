@@ -51,9 +51,10 @@ def test_one_number_sets_every_axis_of_the_leader_arm() -> None:
     assert leader.stiffness == (200.0, 200.0, 200.0) and leader.damping == (40.0, 40.0, 40.0)
 
 
-def test_soles_hold_their_yaw_only_when_asked() -> None:
-    assert not parse().sim.sole.holds_yaw
-    sole = parse("--soles-hold-yaw", "--noslip-iterations", "4").sim.sole
+def test_soles_hold_their_yaw_unless_told_not_to() -> None:
+    assert parse().sim.sole.holds_yaw and parse("--soles-hold-yaw").sim.sole.holds_yaw
+    assert not parse("--no-soles-hold-yaw").sim.sole.holds_yaw
+    sole = parse("--noslip-iterations", "4").sim.sole
     assert sole.holds_yaw and sole.noslip_iterations == 4
     with pytest.raises(ValueError, match=re.escape("--noslip-iterations 0: out of range, must be >= 1")):
         parse("--soles-hold-yaw", "--noslip-iterations", "0")
