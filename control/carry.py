@@ -118,6 +118,11 @@ class CouplingCfg:
     # Walk commands slower than this are zero, so that the walker closes its walk and stands
     # instead of shuffling on with millimetre steps (which it does not stop from).
     v_walk_min: float = num(0.02, ge=0.0, le=0.2, unit="m/s", live=True)
+    # In the plane, an axis the walk command stands on restarts only beyond this much more
+    # reach error [m] (a hysteresis about `reach_deadband`). Without it a body left 0.117 m off
+    # its nominal reach after the 2 m circle, where k_c times the dead-banded error is v_walk_min
+    # itself, stepped in place for the whole rest, its command flicking between 0 and v_walk_min.
+    reach_restart: float = num(0.03, ge=0.0, le=0.2, unit="m", live=True)
     # Hands within this of the reach box's edge along the axis make the body step toward that
     # edge, up to v_max at the edge: there the arms can give no more, so the object (and the
     # partner pulling it) would otherwise drag the standing or lagging body over; 0 turns it off.
@@ -769,7 +774,8 @@ class CarryController:
         R = R_z2(self._theta)
         hands = law.x_world[:2]
         err_h = R.T @ (hands - self._p_walk + c.walk_lead * V_world) - self._reach_h0
-        dz = np.sign(err_h) * np.maximum(np.abs(err_h) - c.reach_deadband, 0.0)
+        band = c.reach_deadband + np.where(self._v_h == 0.0, c.reach_restart, 0.0)
+        dz = np.sign(err_h) * np.maximum(np.abs(err_h) - band, 0.0)
         target = R.T @ V_world + w.k_c * dz
         target[0] = float(np.clip(target[0], -w.v_max, w.v_max))
         target[1] = float(np.clip(target[1], -w.vy_max, w.vy_max))

@@ -38,9 +38,9 @@ BEAM_HEADING_MAX = 15.0  # [deg] the issue's bound on the beam's yaw off the bod
 DISTANCE_TOL = 0.3  # [m] the issue's bound on the robot-leader distance off its start
 F_GOAL = 60.0  # [N] the issue's goal for the peak leader force
 SETTLE = 4.0  # [s] after the profile's end, for the robot to come to rest
-# After the circle the robot steps in place on the walk's small corrections (its real body off
-# the command's integral, the soles' twist) for 13 s after the leader stopped, and falls at
-# 100.9 s of this 89.8 s profile: watched for this long at rest, it must have stopped stepping.
+# After the circle the robot stepped in place on the walk's small corrections for the whole rest
+# (and once fell at 100.9 s of this 89.8 s profile): watched for this long at rest, it must have
+# stopped stepping.
 CIRCLE_REST = 16.0  # [s]
 STOOD = 4.0  # [s] at the end of that rest without a step
 
@@ -167,12 +167,12 @@ def test_the_beam_stays_in_front_and_the_footprints_turn_with_the_body(runs, sim
     assert f["support_off"] < BEAM_HEADING_MAX
 
 
-# A dead band that let the stood or closing body step again only beyond 0.03 m more reach error
-# stood it still after this circle, but it fell at 0.16 and 0.18 m/s where it had stood before
-# (and the circle at 0.12 and 0.14 m/s falls mid-way either way): not landed. Since the stance
-# ankles damp the body's tilt (`WalkCfg.tilt_rate_gain`) it no longer falls (before: 14 s after
-# the circle), but it still steps in place for the whole rest.
-@pytest.mark.xfail(strict=True, reason="after the circle the body steps in place (issue 14)")
+# After the circle the body stands 0.117 m off its nominal reach, where k_c times the dead-banded
+# error is v_walk_min itself: the command flicked between 0 and v_walk_min and the body stepped in
+# place for the whole rest. An axis the command stands on now restarts only beyond
+# `carry.reach_restart` (0.03 m) more error. (Tried before the ankle damping and the soles that
+# hold their yaw, the same hysteresis stood the body still here but the circle fell at 0.16 and
+# 0.18 m/s; now the 9 paces of examples/sweep_circle.yaml stand.)
 def test_after_the_circle_the_robot_stops_walking_and_stands(runs, sim):
     r = run_of(runs, sim, "circle-rest")
     rows = r["rows"]
