@@ -65,7 +65,7 @@ class SoleCfg:
     not the default: a controller that answered every 2nd state tilted past 6.7° or fell on them
     (test_skipped_states.py), and the simulator's safe hold fell when the controller went at the
     start of a left stance at a brisk walk (test_safe_hold.py). With the damping those pass, the
-    circle of 2 m radius keeps the beam within 6.6° of the heading and the footprints within 6.0°
+    circle of 2 m radius keeps the beam within 6.6° of the heading and the footprints within 3.7°
     of the body (on the soft soles the body turned 37-45° off its footprints), and 9 circles at
     0.11-0.19 m/s and 90 brisk reversals (0.3-0.4 m/s, both followers) stand. False (`cocarry sim
     --no-soles-hold-yaw`) is MuJoCo's soft friction, condim 3: about 20 % less physics time.

@@ -158,7 +158,7 @@ def test_planar_leader_is_followed_without_falling_at_its_distance(runs, sim, na
 # yaw while it walked (about 0.5°/s to the left walking straight, and 37-45° off its footprints
 # round the circle, measured), and the planned footprints could not turn with a body that turned
 # without them. With the soles holding and the stance ankles damping the tilt, the circle keeps
-# the beam within 6.6° of the heading and the footprints within 6.0° of the body.
+# the beam within 6.6° of the heading and the footprints within 3.7° of the body.
 @pytest.mark.parametrize("name", ["corner", "sideways", "circle"])
 def test_the_beam_stays_in_front_and_the_footprints_turn_with_the_body(runs, sim, name):
     r = run_of(runs, sim, name)
