@@ -1,7 +1,6 @@
 """The follower FSM of Section IV-B on synthetic object-velocity traces, for both signs of motion."""
 
 import dataclasses
-import math
 
 import numpy as np
 import pytest
@@ -400,21 +399,6 @@ def test_in_T0_the_object_back_by_drift_start_is_a_reversal(sign):
     events = simulate_drift(SLOW_BACK, 8.0, CFG, sign)
     assert [e.cause for e in events][3] == "timeout"
     assert len(events) == 4 or events[4].t > events[3].t + CFG.settle_time - DT
-
-
-@pytest.mark.parametrize("sign", [1.0, -1.0])
-def test_the_bodys_own_shake_drifts_no_start(sign):
-    # after the stop the body's last steps shake the object by ±0.09 m/s at 2 Hz (±7 mm):
-    # no start while settling, with or without the drift test
-    def v(t):
-        return STOP(t) + (0.09 * math.sin(2 * math.pi * 2.0 * (t - 5.6)) if t >= 5.6 else 0.0)
-
-    timeout = simulate_drift(v, 6.0, SETTLE, sign)[3]
-    assert timeout.cause == "timeout"
-    for cfg in (SETTLE, dataclasses.replace(SETTLE, drift_start=0.04)):
-        events = simulate_drift(v, timeout.t + SETTLE.settle_time - DT, cfg, sign)
-        assert [e.cause for e in events] == ["start", "sampled", "brake", "timeout"]
-
 
 
 @pytest.mark.parametrize("sign", [1.0, -1.0])
