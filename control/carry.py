@@ -291,6 +291,15 @@ def command_lag(obs: ObsLike) -> int:
     return 1 if answered < 0 else max(int(obs.tick) - answered, 1)
 
 
+def reach_dead_band(err: np.ndarray, deadband: float, restart: float, standing: np.ndarray) -> np.ndarray:
+    """The reach error err [m] per heading-frame axis that the walk command corrects: the part beyond
+    `deadband`, and on an axis `standing` (its walk command is 0) beyond `deadband + restart`
+    (`CarryCfg`'s reach_restart: a hysteresis, so that an error near where k_c times it is
+    v_walk_min does not start and stop the walk at every step)."""
+    band = deadband + np.where(standing, restart, 0.0)
+    return np.sign(err) * np.maximum(np.abs(err) - band, 0.0)
+
+
 def _robot_state(obs: ObsLike) -> RobotState:
     return RobotState(
         np.asarray(obs.q, dtype=float),
@@ -774,8 +783,7 @@ class CarryController:
         R = R_z2(self._theta)
         hands = law.x_world[:2]
         err_h = R.T @ (hands - self._p_walk + c.walk_lead * V_world) - self._reach_h0
-        band = c.reach_deadband + np.where(self._v_h == 0.0, c.reach_restart, 0.0)
-        dz = np.sign(err_h) * np.maximum(np.abs(err_h) - band, 0.0)
+        dz = reach_dead_band(err_h, c.reach_deadband, c.reach_restart, self._v_h == 0.0)
         target = R.T @ V_world + w.k_c * dz
         target[0] = float(np.clip(target[0], -w.v_max, w.v_max))
         target[1] = float(np.clip(target[1], -w.vy_max, w.vy_max))

@@ -14,7 +14,16 @@ import msgspec
 import numpy as np
 import pytest
 
-from control.carry import CarryCfg, CarryController, StepNotch, TickOutput, apply_updates, command_lag, params
+from control.carry import (
+    CarryCfg,
+    CarryController,
+    StepNotch,
+    TickOutput,
+    apply_updates,
+    command_lag,
+    params,
+    reach_dead_band,
+)
 from protocol.messages import SimState
 from sim import Simulator
 
@@ -264,3 +273,28 @@ def test_command_lag_is_how_many_ticks_back_the_command_in_force_answered():
     assert command_lag(Obs(10, -1)) == 1  # no command in force: nothing is late
     assert command_lag(Obs(10)) == 1  # a state that does not say (before the field)
     assert command_lag(Obs(10, 10)) == 1
+
+
+def test_the_reach_dead_band_restarts_a_standing_axis_only_beyond_reach_restart_more():
+    band, restart = 0.05, 0.03
+    err = np.array([0.08, -0.08, 0.10, 0.04])
+    walking = reach_dead_band(err, band, restart, np.zeros(4, dtype=bool))
+    standing = reach_dead_band(err, band, restart, np.ones(4, dtype=bool))
+    assert walking == pytest.approx([0.03, -0.03, 0.05, 0.0])
+    assert standing == pytest.approx([0.0, 0.0, 0.02, 0.0])
+    # The walk command k_c·dz, zero below v_walk_min, swept up and back down over the error: it
+    # starts at band + restart + v_min/k_c and stops at band + v_min/k_c (a hysteresis of `restart`);
+    # without `restart` it starts and stops at the same error, where the circle left the body.
+    k_c, v_min = 0.3, 0.02
+    for r, start, stop in ((restart, band + restart + v_min / k_c, band + v_min / k_c),
+                           (0.0, band + v_min / k_c, band + v_min / k_c)):
+        sweep = np.concatenate([np.linspace(0.0, 0.2, 2001), np.linspace(0.2, 0.0, 2001)])
+        v, started, stopped = 0.0, None, None
+        for i, e in enumerate(sweep):
+            v = k_c * float(reach_dead_band(np.array([e]), band, r, np.array([v == 0.0]))[0])
+            v = v if abs(v) >= v_min else 0.0
+            if v and started is None:
+                started = e
+            if not v and started is not None and stopped is None and i > 0:
+                stopped = e
+        assert started == pytest.approx(start, abs=2e-4) and stopped == pytest.approx(stop, abs=2e-4)
