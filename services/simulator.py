@@ -5,11 +5,11 @@ targets, answers `sim/model`, `sim/reset` and `sim/pause`. Two clocks:
 
 - real time (default): the physics advances with the wall clock on an absolute schedule; when
   no command has come for `command_timeout` of simulated time the robot holds a safe posture
-  (`sim.safe_hold`: the last targets; after `safe_hold_delay` in single support the legs go to
-  the standing posture, which puts the lifted foot down), until a controller (the same or a
-  restarted one) commands again. The watchdog counts simulated time, not wall time: when the
-  simulator itself is not scheduled for a while (a loaded machine), no physics runs either, and
-  the controller is not blamed for the commands it had no state to answer;
+  (`sim.safe_hold`: the last targets; after `safe_hold_delay` in single support the legs take a
+  capture step, which puts the lifted foot down where the walk's momentum comes to rest), until a
+  controller (the same or a restarted one) commands again. The watchdog counts simulated time,
+  not wall time: when the simulator itself is not scheduled for a while (a loaded machine), no
+  physics runs either, and the controller is not blamed for the commands it had no state to answer;
 - lockstep (`--lockstep`): state k is published, and the world steps only when the command
   answering tick k arrives (after `lockstep_timeout` the service reports, republishes state k and
   keeps waiting, so a restarted controller picks up where it was). A scripted leader can be in
@@ -74,18 +74,24 @@ class SimServiceCfg:
     command_timeout: float = num(0.050, gt=0.0, le=10.0, unit="s")
     # wall time waiting for the answer to a tick (lockstep)
     lockstep_timeout: float = num(2.0, gt=0.0, le=600.0, unit="s")
-    # simulated time a robot left in single support holds its last targets (a short loss: a
-    # freeze), then over which its legs are brought to the standing posture (frozen, it falls
-    # within about 1.2 s). None by default: the watchdog's own 50 ms is the freeze a late command
-    # gets, and a command 10 ms later than that finds the legs 0.3 % of the way to standing. Cut
-    # in every phase of single support at 0.3 m/s (tests/integration/test_safe_hold.py) the robot
-    # stands; 0.05 s more of freeze let it tip 0.25 s into a left stance, 0.1 s more in two phases.
-    # The blend: over 0.35-0.4 s the robot stands in all 14 cuts at 0.3 m/s (and at 0.25); at
-    # 0.3 s it tips over at the start of a left stance, at 0.45 s 0.25 s into a right one (the
-    # walk with the hands held in the world and the body at their pace); at 0.35 m/s the start
-    # of a left stance falls whatever the blend: a posture cannot spend that momentum, a step can
+    # Simulated time a robot left in single support holds its last targets (a short loss: a
+    # freeze; frozen, it falls within about 1.2 s), then over which its legs are brought onto both
+    # feet (`sim.safe_hold`). None by default: the watchdog's own 50 ms is the freeze a late
+    # command gets, and a command 10 ms later than that finds the legs 0.3 % of the way there.
+    # Measured when the posture was the standing one: cut in every phase of single support at
+    # 0.3 m/s the robot stood; 0.05 s more of freeze let it tip 0.25 s into a left stance. The
+    # blend: over 0.35-0.4 s it stood in all 14 cuts at 0.3 m/s; at 0.3 s it tipped at the start
+    # of a left stance, at 0.45 s 0.25 s into a right one; at 0.4 m/s 3 of 16 cuts fell whatever
+    # the blend: a posture cannot spend that momentum, a step can. So the posture is a capture
+    # step: the lifted foot lands up to `safe_hold_stride` ahead of or behind the stance foot,
+    # where the walk's momentum comes to rest over the feet, lifted `safe_hold_lift` on its way;
+    # cut in 16 phases of single support (0.05 s apart, both feet) the robot stands at 0.15-0.4 m/s
+    # forward and 0.25 m/s backward (tests/integration/test_safe_hold.py). A stride of 0 turns the
+    # step off (the standing posture).
     safe_hold_delay: float = num(0.0, ge=0.0, le=0.6, unit="s")
     safe_hold_blend: float = num(0.375, gt=0.0, le=0.6, unit="s")
+    safe_hold_stride: float = num(0.2, ge=0.0, le=0.3, unit="m")
+    safe_hold_lift: float = num(0.04, ge=0.0, le=0.1, unit="m")
     # wall time after which the leader's last target is stale
     leader_stale: float = num(0.250, gt=0.0, le=60.0, unit="s")
     paused_state_period: float = num(0.1, gt=0.0, le=10.0, unit="s")  # how often state is republished while paused
@@ -95,6 +101,15 @@ class SimServiceCfg:
 
     def __post_init__(self) -> None:
         check(self)
+
+
+def safe_hold_of(cfg: SimServiceCfg, sim: Simulator) -> SafeHold:
+    """The command watchdog's safe hold for `cfg` on `sim`'s model: its capture steps (solved the
+    first time, then cached on disk) unless `safe_hold_stride` is 0. `SafeHold.begin` then takes
+    `sim.capture_stride()`."""
+    info = sim.model_info()
+    captures = sim.capture_steps(cfg.safe_hold_stride, cfg.safe_hold_lift) if cfg.safe_hold_stride > 0 else None
+    return SafeHold(info.joint_names, np.asarray(info.standing_q), cfg.safe_hold_blend, cfg.safe_hold_delay, captures)
 
 
 # Every flag that sets a number of the cfg, by the field it sets.
@@ -268,8 +283,7 @@ class SimService:
         self.resets = 0
         self.command_last_t = 0.0  # [s] simulation time when the last command was applied
         self.holding = True  # on the standing posture until a controller answers
-        self.safe_hold = SafeHold(info.joint_names, np.asarray(info.standing_q), cfg.safe_hold_blend,
-                                  cfg.safe_hold_delay)
+        self.safe_hold = safe_hold_of(cfg, self.sim)
         self.hold_since = 0.0  # [s] simulation time when the watchdog last fired
         self.physics_wall = 0.0  # [s] wall time spent stepping (benchmarks)
 
@@ -474,11 +488,13 @@ class SimService:
         `sim.safe_hold`) until commands resume."""
         self.holding = True
         self.hold_since = t
-        single = self.safe_hold.begin(self.sim.q_target, self.sim.state().feet_contact)
+        single = self.safe_hold.begin(self.sim.q_target, self.sim.state().feet_contact, self.sim.capture_stride())
         self.sim.hold()
         cfg = self.cfg
         after = f"holding, then after {cfg.safe_hold_delay:g} s " if cfg.safe_hold_delay > 0 else ""
-        what = (f"in single support: {after}putting the lifted foot down (legs to the standing posture in "
+        stride = self.safe_hold.stride
+        posture = "the standing posture" if stride is None else f"a capture step {stride:+.2f} m along the heading"
+        what = (f"in single support: {after}putting the lifted foot down (legs to {posture} in "
                 f"{cfg.safe_hold_blend:g} s)" if single else "holding the last safe targets")
         self.svc.report(self.svc.keys.robot_command,
                         f"no robot/command for {1e3 * (t - self.command_last_t):.0f} ms of simulated time "

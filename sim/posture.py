@@ -71,8 +71,14 @@ def hand_targets(cfg: PostureCfg) -> tuple[np.ndarray, np.ndarray]:
     return left, right
 
 
-def solve_standing_posture(description: RobotDescription, cfg: PostureCfg) -> StandingPosture:
-    """Run placo's KinematicsSolver for the standing posture (no cache)."""
+def solve_standing_posture(description: RobotDescription, cfg: PostureCfg,
+                           feet_x: tuple[float, float] = (0.0, 0.0),
+                           feet_z: tuple[float, float] = (0.0, 0.0)) -> StandingPosture:
+    """Run placo's KinematicsSolver for the standing posture (no cache).
+
+    `feet_x` [m] puts the left and the right sole that far forward (a stride: one foot ahead of the
+    other), the CoM and the hands forward by their mean, and `feet_z` [m] lifts them (flat):
+    `sim.safe_hold`'s capture step."""
     import placo  # deferred: loading placo costs time that the cached path avoids
 
     robot = placo.HumanoidRobot(str(description.urdf_path.parent), placo.Flags.ignore_collisions,
@@ -83,16 +89,19 @@ def solve_standing_posture(description: RobotDescription, cfg: PostureCfg) -> St
     half = 0.5 * cfg.feet_spacing
     for side, y in (("left", half), ("right", -half)):
         T_world_foot = np.eye(4)
+        T_world_foot[0, 3] = feet_x[0] if side == "left" else feet_x[1]
         T_world_foot[1, 3] = y
+        T_world_foot[2, 3] = feet_z[0] if side == "left" else feet_z[1]
         task = solver.add_frame_task(f"{side}_foot", T_world_foot)
         task.configure(f"{side}_foot", "hard", 1.0, 1.0)
-    com = solver.add_com_task(np.array([0.0, 0.0, cfg.com_height]))
+    x_mid = 0.5 * (feet_x[0] + feet_x[1])
+    com = solver.add_com_task(np.array([x_mid, 0.0, cfg.com_height]))
     com.configure("com", "soft", 10.0)
     trunk = solver.add_orientation_task("trunk", np.eye(3))
     trunk.configure("trunk", "soft", 10.0)
     p_left, p_right = hand_targets(cfg)
     for side, p in (("left", p_left), ("right", p_right)):
-        task = solver.add_position_task(f"{side}_hand", p)
+        task = solver.add_position_task(f"{side}_hand", p + np.array([x_mid, 0.0, 0.0]))
         task.configure(f"{side}_hand", "soft", 1.0)
     joints = solver.add_joints_task()
     joints.set_joints(_NOMINAL_JOINTS)
@@ -115,33 +124,39 @@ def solve_standing_posture(description: RobotDescription, cfg: PostureCfg) -> St
     )
 
 
-def _cache_path(description: RobotDescription, cfg: PostureCfg, cache_dir: Path | None) -> Path:
-    key = json.dumps(
-        {
-            "v": _CACHE_VERSION,
-            "urdf": hashlib.sha256(description.urdf_path.read_bytes()).hexdigest(),
-            "cfg": dataclasses.asdict(cfg) | {"cache": None},
-            "nominal": _NOMINAL_JOINTS,
-        },
-        sort_keys=True,
-    )
+def _cache_path(description: RobotDescription, cfg: PostureCfg, cache_dir: Path | None,
+                feet_x: tuple[float, float] = (0.0, 0.0), feet_z: tuple[float, float] = (0.0, 0.0)) -> Path:
+    fields: dict[str, object] = {
+        "v": _CACHE_VERSION,
+        "urdf": hashlib.sha256(description.urdf_path.read_bytes()).hexdigest(),
+        "cfg": dataclasses.asdict(cfg) | {"cache": None},
+        "nominal": _NOMINAL_JOINTS,
+    }
+    if feet_x != (0.0, 0.0) or feet_z != (0.0, 0.0):  # the standing posture keeps the key it had
+        fields["feet"] = [*feet_x, *feet_z]
+    key = json.dumps(fields, sort_keys=True)
     digest = hashlib.sha256(key.encode()).hexdigest()[:16]
     folder = cache_dir if cache_dir is not None else Path(tempfile.gettempdir()) / "cocarry"
     return folder / f"standing_posture_{digest}.json"
 
 
-def standing_posture(description: RobotDescription, cfg: PostureCfg, cache_dir: Path | None = None) -> StandingPosture:
-    """The standing posture for `cfg`, from the disk cache when `cfg.cache` and present."""
+def standing_posture(description: RobotDescription, cfg: PostureCfg, cache_dir: Path | None = None,
+                     feet_x: tuple[float, float] = (0.0, 0.0),
+                     feet_z: tuple[float, float] = (0.0, 0.0)) -> StandingPosture:
+    """The standing posture for `cfg` (with the soles `feet_x` forward and `feet_z` up:
+    `solve_standing_posture`), from the disk cache when `cfg.cache` and present."""
+    feet_x = (float(feet_x[0]), float(feet_x[1]))
+    feet_z = (float(feet_z[0]), float(feet_z[1]))
     if not cfg.cache:
-        return solve_standing_posture(description, cfg)
-    path = _cache_path(description, cfg, cache_dir)
+        return solve_standing_posture(description, cfg, feet_x, feet_z)
+    path = _cache_path(description, cfg, cache_dir, feet_x, feet_z)
     if path.is_file():
         try:
             raw = json.loads(path.read_text())
             return StandingPosture(**{k: tuple(v) for k, v in raw.items()})
         except (ValueError, TypeError):
             pass  # a corrupt or stale cache file is recomputed and replaced
-    posture = solve_standing_posture(description, cfg)
+    posture = solve_standing_posture(description, cfg, feet_x, feet_z)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(f".tmp{id(posture)}")
     tmp.write_text(json.dumps(dataclasses.asdict(posture)))

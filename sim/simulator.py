@@ -18,6 +18,7 @@ from robot.description import ROBOT_NAME, RobotDescription, load_description
 from sim.config import SimCfg
 from sim.leader import LeaderArm
 from sim.posture import StandingPosture, standing_posture
+from sim.safe_hold import SIDES, CaptureSteps, capture_stride
 from sim.scene import build_scene
 from sim.stats import RunningQuantile
 
@@ -129,6 +130,7 @@ class Simulator:
         self.cfg = cfg = cfg if cfg is not None else SimCfg()
         self.description = description if description is not None else load_description(cache_dir)
         self.posture: StandingPosture = standing_posture(self.description, cfg.posture, cache_dir)
+        self._cache_dir = cache_dir
         self.model, self.index, qpos_init = build_scene(self.description, cfg, self.posture)
         self.data = mujoco.MjData(self.model)
         idx = self.index
@@ -397,6 +399,43 @@ class Simulator:
     def standing_posture(self) -> StandingPosture:
         """The initial posture (joint order of `joint_names`, base pose): the controller's start."""
         return self.posture
+
+    def capture_steps(self, stride_max: float, lift: float, n_strides: int = 5) -> CaptureSteps:
+        """The safe hold's capture-step postures (`sim.safe_hold`) for strides from -stride_max to
+        stride_max [m] (`n_strides`, odd: 0 is the standing posture) and a swing foot lifted
+        `lift` [m] on its way, joint order of `joint_names`: solved like the standing posture
+        (placo, the first time; then from its disk cache)."""
+        if not stride_max > 0.0 or n_strides < 2:
+            raise ValueError(f"stride_max {stride_max!r} m must be positive and n_strides {n_strides!r} at least 2")
+        strides = np.linspace(-stride_max, stride_max, n_strides)
+        land: dict[str, np.ndarray] = {}
+        lifted: dict[str, np.ndarray] = {}
+        for i, swing in enumerate(SIDES):
+            rows_land: list[np.ndarray] = []
+            rows_lift: list[np.ndarray] = []
+            for d in strides:
+                feet_x = (float(d), 0.0) if i == 0 else (0.0, float(d))
+                feet_z = (lift, 0.0) if i == 0 else (0.0, lift)
+                for rows, z in ((rows_land, (0.0, 0.0)), (rows_lift, feet_z)):
+                    posture = standing_posture(self.description, self.cfg.posture, self._cache_dir, feet_x, z)
+                    rows.append(posture.q_in(self.joint_names))
+            land[swing], lifted[swing] = np.array(rows_land), np.array(rows_lift)
+        return CaptureSteps(strides, land, lifted)
+
+    def capture_stride(self) -> float | None:
+        """In single support, the capture step's stride [m] for the body's motion now
+        (`sim.safe_hold.capture_stride`: the feet's midpoint on the capture point, along the base's
+        heading); None on two feet or none."""
+        contact = self.state().feet_contact
+        if sum(contact) != 1:
+            return None
+        d, root = self.data, self.model.body("base_link").id  # the robot's root: its subtree is the robot
+        mujoco.mj_subtreeVel(self.model, d)
+        stance = self.index.sole_geoms[0 if contact[0] else 1]
+        w, x, y, z = (float(v) for v in d.qpos[self.index.base_qpos_adr + 3 : self.index.base_qpos_adr + 7])
+        heading = float(np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
+        return capture_stride(d.subtree_com[root][:2], d.subtree_linvel[root][:2], d.geom_xpos[stance][:2], heading,
+                              self.cfg.posture.com_height, self.cfg.gravity)
 
     def model_info(self) -> ModelInfo:
         """The fixed description of this model."""

@@ -13,13 +13,15 @@ takeover, the body walks what the leader moved less `LAG`: the follower trails b
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
 from control.carry import CarryCfg, CarryController
-from services.simulator import SimServiceCfg
+from services.simulator import SimServiceCfg, safe_hold_of
 from sim import Simulator
-from sim.safe_hold import SafeHold, smoothstep
+from sim.safe_hold import CAPTURE_GAIN, CaptureSteps, SafeHold, capture_stride, smoothstep
 
 V_LEADER = 0.15  # [m/s]
 HOLD = 1.5  # [s] without a controller
@@ -46,12 +48,50 @@ def test_smoothstep_and_no_blend_on_two_feet():
     assert delayed.targets(0.5).tolist() == [0.0, 0.2]
 
 
+def test_the_capture_stride_puts_the_feet_midpoint_on_the_capture_point():
+    omega = math.sqrt(9.81 / 0.85)
+    # at rest over the stance foot: no stride; moving at v: the capture point v/ω ahead, the stride twice that
+    assert capture_stride((0.3, 0.1), (0.0, 0.0), (0.3, 0.1), 0.0, 0.85) == pytest.approx(0.0)
+    assert capture_stride((0.3, 0.1), (0.34, 0.0), (0.3, 0.1), 0.0, 0.85) == pytest.approx(CAPTURE_GAIN * 0.34 / omega)
+    # the CoM already 0.05 m behind the stance foot, walking back: a step behind
+    assert capture_stride((0.25, 0.0), (-0.2, 0.0), (0.3, 0.0), 0.0, 0.85) == pytest.approx(
+        CAPTURE_GAIN * (-0.05 - 0.2 / omega))
+    # along the heading only: facing +y, a motion along x asks no stride
+    assert capture_stride((0.0, 0.0), (0.3, 0.0), (0.0, 0.0), math.pi / 2, 0.85) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_a_capture_step_lifts_the_swing_foot_half_way_then_lands_it_at_the_stride():
+    names = ("leg_left_1_joint", "leg_right_1_joint", "arm_left_1_joint")
+    strides = np.array([-0.2, 0.0, 0.2])
+    # the postures as numbers that say what they are: land = stride, lift = stride + 1 (left swing) ...
+    land = {"left": np.array([[d, d, 0.0] for d in strides]), "right": np.array([[-d, -d, 0.0] for d in strides])}
+    lift = {side: rows + np.array([1.0, 1.0, 0.0]) for side, rows in land.items()}
+    steps = CaptureSteps(strides, land, lift)
+    up, down = steps.postures("left", 0.1)  # between grid points: interpolated
+    assert down.tolist() == pytest.approx([0.1, 0.1, 0.0]) and up.tolist() == pytest.approx([1.1, 1.1, 0.0])
+    assert steps.postures("right", 0.5)[1].tolist() == pytest.approx([-0.2, -0.2, 0.0])  # clipped to the grid
+    hold = SafeHold(names, np.zeros(3), blend_time=0.4, captures=steps)
+    assert hold.begin(np.array([0.5, 0.5, 0.3]), (False, True), stride=0.1)  # the left foot swings
+    assert hold.stride == pytest.approx(0.1)
+    assert hold.targets(0.0).tolist() == [0.5, 0.5, 0.3]
+    assert hold.targets(0.2).tolist() == pytest.approx([1.1, 1.1, 0.3])  # half-way: lifted; the arm held
+    assert hold.targets(0.4).tolist() == pytest.approx([0.1, 0.1, 0.3])  # landed at the stride
+    assert hold.begin(np.array([0.5, 0.5, 0.3]), (True, False), stride=-0.4)  # the right foot, clipped
+    assert hold.stride == pytest.approx(-0.2) and hold.targets(1.0).tolist() == pytest.approx([0.2, 0.2, 0.3])
+    # no stride (the caller could not say): the standing posture, as without capture steps
+    assert hold.begin(np.array([0.5, 0.5, 0.3]), (True, False), stride=None) and hold.stride is None
+    assert hold.targets(0.4).tolist() == [0.0, 0.0, 0.3]
+    assert not hold.begin(np.array([0.5, 0.5, 0.3]), (True, True), stride=0.1) and hold.stride is None
+    with pytest.raises(ValueError, match="increasing"):
+        CaptureSteps(np.array([0.0, 0.0]), land, lift)
+
+
 def test_robot_left_mid_step_without_a_controller_stands_and_a_new_controller_walks_on():
     sim = Simulator()
     info = sim.model_info()
     dt = info.dt_control
     service = SimServiceCfg()  # the simulator service's settings
-    hold = SafeHold(info.joint_names, np.asarray(info.standing_q), service.safe_hold_blend, service.safe_hold_delay)
+    hold = safe_hold_of(service, sim)
     state = sim.state()
     cc: CarryController | None = CarryController(CarryCfg(), info, state, sim.description.urdf_path)
     p_leader = np.array(info.leader_handle_pos)
@@ -74,7 +114,7 @@ def test_robot_left_mid_step_without_a_controller_stands_and_a_new_controller_wa
                 cuts.append(tuple(state.feet_contact))
                 cc = None  # the controller is killed
                 down_since = state.t
-                hold.begin(sim.q_target, state.feet_contact)
+                hold.begin(sim.q_target, state.feet_contact, sim.capture_stride())
                 in_single_since = walking_since = None
         elif state.t - down_since >= HOLD:
             cc = CarryController.take_over(CarryCfg(), info, state, sim.description.urdf_path)  # restarted
@@ -102,8 +142,12 @@ def test_robot_left_mid_step_without_a_controller_stands_and_a_new_controller_wa
     assert walked >= leader_moved - LAG, f"walked {walked:.2f} m while the leader moved {leader_moved:.2f} m"
 
 
-V_BRISK = 0.3  # [m/s] a brisk carrying walk: the faster the walk, the less time a frozen stance leaves
-PHASES = (0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3)  # [s] into a single support (about 0.4 s long)
+# [m/s] brisk carrying walks, forward and back: the faster the walk, the less time a frozen stance
+# leaves and the more momentum the hold must spend. 0.4 m/s is issue 13's figure and about the
+# fastest the walker goes (README); back, the paper task's reversal walks at 0.25 m/s.
+WALKS = {"forward-0.4": 0.4, "back-0.25": -0.25}
+PHASES = (0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35)  # [s] into a single support (about 0.4 s long)
+WATCH = 2.5  # [s] after the cut
 
 
 @pytest.fixture(scope="module")
@@ -113,17 +157,20 @@ def brisk_sim() -> Simulator:
 
 @pytest.mark.parametrize("stance", STANCES, ids=("left-stance", "right-stance"))
 @pytest.mark.parametrize("phase", PHASES)
-def test_the_safe_hold_stands_in_every_phase_of_single_support_at_a_brisk_walk(brisk_sim, stance, phase):
-    """The controller goes `phase` into a single support of a walk at 0.3 m/s and the watchdog's
-    hold (its 50 ms, then the service's delay and blend) must keep the robot up for 2 s: longer
-    than the ~1.2 s a frozen robot takes to fall, and long enough for the momentum of the walk to
-    be spent on two feet."""
+@pytest.mark.parametrize("walk", WALKS)
+def test_the_safe_hold_stands_in_every_phase_of_single_support_at_a_brisk_walk(brisk_sim, walk, stance, phase):
+    """The controller goes `phase` into a single support of a walk at `walk`'s speed and the
+    watchdog's hold (its 50 ms, then the service's delay and capture step) must keep the robot
+    up for WATCH: longer than the ~1.2 s a frozen robot takes to fall, and long enough for the
+    momentum of the walk to be spent on two feet. The capture step's stride points the way the
+    body walked. (Blended to the standing posture instead, 3 of the 16 cuts at 0.4 m/s fell.)"""
     sim = brisk_sim
     sim.reset()
     info = sim.model_info()
     dt = info.dt_control
     service = SimServiceCfg()
-    hold = SafeHold(info.joint_names, np.asarray(info.standing_q), service.safe_hold_blend, service.safe_hold_delay)
+    hold = safe_hold_of(service, sim)
+    V = WALKS[walk]
     state = sim.state()
     cc = CarryController(CarryCfg(), info, state, sim.description.urdf_path)
     p_leader = np.array(info.leader_handle_pos)
@@ -138,20 +185,21 @@ def test_the_safe_hold_stands_in_every_phase_of_single_support_at_a_brisk_walk(b
                 lost_at = state.t  # the last command was the one before: the watchdog fires 50 ms on
                 q_last = sim.q_target.copy()
         if lost_at is None:
-            v = min(V_BRISK, v + V_BRISK * dt)
-            p_leader[0] += v * dt
+            v = min(abs(V), v + abs(V) * dt)
+            p_leader[0] += np.sign(V) * v * dt
             sim.set_leader_target(p_leader)
             sim.apply_command(cc.step(state).q_target)
             cc.do_pending_work()
         elif state.t - lost_at > service.command_timeout - dt / 2:  # the watchdog's condition, in ticks
             if fired_at is None:
                 fired_at = state.t
-                hold.begin(q_last, state.feet_contact)
+                if hold.begin(q_last, state.feet_contact, sim.capture_stride()):  # still on one foot
+                    assert hold.stride is not None  # a capture step, not the standing posture
             sim.apply_command(hold.targets(state.t - fired_at))
         sim.step_control()
         state = sim.state()
         assert state.t < 30.0, f"no single support of {phase} s in 30 s of walking"
         if lost_at is not None:
             assert not state.fallen, f"fell {state.t - lost_at:.2f} s after the controller went"
-            if state.t - lost_at >= 2.0:
+            if state.t - lost_at >= WATCH:
                 break
