@@ -80,7 +80,9 @@ QUERIES: list[tuple[str, str, bytes | None]] = [  # (suffix, parameters, payload
 @dataclass
 class Flooder:
     """Puts garbage on `leader/hand` and `robot/command` and sends bad queries, round robin, at
-    `RATE` on an absolute schedule (in 1 ms batches); counts what it sent per key."""
+    `RATE` on an absolute schedule: by each moment it has sent RATE times the time elapsed (what
+    a late batch owes is sent at once, never dropped; a flooder that re-anchored its schedule when
+    late sent 7.8 kHz of a 10 kHz target with no rig running at all); counts what it sent per key."""
 
     session: zenoh.Session
     client: RigClient
@@ -93,11 +95,13 @@ class Flooder:
         targets: list[tuple[str, zenoh.Publisher | tuple[str, bytes | None]]] = []
         targets += [(str(p.key_expr), p) for p in pubs] * 8  # 16 puts for each 10 queries
         targets += [(keys.key(suffix), (params, payload)) for suffix, params, payload in QUERIES]
-        batch = RATE // 1000
         i, t0 = 0, time.monotonic()
-        next_t = t0
         while (now := time.monotonic()) < t0 + duration:
-            for _ in range(batch):
+            owed = int(RATE * (now - t0)) - i
+            if owed <= 0:
+                time.sleep(min(1e-3, (i + 1) / RATE - (now - t0)))
+                continue
+            for _ in range(min(owed, max(1, RATE // 100))):  # then the clock is read again
                 key, target = targets[i % len(targets)]
                 if isinstance(target, zenoh.Publisher):
                     target.put(GARBAGE[i % len(GARBAGE)])
@@ -107,11 +111,6 @@ class Flooder:
                     self.session.get(selector, self._on_reply, payload=payload, timeout=2.0)
                 self.sent[key] += 1
                 i += 1
-            next_t += 1e-3
-            if next_t > now:
-                time.sleep(next_t - now)
-            else:
-                next_t = now  # behind: re-anchor, as the services' loops do
         for p in pubs:
             p.undeclare()
 
