@@ -53,7 +53,9 @@ def cluster():
         time.sleep(1.0)  # the GCS listens before the raylet has registered the node
         yield f"127.0.0.1:{port}", token
     finally:
-        os.killpg(head.pid, signal.SIGTERM)
+        # Ctrl-C, which `ray start --block` answers by stopping its node (1.3 s); it did not
+        # answer SIGTERM within 30 s, and the teardown then waited all of it and killed the group
+        os.killpg(head.pid, signal.SIGINT)
         try:
             head.wait(timeout=30.0)
         except subprocess.TimeoutExpired:
