@@ -111,14 +111,18 @@ def plane_detections(t: np.ndarray, plane_fsm: list[dict[str, str]]) -> Events:
     which the last axis in motion left it (its brake, → T0). A planar leader starts and stops
     (its speed on the plane is never negative), so there is no move-back; a leader who turns a
     corner hands the motion from one axis to the other, which is no stop. The grasp's yaw FSM
-    is left out: a turn of the grasp alone is not a motion of the object."""
+    is left out: a turn of the grasp alone is not a motion of the object. An axis still in motion
+    on the last tick has not seen the stop (None): an earlier brake, after which an axis started
+    again, is none (it gave delays of -30 s and -69 s after circles whose FSMs were still
+    moving at the end of the run)."""
     t = np.asarray(t, dtype=float)
     moving = np.array([any(f.get(a) in MOVING for a in PLANE_AXES) for f in plane_fsm], dtype=bool)
     if not moving.any():
         return Events()
     start = int(np.argmax(moving))
     drops = np.flatnonzero(moving[:-1] & ~moving[1:]) + 1
-    return Events(float(t[start]), None, float(t[drops[-1]]) if drops.size else None)
+    stop = float(t[drops[-1]]) if drops.size and not moving[-1] else None
+    return Events(float(t[start]), None, stop)
 
 
 def delays(onsets: Events, detections: Events) -> dict[str, float | None]:

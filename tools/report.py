@@ -12,8 +12,9 @@ Writes into `--out DIR` (default: RUN_report/ beside the recording):
 A run whose leader moved off the transport axis (a planar profile, a hand dragged sideways) is
 planar: its leader's onsets come from the hand's speed on the ground plane, the follower's
 detections from its FSMs on x and y together (`metrics.plane_detections`: the first in motion, the
-last brake; none of a move-back), and its leader force in motion is |F| on the plane
-(`leader_force_plane`, written for every run; a 1-DoF run's figures along x are unchanged). FSM
+last brake, none while an axis is still in motion at the end; no move-back), and its leader force
+in motion is |F| on the plane (`leader_force_plane`, written for every run; a 1-DoF run's figures
+along x are unchanged). FSM
 switch times are vertical dotted lines. When a recording spans a simulator reset (simulation time
 going back), only the part after the last reset is analysed; `--until T` ends the analysis at
 simulation time T (`cocarry experiment` ends it where the leader's profile ended, and compares two

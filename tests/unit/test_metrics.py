@@ -161,6 +161,16 @@ def test_plane_detections_of_a_pause_between_the_axes_time_the_final_stop():
     assert plane_detections(t, [{}] * t.size) == Events()
 
 
+def test_plane_detections_see_no_stop_while_an_axis_is_still_in_motion_at_the_end():
+    # x brakes at 8.0 s, y starts again at 12.0 s and is still in V when the run ends: the brake at
+    # 8.0 s was not the stop, and the stop is not seen within the run
+    t = np.arange(0.0, 20.0, DT)
+    x = _axis_states(t, [(0.0, "0"), (2.0, "TV"), (3.0, "V"), (8.0, "T0"), (9.0, "0")])
+    y = _axis_states(t, [(0.0, "0"), (12.0, "TV"), (13.0, "V")])
+    det = plane_detections(t, [{"x": a, "y": b} for a, b in zip(x, y, strict=True)])
+    assert det.start == pytest.approx(2.0, abs=DT) and det.stop is None
+
+
 def test_known_forces_give_known_rms_peak_and_work():
     t = np.arange(0.0, 10.0 + DT / 2, DT)
     F = 3.0 * np.sin(2 * np.pi * t)  # RMS 3/sqrt(2) over whole periods
