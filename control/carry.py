@@ -786,7 +786,8 @@ class CarryController:
         dz = reach_dead_band(err_h, c.reach_deadband, c.reach_restart, self._v_h == 0.0)
         target = R.T @ V_world + w.k_c * dz
         target[0] = float(np.clip(target[0], -w.v_max, w.v_max))
-        target[1] = float(np.clip(target[1], -w.vy_max, w.vy_max))
+        vy_cap = w.vy_cap(float(target[0]))
+        target[1] = float(np.clip(target[1], -vy_cap, vy_cap))
         reach_fwd = float((R.T @ (hands - self.walker.p_world_com_target[:2]))[0])
         target[0] = self._reach_push(float(target[0]), reach_fwd)
         # The measured twist counts as a turn the plan has still to make: the plan turns the

@@ -73,6 +73,16 @@ class WalkCfg:
     # (a partner's sudden pull, the hands reaching their limit) lands off its balance.
     a_max: float = num(2.0, gt=0.0, le=1e3, unit="m/s²", live=True)
     vy_max: float = num(0.05, ge=0.0, le=0.3, unit="m/s", live=True)  # lateral speed cap
+    # A lateral cap for a walker that does not walk forward (None: vy_max at every forward
+    # speed): vy_max_side at vx = 0, going linearly to vy_max at |vx| = vy_side_fade and beyond
+    # (`vy_cap`). Off by default. At 0.1 m/s, the sideways profile's pace, the 0.5 m side step is
+    # followed 0.48 m (0.36 m at vy_max alone) at 30% less leader force (RMS 3.5 N against 5.0 N
+    # over the whole run), but round the 2 m circle a body near the centre walks slowly forward
+    # while it side-steps, and at 0.11-0.14 m/s the leader's force rose (0.13 m/s: RMS 13.4-13.8 N
+    # against 7.5-8.5 N, two start times; 0.11 m/s: a 69.7 N peak in one of them; the 0.15-0.19 m/s
+    # circles within the spread a start 0.05 s later gives at vy_max alone).
+    vy_max_side: float | None = num(None, ge=0.0, le=0.3, unit="m/s", live=True)
+    vy_side_fade: float = num(0.1, gt=0.0, le=1.0, unit="m/s", live=True)
     wz_max: float = num(0.2, ge=0.0, le=1.0, unit="rad/s", live=True)  # yaw rate cap
     # Reach limits (hand midpoint minus trunk, along the forward axis) about the initial posture's
     # nominal reach: the arms reach from about 0.10 to 0.57 m about a 0.37 m nominal.
@@ -133,6 +143,14 @@ class WalkCfg:
     tilt_rate_gain: float = num(0.05, ge=0.0, le=10.0, unit="s", live=True)
     # the correction's bound: a body tipping over by more is past what its ankles can save
     tilt_max: float = num(0.15, ge=0.0, le=1.0, unit="rad", live=True)
+
+    def vy_cap(self, vx: float) -> float:
+        """The lateral speed cap [m/s] at the forward speed vx [m/s]: vy_max_side at vx = 0,
+        vy_max from |vx| = vy_side_fade on, linear between; vy_max without a vy_max_side."""
+        if self.vy_max_side is None:
+            return self.vy_max
+        f = min(abs(vx) / self.vy_side_fade, 1.0)
+        return self.vy_max_side + f * (self.vy_max - self.vy_max_side)
 
     def __post_init__(self) -> None:
         check(self)

@@ -710,7 +710,8 @@ class WalkingController:
     def _step_of(self, cmd: WalkCommand) -> tuple[float, float, float]:
         cfg, T = self.cfg, self.step_period
         vx = float(np.clip(cmd.vx, -cfg.v_max, cfg.v_max))
-        vy = float(np.clip(cmd.vy, -cfg.vy_max, cfg.vy_max))
+        vy_cap = cfg.vy_cap(vx)
+        vy = float(np.clip(cmd.vy, -vy_cap, vy_cap))
         wz = float(np.clip(cmd.wz, -cfg.wz_max, cfg.wz_max))
         return (vx * T, vy * T, wz * T)
 

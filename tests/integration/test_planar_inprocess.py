@@ -24,6 +24,7 @@ hold along it. Measured figures are printed (`pytest -s`).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -55,11 +56,11 @@ def off(a: float, b: float) -> float:
     return abs(math.degrees((a - b + math.pi) % (2 * math.pi) - math.pi))
 
 
-def lead(sim: Simulator, profile, settle: float = SETTLE) -> dict:
+def lead(sim: Simulator, profile, settle: float = SETTLE, cfg: CarryCfg | None = None) -> dict:
     sim.reset()
     info = sim.model_info()
     state = sim.state()
-    cc = CarryController(CarryCfg(), info, state, sim.description.urdf_path)
+    cc = CarryController(cfg or CarryCfg(), info, state, sim.description.urdf_path)
     p0 = np.array(info.leader_handle_pos)
     z0 = float(state.beam_pos[2])
     d0 = float(np.linalg.norm(p0[:2] - np.array(state.base_pos[:2])))
@@ -203,3 +204,29 @@ def test_the_sideways_step_is_followed_to_the_left(runs, sim):
     # and turns less than 5° (a turn of 15° at 2.15 m would take up the whole step).
     assert rows[-1]["base"][1] - rows[0]["base"][1] > 0.25
     assert abs(math.degrees(rows[-1]["body"] - rows[0]["body"])) < 5.0
+
+
+def _side_stepped(rows: list[dict]) -> float:
+    return float(rows[-1]["base"][1] - rows[0]["base"][1])
+
+
+def _rms_F(rows: list[dict]) -> float:
+    return float(np.sqrt(np.mean([x["F"] ** 2 for x in rows])))
+
+
+def test_a_walker_that_side_steps_at_the_leaders_pace_follows_the_side_step_further_and_for_less_force(runs, sim):
+    # `walk.vy_max_side` (off by default, see its comment for the circle): standing forward the
+    # walker side-steps at up to 0.1 m/s, the sideways leader's pace, not vy_max's 0.05 m/s
+    default = run_of(runs, sim, "sideways")["rows"]
+    base = CarryCfg()
+    cfg = dataclasses.replace(base, walk=dataclasses.replace(base.walk, vy_max_side=0.1))
+    fast = lead(sim, sideways(), cfg=cfg)["rows"]
+    figures("sideways at vy_max_side 0.1 m/s", dict(rows=fast))
+    print(f"side-stepped {_side_stepped(fast):.3f} m (default {_side_stepped(default):.3f} m), "
+          f"leader force RMS {_rms_F(fast):.2f} N (default {_rms_F(default):.2f} N)")
+    assert not fast[-1]["fallen"]
+    assert max(x["vy"] for x in fast) > base.walk.vy_max  # it stepped faster than vy_max allows
+    assert _side_stepped(fast) > _side_stepped(default) + 0.05
+    assert _side_stepped(fast) > 0.45  # of the leader's 0.5 m
+    assert _rms_F(fast) < 0.85 * _rms_F(default)
+    assert max(abs(x["d"]) for x in fast) < DISTANCE_TOL

@@ -6,6 +6,8 @@ command by about one step (the foot in the air keeps its landing spot), and one 
 
 from __future__ import annotations
 
+import dataclasses
+
 import mujoco
 import numpy as np
 import pytest
@@ -151,6 +153,16 @@ def test_walk_velocity_law_sign_gain_and_cap():
     assert clamp_reach(1.5, 1.0, reach) == (pytest.approx(1.5), False)
     assert clamp_reach(1.7, 1.0, reach) == (pytest.approx(1.56), True)
     assert clamp_reach(1.05, 1.0, reach) == (pytest.approx(1.12), True)
+
+
+def test_the_lateral_cap_is_vy_max_unless_a_side_step_cap_is_set_then_fades_with_forward_speed():
+    cfg = WalkCfg()
+    assert cfg.vy_max_side is None  # off by default: vy_max at every forward speed
+    assert [cfg.vy_cap(vx) for vx in (0.0, 0.05, -0.3)] == [cfg.vy_max] * 3
+    side = dataclasses.replace(cfg, vy_max=0.05, vy_max_side=0.1, vy_side_fade=0.1)
+    assert side.vy_cap(0.0) == pytest.approx(0.1)
+    assert side.vy_cap(0.05) == pytest.approx(0.075) and side.vy_cap(-0.05) == pytest.approx(0.075)
+    assert side.vy_cap(0.1) == pytest.approx(0.05) and side.vy_cap(0.4) == pytest.approx(0.05)
 
 
 def _run_profile(wc: WalkingController, idle_work: bool) -> list[np.ndarray]:
