@@ -78,9 +78,11 @@ class WalkCfg:
     # (`vy_cap`). Off by default. At 0.1 m/s, the sideways profile's pace, the 0.5 m side step is
     # followed 0.48 m (0.36 m at vy_max alone) at 30% less leader force (RMS 3.5 N against 5.0 N
     # over the whole run), but round the 2 m circle a body near the centre walks slowly forward
-    # while it side-steps, and at 0.11-0.14 m/s the leader's force rose (0.13 m/s: RMS 13.4-13.8 N
-    # against 7.5-8.5 N, two start times; 0.11 m/s: a 69.7 N peak in one of them; the 0.15-0.19 m/s
-    # circles within the spread a start 0.05 s later gives at vy_max alone).
+    # while it side-steps: at 0.13 m/s the leader's force RMS rose to 13.4-13.8 N against 7.5-8.5 N
+    # (two start times), and one start gave peaks of 69.7 N at 0.11 m/s and 48.5 N at 0.14 m/s
+    # (against 50-56 and 22-24 N); at 0.12 m/s it was cheaper (peaks 40 N against 51-54 N), at the
+    # other paces within 1.3 N RMS of vy_max alone over the same two starts (`cocarry sweep
+    # examples/sweep_circle.yaml`).
     vy_max_side: float | None = num(None, ge=0.0, le=0.3, unit="m/s", live=True)
     vy_side_fade: float = num(0.1, gt=0.0, le=1.0, unit="m/s", live=True)
     wz_max: float = num(0.2, ge=0.0, le=1.0, unit="rad/s", live=True)  # yaw rate cap
